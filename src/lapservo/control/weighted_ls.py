@@ -1,0 +1,152 @@
+"""Ch. 5 weighted least-squares camera correction (eq. 5.20-5.22, 5.34-5.40, Algorithm 1).
+
+The thesis stacks ``W = [w_i dPi/dc]`` and ``IM - IM0 = [w_i (im_i - im0_i)]`` and writes
+``c = gamma(s) + W^+ (IM - IM0)``. With the ViSP sign of the interaction matrix (ds/dt = L v,
+CONVENTIONS.md) the correction that brings the current features ``im`` to the reference ``im0`` is
+
+    dc = -W^+ (IM - IM0),      applied as  T_world_cam <- T_world_cam @ se3_exp(dc),
+
+a camera twist (metres, radians) in the camera's own OpenCV frame. (The thesis's sign matches its own
+negated matrix 5.16.) Tested: a rigid translation of the object by d is compensated by a camera
+translation of d.
+
+Rank cases (eq. 5.38-5.40), decided on the singular values s of W with the relative tolerance
+``rank_tol`` (s_k counts when s_k > rank_tol * s_max; default 1e-6, i.e. a direction seen a million
+times weaker than the best one is treated as unobserved):
+- ``full_column``: rank 6 -> dc = -(W^T W)^-1 W^T E
+- ``full_row``: fewer than 6 rows, all independent -> dc = -W^T (W W^T)^-1 E (minimum norm)
+- ``none``: otherwise, dc = 0 (keep the reference configuration).
+
+Efficiency: for point features of a mesh, W^T W = sum_v omega_v L_v^T L_v with per-vertex weights
+``omega_v = sum_{faces f with v} w_f^2`` (triangles share vertices), so the solve costs O(N) in the
+number of vertices with no loop over triangles (:func:`weighted_ls_correction_mesh`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+RANK_CASES = ("full_column", "full_row", "none")
+
+
+@dataclass(frozen=True)
+class LSCorrection:
+    """dc: (6,) camera twist; case: one of RANK_CASES; rank: rank of W; n_rows: rows with w > 0;
+    residual: ||W dc + E|| after the correction (weighted feature units)."""
+
+    dc: np.ndarray
+    case: str
+    rank: int
+    n_rows: int
+    residual: float
+
+
+def _solve_normal(H: np.ndarray, g: np.ndarray, EtE: float, n_rows: int, rank_tol: float):
+    lam, Q = np.linalg.eigh(H)
+    lam = np.clip(lam, 0.0, None)
+    s = np.sqrt(lam)
+    smax = float(s.max()) if s.size else 0.0
+    rank = int(np.sum(s > rank_tol * smax)) if smax > 0 else 0
+    if rank == 6:
+        dc = -(Q @ ((Q.T @ g) / lam))
+        res2 = EtE + 2.0 * g @ dc + dc @ H @ dc
+        return dc, "full_column", rank, float(np.sqrt(max(res2, 0.0)))
+    return None, None, rank, None
+
+
+def weighted_ls_correction(
+    Ls: np.ndarray, errors: np.ndarray, weights: np.ndarray, rank_tol: float = 1e-6
+) -> LSCorrection:
+    """Weighted LS correction over P primitives with k features each.
+
+    Args:
+        Ls: (P, k, 6) interaction matrices (at current, desired or mean state).
+        errors: (P, k) feature errors im - im0 (current minus reference).
+        weights: (P,) non-negative weights w_i.
+        rank_tol: relative singular-value tolerance of the rank test.
+    """
+    L = np.asarray(Ls, dtype=float)
+    e = np.asarray(errors, dtype=float)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    if L.ndim != 3 or L.shape[2] != 6 or e.shape != L.shape[:2] or w.shape != (L.shape[0],):
+        raise ValueError(
+            f"need Ls (P,k,6), errors (P,k), weights (P,); got {L.shape}, {e.shape}, {w.shape}"
+        )
+    if (w < 0).any() or not (
+        np.isfinite(w).all() and np.isfinite(L).all() and np.isfinite(e).all()
+    ):
+        raise ValueError("weights must be >= 0 and all inputs finite")
+    act = w > 0
+    W = (L[act] * w[act, None, None]).reshape(-1, 6)
+    E = (e[act] * w[act, None]).reshape(-1)
+    return _finish(W.T @ W, W.T @ E, float(E @ E), W, E, rank_tol)
+
+
+def _finish(H, g, EtE, W_small, E_small, rank_tol) -> LSCorrection:
+    n_rows = 0 if W_small is None else int(W_small.shape[0])
+    if W_small is None or n_rows >= 6:
+        dc, case, rank, res = _solve_normal(H, g, EtE, n_rows, rank_tol)
+        if case is not None:
+            return LSCorrection(dc, case, rank, n_rows, res)
+        return LSCorrection(np.zeros(6), "none", rank, n_rows, float(np.sqrt(EtE)))
+    if n_rows == 0:
+        return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
+    s = np.linalg.svd(W_small, compute_uv=False)
+    rank = int(np.sum(s > rank_tol * s[0])) if s[0] > 0 else 0
+    if rank == n_rows:
+        dc = -W_small.T @ np.linalg.solve(W_small @ W_small.T, E_small)
+        return LSCorrection(
+            dc, "full_row", rank, n_rows, float(np.linalg.norm(W_small @ dc + E_small))
+        )
+    return LSCorrection(np.zeros(6), "none", rank, n_rows, float(np.linalg.norm(E_small)))
+
+
+def weighted_ls_correction_mesh(
+    L_vertices: np.ndarray,
+    err_vertices: np.ndarray,
+    faces: np.ndarray,
+    weights: np.ndarray,
+    rank_tol: float = 1e-6,
+) -> LSCorrection:
+    """Same solve as :func:`weighted_ls_correction` on triangles' point features, in O(N).
+
+    Args:
+        L_vertices: (N, 2, 6) per-vertex point interaction matrices.
+        err_vertices: (N, 2) per-vertex errors im - im0 (normalized coordinates).
+        faces: (T, 3) vertex indices of the triangles.
+        weights: (T,) non-negative triangle weights.
+
+    Equivalent to stacking the 6 rows of every triangle scaled by its weight (tested).
+    """
+    L = np.asarray(L_vertices, dtype=float)
+    e = np.asarray(err_vertices, dtype=float)
+    f = np.asarray(faces)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    n = L.shape[0]
+    if L.shape != (n, 2, 6) or e.shape != (n, 2) or f.ndim != 2 or f.shape[1] != 3:
+        raise ValueError(
+            f"need L (N,2,6), err (N,2), faces (T,3); got {L.shape}, {e.shape}, {f.shape}"
+        )
+    if w.shape != (f.shape[0],) or (w < 0).any() or not np.isfinite(w).all():
+        raise ValueError(f"weights must be (T,) = ({f.shape[0]},), finite and >= 0")
+    act = w > 0
+    n_act = int(act.sum())
+    if n_act == 0:
+        return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
+    # Every triangle adds 6 rows, so W has >= 6 rows: only the full-column or the no-correction
+    # case can occur here (full_row needs fewer than 6 rows, see weighted_ls_correction).
+    omega = np.bincount(f[act].ravel(), weights=np.repeat(w[act] ** 2, 3), minlength=n)
+    used = omega > 0
+    Lu = L[used].reshape(-1, 6)
+    eu = e[used].reshape(-1)
+    om = np.repeat(omega[used], 2)
+    Lw = Lu * om[:, None]
+    H = Lw.T @ Lu
+    g = Lw.T @ eu
+    EtE = float(eu @ (om * eu))
+    dc, case, rank, res = _solve_normal(H, g, EtE, n_act * 6, rank_tol)
+    if case is None:
+        return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(EtE)))
+    return LSCorrection(dc, case, rank, n_act * 6, res)
