@@ -1,0 +1,438 @@
+"""Markerless vertex tracker: pyramidal Lucas-Kanade on the liver texture, with mesh checks.
+
+Per frame (all steps OpenCV / numpy, no ground truth):
+
+1. Frame-to-frame pyramidal LK (``cv2.calcOpticalFlowPyrLK``) of the currently valid vertices;
+   it only provides a good initial guess.
+2. A global homography reference -> current is fitted (RANSAC) on those guesses and the reference
+   image is warped by it, so that the reference appearance of every vertex is roughly aligned
+   with the current view (camera rotation, scale, perspective).
+3. Drift control: every vertex is re-tracked from the warped *reference* image to the current
+   image (LK with the guess as initial flow). Errors therefore do not accumulate over long runs.
+4. Checks: forward-backward error of that reference LK, normalised cross-correlation (NCC) of the
+   reference patch against the current patch, local-affine coherence with the mesh neighbours
+   (a vertex must land where the affine map fitted on its neighbours puts it), foreshortening
+   (the local affine area ratio against the global one collapses when the surface turns away),
+   and image borders.
+5. Vertices failing a check are invalid; their position is predicted from valid neighbours
+   (local affine from the reference positions) or, lacking neighbours, from the homography.
+   An invalid vertex becomes valid again after passing every check on ``reacquire_frames``
+   consecutive frames close to its prediction.
+
+Units: pixels; images are the (H, W, 3) uint8 RGB of :class:`lapservo.render.Frame`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+import cv2
+import numpy as np
+
+from lapservo.tracking.base import TrackResult, check_registration, frame_rgb
+from lapservo.tracking.neighbours import tracked_neighbours
+
+
+@dataclass(frozen=True)
+class KLTConfig:
+    """Tracker parameters (pixels unless stated).
+
+    Attributes:
+        win_px: LK window side (odd, >= 5).
+        max_level: pyramid levels of the optional frame-to-frame LK (0 = no pyramid).
+        refine_level: pyramid levels of the reference LK; with the default 15 px window,
+            2 levels capture inter-frame motions up to about 20 px.
+        frame_to_frame: run a frame-to-frame LK first to get the initial guesses and the
+            homography (for fast image motion; one more LK call). Off: the previous
+            positions and homography are the initial guesses.
+        fb_check: run the backward LK of the forward-backward check (one more LK call).
+        lk_iters, lk_eps: LK stopping criteria (iterations, pixel step).
+        fb_max_px: maximum forward-backward error of the reference LK.
+        patch_px: side of the NCC patch (odd).
+        ncc_min: minimum NCC of current vs (warped) reference patch, in [-1, 1].
+        coherence_max_px: maximum distance between a vertex and its neighbours' local-affine
+            prediction.
+        min_area_ratio: a vertex whose local affine area ratio, divided by the global one, falls
+            below this is treated as turned away (foreshortened) and invalid.
+        border_px: vertices closer than this to the image border are invalid.
+        reacquire_frames: consecutive good frames needed before a lost vertex is valid again.
+        reacquire_max_px: maximum distance of a re-acquired measurement from its prediction.
+        max_neighbours: neighbours per vertex in the coherence check.
+        ransac_px: homography RANSAC reprojection threshold.
+    """
+
+    win_px: int = 15
+    max_level: int = 3
+    refine_level: int = 2
+    frame_to_frame: bool = False
+    fb_check: bool = True
+    lk_iters: int = 20
+    lk_eps: float = 0.01
+    fb_max_px: float = 0.8
+    patch_px: int = 11
+    ncc_min: float = 0.8
+    coherence_max_px: float = 2.0
+    min_area_ratio: float = 0.25
+    border_px: float = 4.0
+    reacquire_frames: int = 2
+    reacquire_max_px: float = 3.0
+    max_neighbours: int = 8
+    ransac_px: float = 3.0
+
+    def __post_init__(self) -> None:
+        def bad(name: str, allowed: str) -> ValueError:
+            return ValueError(f"KLTConfig.{name} = {getattr(self, name)!r}; allowed: {allowed}")
+
+        if self.win_px < 5 or self.win_px % 2 == 0:
+            raise bad("win_px", "odd integer >= 5")
+        if self.patch_px < 3 or self.patch_px % 2 == 0:
+            raise bad("patch_px", "odd integer >= 3")
+        if not 0 <= self.max_level <= 6:
+            raise bad("max_level", "0..6")
+        if not 0 <= self.refine_level <= 6:
+            raise bad("refine_level", "0..6")
+        if not -1.0 <= self.ncc_min < 1.0:
+            raise bad("ncc_min", "[-1, 1)")
+        if self.reacquire_frames < 1:
+            raise bad("reacquire_frames", "integer >= 1")
+        if self.max_neighbours < 3:
+            raise bad("max_neighbours", "integer >= 3")
+        for name in ("fb_max_px", "coherence_max_px", "reacquire_max_px", "ransac_px", "lk_eps"):
+            if not getattr(self, name) > 0:
+                raise bad(name, "> 0")
+        if not 0.0 <= self.min_area_ratio < 1.0:
+            raise bad("min_area_ratio", "[0, 1)")
+        if self.border_px < 0:
+            raise bad("border_px", ">= 0")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> KLTConfig:
+        """Build from a mapping (e.g. a TOML table); unknown keys are an error."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown KLTConfig key(s) {unknown}; allowed: {sorted(known)}")
+        return cls(**d)
+
+
+def to_gray(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB -> (H, W) uint8 luminance."""
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+
+
+def sample_patches(img: np.ndarray, centres_px: np.ndarray, half: int) -> np.ndarray:
+    """Bilinear (N, 2h+1, 2h+1) float32 patches of ``img`` centred at (N, 2) sub-pixel points."""
+    c = np.asarray(centres_px, dtype=np.float32)
+    n = c.shape[0]
+    p = 2 * half + 1
+    offs = np.arange(-half, half + 1, dtype=np.float32)
+    mx = np.broadcast_to(c[:, 0, None, None] + offs[None, None, :], (n, p, p))
+    my = np.broadcast_to(c[:, 1, None, None] + offs[None, :, None], (n, p, p))
+    out = cv2.remap(
+        img,
+        np.ascontiguousarray(mx.reshape(n * p, p)),
+        np.ascontiguousarray(my.reshape(n * p, p)),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    return out.reshape(n, p, p).astype(np.float32)
+
+
+def ncc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Zero-mean normalised cross-correlation of (N, p, p) patch stacks -> (N,) in [-1, 1]."""
+    a = a.reshape(a.shape[0], -1)
+    b = b.reshape(b.shape[0], -1)
+    a = a - a.mean(axis=1, keepdims=True)
+    b = b - b.mean(axis=1, keepdims=True)
+    den = np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
+    num = (a * b).sum(axis=1)
+    out = np.zeros(a.shape[0], dtype=np.float64)
+    ok = den > 1e-6
+    out[ok] = num[ok] / den[ok]
+    return out
+
+
+def apply_homography(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(3, 3) homography applied to (N, 2) pixels."""
+    p = np.asarray(uv, dtype=float) @ H[:2, :2].T + H[:2, 2]
+    w = np.asarray(uv, dtype=float) @ H[2, :2] + H[2, 2]
+    return p / w[:, None]
+
+
+def homography_area_ratio(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(N,) local area magnification det(dH/duv) of homography ``H`` at (N, 2) pixels."""
+    w = np.asarray(uv, dtype=float) @ H[2, :2] + H[2, 2]
+    return np.linalg.det(H) / w**3
+
+
+def local_affine(
+    uv0: np.ndarray, uv: np.ndarray, nbrs: np.ndarray, use: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-vertex affine map from reference to current positions, fitted on its neighbours.
+
+    Args:
+        uv0: (N, 2) reference pixels; uv: (N, 2) current pixels.
+        nbrs: (N, K) neighbour indices (-1 = none); use: (N,) bool, which vertices may serve
+            as neighbours.
+
+    Returns:
+        pred (N, 2) position of each vertex predicted by its neighbours' affine map (the vertex
+        itself is excluded from its own fit), det (N,) the map's area ratio, count (N,) the
+        number of neighbours used. pred/det are NaN where fewer than 3 neighbours are usable.
+    """
+    have = nbrs >= 0
+    j = np.where(have, nbrs, 0)
+    m = have & use[j]
+    X = uv0[j] - uv0[:, None, :]  # (N, K, 2), centred on the vertex
+    Y = uv[j]  # (N, K, 2)
+    D = np.concatenate([X, np.ones(X.shape[:2] + (1,))], axis=2)  # (N, K, 3)
+    Dw = D * m[..., None]
+    DwT = Dw.transpose(0, 2, 1)
+    M = DwT @ D  # (N, 3, 3)
+    scale = (m * (X * X).sum(axis=2)).sum(axis=1) / np.maximum(m.sum(1), 1)
+    # Ridge on the linear part only: collinear neighbours then give the affine map closest
+    # to a pure translation instead of a singular system.
+    ridge = 1e-3 * np.maximum(scale, 1e-6)
+    M[:, 0, 0] += ridge
+    M[:, 1, 1] += ridge
+    rhs = DwT @ Y  # (N, 3, 2)
+    count = m.sum(axis=1)
+    pred = np.full((uv.shape[0], 2), np.nan)
+    det = np.full(uv.shape[0], np.nan)
+    ok = count >= 3
+    if ok.any():
+        params = np.linalg.solve(M[ok], rhs[ok])  # (n_ok, 3, 2): rows A^T (2) then b
+        pred[ok] = params[:, 2, :]
+        det[ok] = np.linalg.det(params[:, :2, :])
+    return pred, det, count
+
+
+class KLTTracker:
+    """Image-based vertex tracker (see the module docstring for the algorithm).
+
+    Args:
+        config: :class:`KLTConfig`; defaults tuned on the 320x240 liver scenes.
+    """
+
+    def __init__(self, config: KLTConfig | None = None) -> None:
+        self.config = config or KLTConfig()
+        self._registered = False
+
+    # --- public API -------------------------------------------------------------------------
+    def register(
+        self,
+        frame: Any,
+        vertex_ids: np.ndarray,
+        uv0_px: np.ndarray,
+        mesh_faces: np.ndarray | None = None,
+        n_mesh_vertices: int | None = None,
+    ) -> TrackResult:
+        """Start tracking ``vertex_ids`` (N,) seen at ``uv0_px`` (N, 2) in ``frame``.
+
+        ``mesh_faces`` (F, 3) over the full mesh gives the neighbourhoods (graph Voronoi);
+        without it a Delaunay graph of ``uv0_px`` is used. Vertices outside the image (border
+        included) start invalid. Returns the result for the reference frame itself.
+        """
+        rgb = frame_rgb(frame)
+        ids, uv0, faces = check_registration(vertex_ids, uv0_px, mesh_faces, n_mesh_vertices)
+        cfg = self.config
+        self._hw = rgb.shape[:2]
+        self._ids = ids
+        self._uv0 = uv0
+        self._ref_gray = to_gray(rgb)
+        self._nbrs = tracked_neighbours(ids, uv0, faces, max_neighbours=cfg.max_neighbours)
+        self._win = (cfg.win_px, cfg.win_px)
+        self._criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.lk_iters, cfg.lk_eps)
+        self._prev_gray = self._ref_gray
+        self._uv = uv0.copy()
+        self._valid = self._in_image(uv0)
+        self._streak = np.zeros(ids.size, dtype=np.int64)
+        self._H = np.eye(3)
+        self._half = cfg.patch_px // 2
+        self._registered = True
+        conf = self._valid.astype(float)
+        return TrackResult(uv0.copy(), self._valid.copy(), conf, ids.copy(), _index(frame))
+
+    @property
+    def vertex_ids(self) -> np.ndarray:
+        self._require()
+        return self._ids.copy()
+
+    @property
+    def neighbours(self) -> np.ndarray:
+        """(N, K) neighbour table used by the coherence check (-1 padded)."""
+        self._require()
+        return self._nbrs.copy()
+
+    @property
+    def homography(self) -> np.ndarray:
+        """Last fitted reference -> current homography (3, 3)."""
+        self._require()
+        return self._H.copy()
+
+    def update(self, frame: Any) -> TrackResult:
+        """Track into ``frame``; returns positions, validity and confidence of every vertex."""
+        self._require()
+        cfg = self.config
+        gray = to_gray(frame_rgb(frame, self._hw))
+        # OpenCV 5.1's Python binding no longer accepts pyramids from buildOpticalFlowPyramid
+        # in calcOpticalFlowPyrLK, so each call builds its own (about 0.1 ms at 320x240).
+        n = self._ids.size
+        uv0 = self._uv0
+
+        # 1. Initial guesses and the reference -> current homography.
+        if cfg.frame_to_frame:
+            guess, H = self._frame_to_frame_guess(gray)
+        else:
+            # Last frame's positions (lost vertices: their predictions) and homography; the
+            # reference LK below absorbs the inter-frame motion through its pyramid.
+            guess, H = self._uv.copy(), self._H
+
+        # 2. Drift-free re-tracking from the reference image warped by H.
+        h, w = self._hw
+        ref_w = cv2.warpPerspective(
+            self._ref_gray, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+        q = apply_homography(H, uv0)
+        q32 = q.astype(np.float32).reshape(-1, 1, 2)
+        flags = cv2.OPTFLOW_USE_INITIAL_FLOW
+        r, st_f, _ = cv2.calcOpticalFlowPyrLK(
+            ref_w,
+            gray,
+            q32,
+            guess.astype(np.float32).reshape(-1, 1, 2),
+            winSize=self._win,
+            maxLevel=cfg.refine_level,
+            criteria=self._criteria,
+            flags=flags,
+        )
+        lk_ok = st_f.ravel() == 1
+        if cfg.fb_check:
+            qb, st_b, _ = cv2.calcOpticalFlowPyrLK(
+                gray,
+                ref_w,
+                r,
+                q32.copy(),
+                winSize=self._win,
+                maxLevel=cfg.refine_level,
+                criteria=self._criteria,
+                flags=flags,
+            )
+            fb = np.linalg.norm(qb.reshape(-1, 2) - q, axis=1)
+            lk_ok &= st_b.ravel() == 1
+        else:
+            fb = np.zeros(n)
+        r = r.reshape(-1, 2).astype(float)
+        finite = np.isfinite(r).all(axis=1) & np.isfinite(fb)
+        r[~finite] = guess[~finite]
+        lk_ok &= finite
+
+        # 3. Appearance against the reference (NCC), borders, forward-backward.
+        scores = ncc(sample_patches(ref_w, q, self._half), sample_patches(gray, r, self._half))
+        inside = self._in_image(r)
+        cand = lk_ok & inside & (fb <= cfg.fb_max_px) & (scores >= cfg.ncc_min)
+
+        # 4. Mesh coherence: two passes of leave-one-out local-affine fits.
+        pred, det, cnt = local_affine(uv0, r, self._nbrs, cand)
+        resid = np.linalg.norm(r - pred, axis=1)
+        coherent = ~(resid > cfg.coherence_max_px)  # NaN (too few neighbours) passes here
+        pred, det, cnt = local_affine(uv0, r, self._nbrs, cand & coherent)
+        resid = np.linalg.norm(r - pred, axis=1)
+        coherent = ~(resid > cfg.coherence_max_px)
+        area_ref = homography_area_ratio(H, uv0)
+        flat = (det / area_ref) < cfg.min_area_ratio  # NaN -> False: cannot judge, keep
+        good = cand & coherent & ~flat
+
+        # 5. Hysteresis for re-acquisition of lost vertices.
+        was = self._valid
+        near_pred = np.linalg.norm(r - guess, axis=1) <= cfg.reacquire_max_px
+        self._streak = np.where(good & (was | near_pred), self._streak + 1, 0)
+        valid = good & (was | (self._streak >= cfg.reacquire_frames))
+
+        # 6. Positions: measurements where valid, neighbour predictions elsewhere.
+        out = r.copy()
+        lost = ~valid
+        if lost.any():
+            p_nb, _, _ = local_affine(uv0, r, self._nbrs, valid)
+            p_lost = p_nb[lost]
+            bad = ~np.isfinite(p_lost).all(axis=1)
+            p_lost[bad] = apply_homography(H, uv0[lost][bad])
+            out[lost] = p_lost
+        conf = np.where(
+            valid,
+            np.clip((scores - cfg.ncc_min) / (1.0 - cfg.ncc_min), 0.0, 1.0)
+            * np.exp(-((fb / cfg.fb_max_px) ** 2)),
+            0.0,
+        )
+        # 7. Homography for the next frame, on the accepted measurements (outliers are gone).
+        if valid.sum() >= 8:
+            H_new, _ = cv2.findHomography(uv0[valid], r[valid], 0)
+            if H_new is not None and np.isfinite(H_new).all() and abs(H_new[2, 2]) > 1e-12:
+                self._H = H_new / H_new[2, 2]
+        self._uv = out
+        self._valid = valid
+        self._prev_gray = gray
+        self.last_diagnostics = {
+            "fb_px": fb,
+            "ncc": scores,
+            "coherence_resid_px": resid,
+            "area_ratio": det / area_ref,
+            "neighbours_used": cnt,
+            "inside": inside,
+        }
+        return TrackResult(out.copy(), valid.copy(), conf, self._ids.copy(), _index(frame))
+
+    def _frame_to_frame_guess(self, gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pyramidal LK previous -> current of the valid vertices, then a RANSAC homography."""
+        cfg = self.config
+        n = self._ids.size
+        uv0 = self._uv0
+        guess = np.full((n, 2), np.nan)
+        iv = np.flatnonzero(self._valid)
+        if iv.size:
+            p1, st, _ = cv2.calcOpticalFlowPyrLK(
+                self._prev_gray,
+                gray,
+                self._uv[iv].astype(np.float32).reshape(-1, 1, 2),
+                None,
+                winSize=self._win,
+                maxLevel=cfg.max_level,
+                criteria=self._criteria,
+            )
+            p1 = p1.reshape(-1, 2).astype(float)
+            ok = (st.ravel() == 1) & np.isfinite(p1).all(axis=1)
+            guess[iv[ok]] = p1[ok]
+        have = np.isfinite(guess).all(axis=1)
+        if have.sum() >= 8:
+            H, _ = cv2.findHomography(uv0[have], guess[have], cv2.RANSAC, cfg.ransac_px)
+            if H is not None and np.isfinite(H).all() and abs(H[2, 2]) > 1e-12:
+                self._H = H / H[2, 2]
+        H = self._H
+        # Lost vertices: guess from neighbours (local affine), else from the homography.
+        pred_nb, _, _ = local_affine(uv0, np.where(have[:, None], guess, 0.0), self._nbrs, have)
+        miss = ~have
+        guess[miss] = pred_nb[miss]
+        still = ~np.isfinite(guess).all(axis=1)
+        guess[still] = apply_homography(H, uv0[still])
+        return guess, H
+
+    # --- helpers ----------------------------------------------------------------------------
+    def _in_image(self, uv: np.ndarray) -> np.ndarray:
+        h, w = self._hw
+        b = self.config.border_px
+        return (
+            np.isfinite(uv).all(axis=1)
+            & (uv[:, 0] >= b)
+            & (uv[:, 0] <= w - 1 - b)
+            & (uv[:, 1] >= b)
+            & (uv[:, 1] <= h - 1 - b)
+        )
+
+    def _require(self) -> None:
+        if not self._registered:
+            raise RuntimeError("KLTTracker.update() called before register(frame, ids, uv0_px)")
+
+
+def _index(frame: Any) -> int:
+    return int(getattr(frame, "index", -1))

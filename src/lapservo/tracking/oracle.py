@@ -1,0 +1,109 @@
+"""Ground-truth tracker: projects the simulated vertices, same interface as the image tracker.
+
+Used for ablations ("what if tracking were perfect") and as the reference in the tracking
+benchmark. Visibility comes from :func:`lapservo.scene.ground_truth.project_vertices`: in front of
+the camera, inside the image, facing the camera (when faces are given) and not occluded in the
+rendered depth map (when the frame has one). No mujoco import here: the simulated vertex
+positions come from a callable, e.g. ``scene.liver_surface_vertices_world``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from lapservo.tracking.base import TrackResult, check_registration
+
+
+def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """(N, 3) unit area-weighted vertex normals of an outward-oriented mesh."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    vn = np.zeros_like(V)
+    for k in range(3):
+        np.add.at(vn, F[:, k], fn)
+    norm = np.linalg.norm(vn, axis=1, keepdims=True)
+    return vn / np.maximum(norm, 1e-12)
+
+
+class OracleTracker:
+    """Perfect tracker from simulation state.
+
+    Args:
+        vertices_world_fn: callable returning the (M, 3) world positions of all mesh vertices
+            at the current simulation state (metres).
+        surface_offset_m: distance of the rendered surface in front of the simulated vertices
+            (the flex radius), used by the depth occlusion test.
+        use_depth: test occlusion against ``frame.depth_m``.
+    """
+
+    def __init__(
+        self,
+        vertices_world_fn: Callable[[], np.ndarray],
+        surface_offset_m: float = 0.0,
+        use_depth: bool = True,
+    ) -> None:
+        if not callable(vertices_world_fn):
+            raise TypeError("vertices_world_fn must be a callable returning (M, 3) positions")
+        self._fn = vertices_world_fn
+        self.surface_offset_m = float(surface_offset_m)
+        self.use_depth = bool(use_depth)
+        self._ids: np.ndarray | None = None
+
+    def register(
+        self,
+        frame: Any,
+        vertex_ids: np.ndarray,
+        uv0_px: np.ndarray | None = None,
+        mesh_faces: np.ndarray | None = None,
+    ) -> TrackResult:
+        """Start reporting ``vertex_ids``; ``uv0_px`` is only checked for shape (may be None).
+
+        ``mesh_faces`` (F, 3) enables the back-facing test through vertex normals.
+        """
+        V = self._vertices()
+        ids = np.asarray(vertex_ids)
+        uv0 = np.zeros((ids.size, 2)) if uv0_px is None else uv0_px
+        self._ids, _, self._faces = check_registration(ids, uv0, mesh_faces, V.shape[0])
+        return self.update(frame)
+
+    @property
+    def vertex_ids(self) -> np.ndarray:
+        if self._ids is None:
+            raise RuntimeError("OracleTracker used before register()")
+        return self._ids.copy()
+
+    def update(self, frame: Any) -> TrackResult:
+        """Ground-truth projection of the registered vertices into ``frame``."""
+        from lapservo.scene.ground_truth import project_vertices
+
+        if self._ids is None:
+            raise RuntimeError("OracleTracker.update() called before register()")
+        V = self._vertices()
+        normals = None
+        if self._faces is not None:
+            normals = _vertex_normals(V, self._faces)[self._ids]
+        depth = getattr(frame, "depth_m", None) if self.use_depth else None
+        uv, visible = project_vertices(
+            V[self._ids],
+            frame.T_world_cam,
+            frame.camera,
+            depth_m=depth,
+            surface_offset_m=self.surface_offset_m,
+            normals_world=normals,
+        )
+        visible = np.asarray(visible, dtype=bool)
+        return TrackResult(
+            np.asarray(uv, dtype=float),
+            visible,
+            visible.astype(float),
+            self._ids.copy(),
+            int(getattr(frame, "index", -1)),
+        )
+
+    def _vertices(self) -> np.ndarray:
+        V = np.asarray(self._fn(), dtype=float)
+        if V.ndim != 2 or V.shape[1] != 3:
+            raise ValueError(f"vertices_world_fn returned shape {V.shape}, expected (M, 3)")
+        return V
