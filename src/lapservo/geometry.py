@@ -135,10 +135,14 @@ def triangle_areas_2d(xy: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     ``(x1-x0)(y2-y0) - (x2-x0)(y1-y0)`` over 2 is positive (the image-frame convention of
     CONVENTIONS.md).
     """
-    p = np.asarray(xy, dtype=float)[np.asarray(triangles)]
-    d1 = p[:, 1] - p[:, 0]
-    d2 = p[:, 2] - p[:, 0]
-    return 0.5 * (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    xy = np.asarray(xy, dtype=float)
+    f = np.asarray(triangles)
+    # Gathers on contiguous 1-D coordinate arrays are much faster than xy[f] for big meshes.
+    x = np.ascontiguousarray(xy[:, 0])
+    y = np.ascontiguousarray(xy[:, 1])
+    x0, x1, x2 = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
+    y0, y1, y2 = y[f[:, 0]], y[f[:, 1]], y[f[:, 2]]
+    return 0.5 * ((x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0))
 
 
 def triangle_areas_3d(P: np.ndarray, triangles: np.ndarray) -> np.ndarray:

@@ -137,15 +137,18 @@ def weighted_ls_correction_mesh(
         return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
     # Every triangle adds 6 rows, so W has >= 6 rows: only the full-column or the no-correction
     # case can occur here (full_row needs fewer than 6 rows, see weighted_ls_correction).
-    omega = np.bincount(f[act].ravel(), weights=np.repeat(w[act] ** 2, 3), minlength=n)
-    used = omega > 0
-    Lu = L[used].reshape(-1, 6)
-    eu = e[used].reshape(-1)
-    om = np.repeat(omega[used], 2)
-    Lw = Lu * om[:, None]
-    H = Lw.T @ Lu
-    g = Lw.T @ eu
-    EtE = float(eu @ (om * eu))
+    w2 = np.where(act, w * w, 0.0)
+    omega = (
+        np.bincount(f[:, 0], weights=w2, minlength=n)
+        + np.bincount(f[:, 1], weights=w2, minlength=n)
+        + np.bincount(f[:, 2], weights=w2, minlength=n)
+    )
+    sq = np.sqrt(omega)
+    Ls = (L * sq[:, None, None]).reshape(-1, 6)
+    es = (e * sq[:, None]).reshape(-1)
+    H = Ls.T @ Ls
+    g = Ls.T @ es
+    EtE = float(es @ es)
     dc, case, rank, res = _solve_normal(H, g, EtE, n_act * 6, rank_tol)
     if case is None:
         return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(EtE)))
