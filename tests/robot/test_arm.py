@@ -1,0 +1,192 @@
+"""The arm builder: compiles, stable names, home pose inside limits and through the trocar."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+from dm_control import mjcf
+
+from lapservo.camera import T_world_cam_from_mujoco
+from lapservo.geometry import make_T, so3_exp
+from lapservo.scene import arm as arm_mod
+from lapservo.scene.arm import (
+    CAM_SITE_NAME,
+    CAMERA_NAME,
+    JOINT_NAMES,
+    POS_ACTUATOR_NAMES,
+    VEL_ACTUATOR_NAMES,
+    ArmConfig,
+    arm_handles,
+    build_arm,
+    build_arm_only_model,
+    home_qpos,
+    home_scope_pose,
+    joint_ranges,
+)
+
+
+@pytest.fixture(scope="module", params=["30deg", "0deg"])
+def cfg(request) -> ArmConfig:
+    return ArmConfig(scope_type=request.param)
+
+
+def test_compiles_with_stable_names(cfg):
+    model = build_arm_only_model(cfg)
+    assert model.nq == 6 and model.nv == 6 and model.nu == 12
+    for n in JOINT_NAMES:
+        model.joint(n)
+    for n in POS_ACTUATOR_NAMES + VEL_ACTUATOR_NAMES:
+        model.actuator(n)
+    for n in ("laparoscope/tip", "laparoscope/shaft_base", "laparoscope/shaft_mid", CAM_SITE_NAME):
+        model.site(n)
+    model.camera(CAMERA_NAME)
+    model.geom("laparoscope/shaft")
+    model.key("home")
+    assert model.cam_fovy[model.camera(CAMERA_NAME).id] == pytest.approx(cfg.camera_fovy_deg)
+    # shaft geom is 10 mm in diameter and as long as configured
+    r, half = model.geom_size[model.geom("laparoscope/shaft").id][:2]
+    assert 2 * r == pytest.approx(0.010) and 2 * half == pytest.approx(cfg.scope_length_m)
+
+
+def test_names_after_attach_in_a_scene(cfg):
+    world = mjcf.RootElement(model="scene")
+    body = world.worldbody.add("body", name="table", pos=[1.0, 0.0, 0.5])
+    body.add("freejoint")  # dofs before the arm's: handles must still find the arm's qpos
+    body.add("geom", type="box", size=[0.1, 0.1, 0.1])
+    world.worldbody.add("site", name="mount", pos=[0.1, -0.2, 0.0]).attach(
+        build_arm(cfg, keyframe=False)
+    )
+    model = mujoco.MjModel.from_xml_string(world.to_xml_string(), assets=world.get_assets())
+    h = arm_handles(model)
+    assert h.prefix == "jaco_arm/"
+    assert h.camera_name == "jaco_arm/laparoscope/camera"
+    assert h.cam_site_name == "jaco_arm/laparoscope/camera_site"
+    data = mujoco.MjData(model)
+    h.set_q(data, home_qpos(cfg))
+    mujoco.mj_forward(model, data)
+    pose = home_scope_pose(cfg, T_world_base=make_T(t=[0.1, -0.2, 0.0]))
+    np.testing.assert_allclose(h.T_world_cam(data), pose["T_world_cam"], atol=1e-9)
+    np.testing.assert_allclose(data.ctrl[h.pos_actuator_ids], home_qpos(cfg))
+
+
+def test_home_keyframe_inside_limits(cfg):
+    model = build_arm_only_model(cfg)
+    q = model.key("home").qpos
+    lim = model.jnt_limited.astype(bool)
+    assert lim.tolist() == [False, True, True, False, False, False]
+    margin = 0.2  # rad
+    assert np.all(q[lim] > model.jnt_range[lim, 0] + margin)
+    assert np.all(q[lim] < model.jnt_range[lim, 1] - margin)
+    # every position actuator's ctrlrange (the IK's range too) holds the home angle
+    ids = [model.actuator(n).id for n in POS_ACTUATOR_NAMES]
+    cr = model.actuator_ctrlrange[ids]
+    assert np.all(q > cr[:, 0] + margin) and np.all(q < cr[:, 1] - margin)
+    lo, hi = joint_ranges(cfg, q)
+    np.testing.assert_allclose(cr, np.column_stack([lo, hi]))
+
+
+def test_home_pose_passes_trocar_and_looks_as_documented(cfg):
+    pose = home_scope_pose(cfg)
+    a = pose["shaft_axis_world"]
+    c = np.asarray(cfg.home_trocar_m)
+    off = pose["tip_world"] - c
+    lateral_m = np.linalg.norm(off - (off @ a) * a)
+    assert lateral_m < 1e-3
+    assert off @ a == pytest.approx(cfg.home_insertion_depth_m, abs=1e-4)
+    np.testing.assert_allclose(pose["trocar_world"], c, atol=1e-3)
+    tilt = np.degrees(np.arccos(-a[2]))
+    assert tilt == pytest.approx(cfg.home_tilt_deg, abs=0.1)
+    assert a[0] > 0  # leans away from the robot
+    T = pose["T_world_cam"]
+    np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
+    off_axis = np.degrees(np.arccos(np.clip(T[:3, 2] @ a, -1, 1)))
+    assert off_axis == pytest.approx(cfg.oblique_deg, abs=0.05)
+    assert abs(T[2, 0]) < 1e-4  # image x axis horizontal
+    assert -T[0, 1] > 0  # image top points away from the robot
+    np.testing.assert_allclose(T[:3, 3], pose["tip_world"], atol=1e-9)  # camera at the tip
+    # an oblique scope tilts its view towards the image bottom: the shaft axis projects above
+    if cfg.oblique_deg > 0:
+        assert (T[:3, :3].T @ a)[1] < 0
+
+
+def test_mujoco_camera_matches_camera_site(cfg):
+    model = build_arm_only_model(cfg)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    data.qpos[:] += np.array([0.1, -0.2, 0.15, 0.3, -0.25, 0.4])
+    mujoco.mj_forward(model, data)
+    cam = model.camera(CAMERA_NAME).id
+    h = arm_handles(model)
+    np.testing.assert_allclose(
+        T_world_cam_from_mujoco(data.cam_xpos[cam], data.cam_xmat[cam]),
+        h.T_world_cam(data),
+        atol=1e-12,
+    )
+
+
+def test_gravity_compensated_arm_holds_home(cfg):
+    """Real simulation, actuators at the home command: the tip stays put (< 0.2 mm over 1 s)."""
+    model = build_arm_only_model(cfg, timestep_s=0.002)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    h = arm_handles(model)
+    tip0 = data.site_xpos[h.tip_site_id].copy()
+    for _ in range(500):
+        mujoco.mj_step(model, data)
+    assert np.linalg.norm(data.site_xpos[h.tip_site_id] - tip0) < 2e-4
+
+
+def test_gravity_compensation_cancels_gravity_torques(cfg):
+    """At rest, passive gravcomp forces cancel the gravity torques (and only with gravcomp)."""
+    resid = {}
+    for on in (True, False):
+        c = ArmConfig(scope_type=cfg.scope_type, gravcomp=on)
+        model = build_arm_only_model(c)
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+        mujoco.mj_forward(model, data)
+        resid[on] = np.abs(data.qfrc_bias - data.qfrc_passive).max()
+    assert resid[True] < 1e-9
+    assert resid[False] > 1.0  # N m: the arm would sag without it
+
+
+def test_home_scope_pose_follows_base_transform():
+    cfg = ArmConfig()
+    T_wb = make_T(so3_exp([0.0, 0.0, 0.7]), [0.3, -0.4, 0.1])
+    p0, p1 = home_scope_pose(cfg), home_scope_pose(cfg, T_world_base=T_wb)
+    np.testing.assert_allclose(p1["T_world_cam"], T_wb @ p0["T_world_cam"], atol=1e-12)
+    np.testing.assert_allclose(p1["shaft_axis_world"], T_wb[:3, :3] @ p0["shaft_axis_world"])
+    np.testing.assert_allclose(
+        p1["trocar_world"], T_wb[:3, :3] @ p0["trocar_world"] + T_wb[:3, 3], atol=1e-12
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"scope_type": "45deg"}, "scope_type"),
+        ({"scope_length_m": 0.6}, "scope_length_m"),
+        ({"camera_fovy_deg": "wide"}, "camera_fovy_deg"),
+        ({"home_trocar_m": (0.5, 0.0)}, "home_trocar_m"),
+        ({"gravcomp": 1}, "gravcomp"),
+        ({"home_insertion_depth_m": 0.5}, "home_insertion_depth_m"),
+    ],
+)
+def test_bad_config_names_the_key(kwargs, needle):
+    with pytest.raises(ValueError, match=needle):
+        ArmConfig(**kwargs)
+
+
+def test_from_mapping_rejects_unknown_keys_with_location():
+    with pytest.raises(ValueError, match=r"scenes/x\.toml \[arm\].*scope_lenght_m"):
+        ArmConfig.from_mapping({"scope_lenght_m": 0.3}, where="scenes/x.toml [arm]")
+    with pytest.raises(ValueError, match=r"scenes/x\.toml \[arm\].*pedestal_height_m"):
+        ArmConfig.from_mapping({"pedestal_height_m": -1.0}, where="scenes/x.toml [arm]")
+    assert ArmConfig.from_mapping({"scope_type": "0deg"}).scope_type == "0deg"
+
+
+def test_unreachable_home_is_a_clear_error():
+    with pytest.raises(ValueError, match="home_trocar_m"):
+        arm_mod.home_qpos(ArmConfig(home_trocar_m=(2.0, 0.0, 0.3)))
