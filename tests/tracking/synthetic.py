@@ -83,3 +83,32 @@ def grid_points(width: int = 320, height: int = 240, step: int = 16, margin: int
     a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
     faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
     return pts, faces
+
+
+def paint_bar(
+    img: np.ndarray, x0_px: float, width_px: float = 30.0, angle_deg: float = 15.0
+) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray]]:
+    """Paint an instrument-like grey shaft (shaded cylinder, specular line) across ``img``.
+
+    Returns the image and a function (N, 2) pixels -> (N,) bool, True where covered.
+    """
+    h, w = img.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    a = np.radians(angle_deg)
+    # Signed distance across the shaft axis (the axis passes through (x0, h/2)).
+    def across(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return (u - x0_px) * np.cos(a) + (v - h / 2.0) * np.sin(a)
+
+    d = across(xs, ys)
+    inside = np.abs(d) <= width_px / 2.0
+    shade = np.sqrt(np.clip(1.0 - (2.0 * d / width_px) ** 2, 0.0, 1.0))
+    grey = 70.0 + 110.0 * shade + 60.0 * np.exp(-(((d - 0.2 * width_px) / 2.0) ** 2))
+    out = img.copy()
+    out[inside] = np.clip(grey[inside, None] * np.array([0.95, 0.97, 1.0]), 0, 255).astype(
+        np.uint8
+    )
+
+    def covered(uv: np.ndarray) -> np.ndarray:
+        return np.abs(across(uv[:, 0], uv[:, 1])) <= width_px / 2.0
+
+    return out, covered

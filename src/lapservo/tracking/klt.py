@@ -193,7 +193,7 @@ def local_affine(
     scale = (m * (X * X).sum(axis=2)).sum(axis=1) / np.maximum(m.sum(1), 1)
     # Ridge on the linear part only: collinear neighbours then give the affine map closest
     # to a pure translation instead of a singular system.
-    ridge = 1e-3 * np.maximum(scale, 1e-6)
+    ridge = 1e-4 * np.maximum(scale, 1e-6)
     M[:, 0, 0] += ridge
     M[:, 1, 1] += ridge
     rhs = DwT @ Y  # (N, 3, 2)
