@@ -1,0 +1,197 @@
+"""Composable deformation drivers for the liver soft body.
+
+Each driver has ``apply(model, data, t_s)`` and is called by ``Scene.step`` before every physics
+step, in order; drivers only write their own mocap bodies or add to ``data.xfrc_applied`` of the
+liver node bodies (the Scene zeroes those first).
+
+- :class:`Breathing`: the mocap ``liver_base`` (which carries the pinned posterior nodes and the
+  node frames) follows ``A * (1 - cos^4(pi f t)) * d`` (Lujan's cos^{2n} model, n = 2; rest at
+  end-exhale, t = 0), with ``d`` mostly cranio-caudal (PARAMETERS.md: 10 mm peak-to-peak,
+  0.2 Hz, lateral 0.5x, antero-posterior 0.4x).
+- :class:`Probe`: an instrument tip (mocap sphere) that approaches a region, pushes its central
+  vertex by ``depth_m`` along a direction, holds and releases (thesis preset: 22 mm on the
+  superior medial region). It rides with the liver base, so it composes with breathing.
+- :class:`RegionForce`: a constant force spread over a region's vertices, mapped to the
+  trilinear nodes by the interpolation weights (a vertex force f adds w_k f on node k).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+
+def smooth_ramp(x: np.ndarray | float) -> np.ndarray | float:
+    """C1 smoothstep on [0, 1]: 0 below, 1 above."""
+    t = np.clip(x, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+@dataclass
+class LiverHandles:
+    """Resolved MuJoCo handles of the liver, shared by the drivers.
+
+    base_mocap: mocap index of ``liver_base``.
+    R_world_liver, p_world_liver: rest pose of the liver frame (= liver_base at t = 0).
+    node_body_ids: (K,) body ids of the free trilinear nodes.
+    vertex_node_weights: (N, K) interpolation weights of the surface vertices on those nodes.
+    rest_vertices_liver: (N, 3) rest surface vertices, liver frame.
+    flex_radius_m: flex radius.
+    """
+
+    base_mocap: int
+    R_world_liver: np.ndarray
+    p_world_liver: np.ndarray
+    node_body_ids: np.ndarray
+    vertex_node_weights: np.ndarray
+    rest_vertices_liver: np.ndarray
+    flex_radius_m: float
+
+
+class Breathing:
+    """cos^4 breathing motion of the liver base (mocap).
+
+    Args:
+        amplitude_m: cranio-caudal peak-to-peak (m).
+        rate_hz: breaths per second.
+        lateral_ratio, ap_ratio: left-right and antero-posterior amplitude ratios.
+        start_s: time the motion starts (rest before).
+    Inhalation moves the liver caudally (-y), to the patient's right (-x) and anteriorly (+z).
+    """
+
+    def __init__(self, handles: LiverHandles, amplitude_m=0.010, rate_hz=0.2,
+                 lateral_ratio=0.5, ap_ratio=0.4, start_s=0.0) -> None:
+        self.h = handles
+        self.amplitude_m = float(amplitude_m)
+        self.rate_hz = float(rate_hz)
+        self.start_s = float(start_s)
+        self.dir_liver = np.array([-lateral_ratio, -1.0, ap_ratio], dtype=float)
+
+    def phase(self, t_s: float) -> float:
+        """Inhalation fraction in [0, 1]: 1 - cos^4(pi f (t - start))."""
+        tt = max(t_s - self.start_s, 0.0)
+        return float(1.0 - np.cos(np.pi * self.rate_hz * tt) ** 4)
+
+    def offset_liver(self, t_s: float) -> np.ndarray:
+        """(3,) displacement of the liver base at t, liver frame (m)."""
+        return self.amplitude_m * self.phase(t_s) * self.dir_liver
+
+    def offset_world(self, t_s: float) -> np.ndarray:
+        return self.h.R_world_liver @ self.offset_liver(t_s)
+
+    def apply(self, model, data, t_s: float) -> None:
+        data.mocap_pos[self.h.base_mocap] = self.h.p_world_liver + self.offset_world(t_s)
+
+
+class Probe:
+    """Instrument mocap probe: approach, push a region by ``depth_m``, hold, release.
+
+    The target is the region vertex closest to the region's centroid across the push
+    direction (the region's centre); the tip sphere starts ``standoff_m`` off the surface
+    and its front reaches ``depth_m`` beyond the target's rest position at full push. The
+    probe moves in the liver base frame, so breathing carries it along.
+    """
+
+    def __init__(self, handles: LiverHandles, probe_mocap: int, region_ids: np.ndarray,
+                 depth_m=0.022, direction_liver=(0.0, 0.0, -1.0), start_s=0.5, ramp_s=1.0,
+                 hold_s=1.0, release_s=1.0, standoff_m=0.005, tip_radius_m=0.008) -> None:
+        self.h = handles
+        self.probe_mocap = int(probe_mocap)
+        d = np.asarray(direction_liver, dtype=float)
+        self.dir_liver = d / np.linalg.norm(d)
+        self.depth_m = float(depth_m)
+        self.start_s, self.ramp_s = float(start_s), float(ramp_s)
+        self.hold_s, self.release_s = float(hold_s), float(release_s)
+        self.standoff_m, self.tip_radius_m = float(standoff_m), float(tip_radius_m)
+        V = handles.rest_vertices_liver[np.asarray(region_ids)]
+        c = V.mean(axis=0)
+        across = (V - c) - np.outer((V - c) @ self.dir_liver, self.dir_liver)
+        self.target_vertex = int(np.asarray(region_ids)[np.argmin(np.linalg.norm(across, axis=1))])
+        self.target_rest_liver = handles.rest_vertices_liver[self.target_vertex].copy()
+        self.region_ids = np.asarray(region_ids)
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.ramp_s + self.hold_s + self.release_s
+
+    def push_fraction(self, t_s: float) -> float:
+        """0 (retracted) .. 1 (full push) profile over time."""
+        t = t_s - self.start_s
+        if t <= 0:
+            return 0.0
+        if t < self.ramp_s:
+            return float(smooth_ramp(t / self.ramp_s))
+        t -= self.ramp_s
+        if t < self.hold_s:
+            return 1.0
+        t -= self.hold_s
+        return float(1.0 - smooth_ramp(t / self.release_s))
+
+    def tip_center_liver(self, t_s: float) -> np.ndarray:
+        """(3,) centre of the tip sphere at t, liver (base) frame."""
+        s = self.push_fraction(t_s)
+        travel = -self.standoff_m + s * (self.standoff_m + self.depth_m)
+        back = self.tip_radius_m + self.h.flex_radius_m
+        return self.target_rest_liver + self.dir_liver * (travel - back)
+
+    def apply(self, model, data, t_s: float) -> None:
+        base = data.mocap_pos[self.h.base_mocap]
+        data.mocap_pos[self.probe_mocap] = base + self.h.R_world_liver @ self.tip_center_liver(t_s)
+
+
+class RegionForce:
+    """Constant force (N) on a region between start_s and end_s, split evenly over its vertices.
+
+    ``force`` is in the liver frame (``frame="liver"``) or the world frame.
+    """
+
+    def __init__(self, handles: LiverHandles, region_ids: np.ndarray, force_n, frame="liver",
+                 start_s=0.0, end_s=1.0) -> None:
+        self.h = handles
+        f = np.asarray(force_n, dtype=float)
+        self.force_world = handles.R_world_liver @ f if frame == "liver" else f
+        self.start_s, self.end_s = float(start_s), float(end_s)
+        w = handles.vertex_node_weights[np.asarray(region_ids)].sum(axis=0) / len(region_ids)
+        self.node_force_world = np.outer(w, self.force_world)  # (K, 3), sums to force_world
+
+    def apply(self, model, data, t_s: float) -> None:
+        if self.start_s <= t_s < self.end_s:
+            data.xfrc_applied[self.h.node_body_ids, :3] += self.node_force_world
+
+
+def vertex_node_weights(model: mujoco.MjModel, data: mujoco.MjData, flex_id: int,
+                        vert_offset: int, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+    """Trilinear weights of surface vertices on the free node bodies, by finite differences.
+
+    The vertex positions are linear in the node positions, so moving one node's x slide by eps
+    moves vertex i by w_ik * eps along that axis: exact up to rounding.
+
+    Returns (node_body_ids (K,), weights (N, K)).
+    """
+    nodes = model.flex_nodebodyid[
+        model.flex_nodeadr[flex_id] : model.flex_nodeadr[flex_id] + model.flex_nodenum[flex_id]
+    ]
+    free = [b for b in dict.fromkeys(int(b) for b in nodes) if model.body_jntnum[b] >= 1]
+    qpos0 = data.qpos.copy()
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_flex(model, data)
+    sl = slice(vert_offset, vert_offset + n_vertices)
+    x0 = data.flexvert_xpos[sl].copy()
+    W = np.zeros((n_vertices, len(free)))
+    eps = 1e-3
+    for k, b in enumerate(free):
+        j = model.body_jntadr[b]
+        axis_world = None
+        data.qpos[:] = qpos0
+        data.qpos[model.jnt_qposadr[j]] += eps
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_flex(model, data)
+        axis_world = data.xaxis[j]
+        W[:, k] = (data.flexvert_xpos[sl] - x0) @ axis_world / eps
+    data.qpos[:] = qpos0
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_flex(model, data)
+    W[np.abs(W) < 1e-9] = 0.0
+    return np.asarray(free, dtype=int), W

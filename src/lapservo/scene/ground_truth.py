@@ -1,0 +1,74 @@
+"""Ground-truth image positions of liver mesh vertices, with visibility (pure numpy).
+
+A vertex is visible when it is in front of the camera, inside the image, facing the camera (when
+normals are given) and, when a rendered depth image is given, not occluded: its depth along the
+optical axis is at most the rendered depth at its pixel plus a tolerance. The rendered flex
+surface sits about one flex radius in front of the flex vertices (DESIGN.md), so the tolerance
+is ``surface_offset_m + depth_tol_m + depth_tol_rel * Z``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lapservo.camera import PinholeCamera, world_to_camera
+
+
+def project_vertices(
+    P_world: np.ndarray,
+    T_world_cam: np.ndarray,
+    camera: PinholeCamera,
+    depth_m: np.ndarray | None = None,
+    surface_offset_m: float = 0.0,
+    normals_world: np.ndarray | None = None,
+    near_m: float = 0.002,
+    depth_tol_m: float = 0.002,
+    depth_tol_rel: float = 0.01,
+    margin_px: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Project world points into the image and flag the visible ones.
+
+    Args:
+        P_world: (N, 3) points, metres, world frame.
+        T_world_cam: (4, 4) camera pose, OpenCV axes.
+        camera: intrinsics.
+        depth_m: optional (H, W) rendered metric depth along the optical axis.
+        surface_offset_m: how far the rendered surface sits in front of the points (flex radius).
+        normals_world: optional (N, 3) outward normals; back-facing points are not visible.
+        near_m: points closer than this (camera Z) are not visible (MuJoCo near clip 2 mm).
+        depth_tol_m, depth_tol_rel: occlusion tolerance, absolute (m) and relative to Z.
+        margin_px: shrink the image by this many pixels for the in-image test.
+
+    Returns:
+        uv_px: (N, 2) pixel coordinates (NaN for points at or behind ``near_m``).
+        visible: (N,) bool.
+    """
+    P = np.asarray(P_world, dtype=float)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"P_world must have shape (N, 3), got {P.shape}")
+    P_cam = world_to_camera(T_world_cam, P)
+    Z = P_cam[:, 2]
+    front = np.isfinite(P_cam).all(axis=1) & (Z > near_m)
+    uv = np.full((len(P), 2), np.nan)
+    uv[front] = camera.project(P_cam[front])
+    visible = front.copy()
+    visible[front] = camera.in_image(uv[front], margin_px)
+    if normals_world is not None:
+        N = np.asarray(normals_world, dtype=float)
+        if N.shape != P.shape:
+            raise ValueError(f"normals_world must have shape {P.shape}, got {N.shape}")
+        to_cam = np.asarray(T_world_cam, dtype=float)[:3, 3] - P
+        visible &= np.einsum("ij,ij->i", N, to_cam) > 0.0
+    if depth_m is not None:
+        D = np.asarray(depth_m)
+        if D.shape != (camera.height, camera.width):
+            raise ValueError(
+                f"depth_m must have shape {(camera.height, camera.width)}, got {D.shape}"
+            )
+        idx = np.flatnonzero(visible)
+        u = np.clip(np.rint(uv[idx, 0]).astype(int), 0, camera.width - 1)
+        v = np.clip(np.rint(uv[idx, 1]).astype(int), 0, camera.height - 1)
+        d_img = D[v, u].astype(float)
+        tol = surface_offset_m + depth_tol_m + depth_tol_rel * Z[idx]
+        visible[idx] = Z[idx] <= d_img + tol
+    return uv, visible
