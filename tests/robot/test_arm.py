@@ -97,13 +97,14 @@ def test_home_pose_passes_trocar_and_looks_as_documented(cfg):
     np.testing.assert_allclose(pose["trocar_world"], c, atol=1e-3)
     tilt = np.degrees(np.arccos(-a[2]))
     assert tilt == pytest.approx(cfg.home_tilt_deg, abs=0.1)
-    assert a[0] > 0  # leans away from the robot
+    assert np.degrees(np.arctan2(a[1], a[0])) == pytest.approx(cfg.home_lean_azimuth_deg, abs=0.1)
     T = pose["T_world_cam"]
     np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-9)
     off_axis = np.degrees(np.arccos(np.clip(T[:3, 2] @ a, -1, 1)))
     assert off_axis == pytest.approx(cfg.oblique_deg, abs=0.05)
     assert abs(T[2, 0]) < 1e-4  # image x axis horizontal
-    assert -T[0, 1] > 0  # image top points away from the robot
+    az = np.radians(cfg.home_lean_azimuth_deg)
+    assert -T[:3, 1] @ [np.cos(az), np.sin(az), 0.0] > 0  # image top towards the lean
     np.testing.assert_allclose(T[:3, 3], pose["tip_world"], atol=1e-9)  # camera at the tip
     # an oblique scope tilts its view towards the image bottom: the shaft axis projects above
     if cfg.oblique_deg > 0:

@@ -5,8 +5,8 @@ scene attaches to its world; :func:`build_arm_only_model` compiles the same elem
 (no liver, no patient) for the IK.
 
 Arm frame ("base" below): origin at the foot of the pedestal on the floor, z up; the Jaco base
-sits on top of the pedestal at ``(0, 0, pedestal_height_m)``. The home pose leans the scope away
-from the robot along +x.
+sits on top of the pedestal at ``(0, 0, pedestal_height_m)``. The home pose leans the scope
+sideways (+y by default), see :class:`ArmConfig`.
 
 Stable names, local to the arm model (the scene adds its attach prefix, ``jaco_arm/`` with
 dm_control's default; use :func:`arm_handles` to resolve them in any model):
@@ -91,9 +91,14 @@ class ArmConfig:
         Jaco-class arm (no source in PARAMETERS.md); the scope speed caps in lapservo.ik (20 deg/s
         pan/tilt) keep the joints far below them.
 
-    Home pose: the shaft passes ``home_trocar_m`` (arm frame) leaning ``home_tilt_deg`` away from
-    the vertical towards +x, inserted ``home_insertion_depth_m`` past it, with the image x axis
-    horizontal and the image top away from the robot.
+    Home pose: the shaft passes ``home_trocar_m`` (arm frame) leaning ``home_tilt_deg`` from the
+    vertical (tip down) towards the horizontal direction ``home_lean_azimuth_deg`` (0 = +x, away
+    from the robot; 90 = +y, sideways), inserted ``home_insertion_depth_m`` past it, with the
+    image x axis horizontal and the image top towards the lean. The default (trocar 0.35 m in
+    front of the pedestal, 0.35 m up, leaning 30 deg sideways) came out of a search over trocar
+    placements and lean directions: it maximizes the conditioning of pan/tilt/roll/insertion
+    (about 8x better than leaning straight away from the robot, where a 10 deg/s tilt needed
+    the wrist at 100 deg/s).
     """
 
     pedestal_height_m: float = 0.30
@@ -104,8 +109,9 @@ class ArmConfig:
     head_length_m: float = 0.06
     camera_fovy_deg: float = 45.0
     tip_light: bool = True
-    home_trocar_m: tuple[float, float, float] = (0.50, 0.0, 0.30)
+    home_trocar_m: tuple[float, float, float] = (0.35, 0.0, 0.35)
     home_tilt_deg: float = 30.0
+    home_lean_azimuth_deg: float = 90.0
     home_insertion_depth_m: float = 0.07
     kp_large: float = 10000.0
     kp_small: float = 5000.0
@@ -142,6 +148,7 @@ class ArmConfig:
         rng("head_length_m", 0.0, 0.2)
         rng("camera_fovy_deg", 10.0, 120.0)
         rng("home_tilt_deg", 0.0, 60.0)
+        rng("home_lean_azimuth_deg", -360.0, 360.0)
         rng("home_insertion_depth_m", 0.01, 0.15)
         for key in ("kp_large", "kp_small"):
             rng(key, 1.0, 1e6)
@@ -326,21 +333,23 @@ def _cam_frame_world(model, data, site_id: int) -> np.ndarray:
 
 def _desired_home(cfg: ArmConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(trocar (3,), shaft axis (3,), desired camera x axis (3,)) in the arm frame."""
-    t = math.radians(cfg.home_tilt_deg)
-    axis = np.array([math.sin(t), 0.0, -math.cos(t)])
-    # Camera x axis horizontal, image top (-y) away from the robot and up: x = axis x up, or
-    # -y_world when the shaft is vertical. The oblique optics rotate about this same x axis.
-    x_cam = np.array([0.0, -1.0, 0.0])
+    t, az = math.radians(cfg.home_tilt_deg), math.radians(cfg.home_lean_azimuth_deg)
+    axis = np.array([math.sin(t) * math.cos(az), math.sin(t) * math.sin(az), -math.cos(t)])
+    # Camera x axis horizontal = normalize(axis x up) (defined for a vertical shaft too): the image
+    # top (-y) then points up and along the lean. The oblique optics rotate about this x axis.
+    x_cam = np.array([math.sin(az), -math.cos(az), 0.0])
     return np.asarray(cfg.home_trocar_m, dtype=float), axis, x_cam
 
 
-#: Seeds for the home-pose solve (found by a search over reachable trocar placements: elbow up,
-#: wrist away from its singularity).
+#: Seeds for the home-pose solve, from a search over trocar placements, lean directions and
+#: arm postures (random restarts) that maximized :func:`_scope_rate_conditioning`.
 _HOME_SEEDS = (
-    np.array([-2.875, 4.38, 0.925, 3.021, 1.178, 2.916]),
-    np.array([-2.877, 4.0, 1.1, -3.3, 1.3, 2.9]),
-    np.array([3.4, 4.2, 1.3, 3.1, 0.8, 2.9]),
-    np.array([-3.4, 3.9, 0.6, 3.1, 0.8, 2.9]),
+    np.array([-2.75, 3.63, 1.42, -0.92, 1.41, 0.93]),
+    np.array([-2.61, 3.75, 1.50, -1.08, 1.60, 2.03]),
+    np.array([3.36, 3.54, 1.35, -0.74, 1.24, -0.83]),
+    np.array([-2.62, 3.97, 1.45, -1.04, 1.32, 2.26]),
+    np.array([0.12, 2.37, 4.73, 0.42, -1.33, -0.66]),
+    np.array([0.25, 2.24, 4.41, 2.19, 1.38, -0.72]),
 )
 
 
@@ -378,7 +387,7 @@ def _home_qpos_cached(cfg: ArmConfig) -> tuple[float, ...]:
         q = sol.x.copy()
         for j in CONTINUOUS_JOINTS:  # wrap continuous joints into (-pi, pi]
             q[j - 1] = math.remainder(q[j - 1], 2.0 * math.pi)
-        s = _rcm_manipulability(model, data, q, c)
+        s = _scope_rate_conditioning(model, data, q, c)
         if best is None or s > best[0]:
             best = (s, q)
     if best is None:
@@ -391,27 +400,30 @@ def _home_qpos_cached(cfg: ArmConfig) -> tuple[float, ...]:
     return tuple(float(x) for x in best[1])
 
 
-def _rcm_manipulability(model, data, q: np.ndarray, trocar: np.ndarray) -> float:
-    """Smallest singular value of the camera Jacobian restricted to RCM-preserving motions
-    (position rows in m, orientation rows scaled by 0.1 m)."""
+def _scope_rate_conditioning(model, data, q: np.ndarray, trocar: np.ndarray) -> float:
+    """Smallest singular value of the map from RCM-preserving joint speeds to the scope rates
+    (pan, tilt, roll in rad/s; insertion in m/s scaled by 10, i.e. 0.1 m ~ 1 rad).
+
+    Its inverse is the worst-case joint speed (rad/s) per unit scope rate: the larger, the
+    further the pose is from the singularities that make the IK move the wrist fast.
+    """
     import mujoco
+
+    from lapservo.geometry import skew
 
     data.qpos[:] = q
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     base = model.site(SHAFT_BASE_SITE_NAME).id
-    cam = model.site(CAM_SITE_NAME).id
     R = data.site_xmat[base].reshape(3, 3)
     r = R.T @ (data.site_xpos[base] - trocar)
     jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     mujoco.mj_jacSite(model, data, jp, jr, base)
-    from lapservo.geometry import skew
-
-    J_rcm = (R.T @ jp + skew(r) @ (R.T @ jr))[:2]
-    N = np.linalg.svd(J_rcm)[2][2:].T
-    mujoco.mj_jacSite(model, data, jp, jr, cam)
-    J = np.vstack([jp, 0.1 * jr]) @ N
-    return float(np.linalg.svd(J, compute_uv=False)[-1])
+    J_v, J_w = R.T @ jp, R.T @ jr
+    J_r = J_v + skew(r) @ J_w
+    N = np.linalg.svd(J_r[:2])[2][2:].T
+    A = np.vstack([J_w, 10.0 * J_r[2:3]]) @ N
+    return float(np.linalg.svd(A, compute_uv=False)[-1])
 
 
 def home_qpos(cfg: ArmConfig | None = None) -> np.ndarray:
