@@ -88,8 +88,8 @@ def region_displacement(
         ``displacement_m``; vertices within ``blend_m`` of the region follow with a factor
         decreasing linearly to 0 with their distance to it, so no triangle tears.
       - ``"smooth"`` (the thesis's "non-linear" deformation): factor ``(1 - (r/r_max)^2)^2`` with r
-        the distance to the region's centroid and r_max the farthest moving vertex, so the
-        centre moves by the full ``displacement_m`` and the region's rim by ~0.
+        the distance to the moving vertex nearest the region's centroid and r_max the farthest
+        moving vertex, so that vertex moves by the full ``displacement_m`` and the rim by ~0.
 
     Pinned vertices (the thesis's fixed lower posterior part) never move.
 
@@ -119,6 +119,7 @@ def region_displacement(
             factor[others] = np.clip(1.0 - dist / blend_m, 0.0, 1.0)
     elif profile == "smooth":
         c = V[ids].mean(axis=0)
+        c = V[ids[np.argmin(np.linalg.norm(V[ids] - c, axis=1))]]  # peak on a vertex
         r = np.linalg.norm(V[ids] - c, axis=1)
         r_max = max(float(r.max()), 1e-12)
         factor[ids] = (1.0 - np.clip(r / r_max, 0.0, 1.0) ** 2) ** 2

@@ -1,0 +1,46 @@
+"""Ch. 2 (four lines, three L choices): what the thesis claims and where we differ."""
+
+import numpy as np
+import pytest
+
+from lapservo.kinematic import CH2_PLANE_M, ch2_lines_m
+from lapservo.replicate import ch2
+from lapservo.replicate._common import pose_offset
+
+
+@pytest.mark.parametrize("mode", ch2.MODES)
+def test_line_servo_converges_from_5_deg_for_every_L_choice(mode):
+    lines = ch2_lines_m()
+    tr = ch2.servo_lines(ch2._rot_z(5.0), lines, lines, mode, ch2.GAIN, 3000, CH2_PLANE_M,
+                         CH2_PLANE_M)
+    assert tr.converged and tr.n_iter < 2000  # thesis: slow, ~2000 iterations at lambda 0.001
+    t_err, r_err = pose_offset(np.eye(4), tr.poses[-1])
+    assert t_err < 1e-9 and r_err < 1.2  # the thesis's 0.01 stop leaves ~1.1 deg
+
+
+def test_gain_limit_is_the_discrete_time_bound_2():
+    lines = ch2_lines_m()
+    ok = ch2.servo_lines(ch2._rot_z(5.0), lines, lines, "mean", 1.9, 400, CH2_PLANE_M, CH2_PLANE_M)
+    bad = ch2.servo_lines(ch2._rot_z(5.0), lines, lines, "mean", 2.1, 400, CH2_PLANE_M,
+                          CH2_PLANE_M)
+    assert ok.converged and not bad.converged
+
+
+def test_large_rotation_about_optical_axis_still_converges():
+    """The thesis says convergence fails past 10 deg; about the optical axis it does not."""
+    lines = ch2_lines_m()
+    tr = ch2.servo_lines(ch2._rot_z(90.0), lines, lines, "current", 0.1, 600, CH2_PLANE_M,
+                         CH2_PLANE_M, stop=1e-5)
+    assert tr.converged
+    assert pose_offset(np.eye(4), tr.poses[-1])[1] < 0.01
+
+
+def test_nonrigid_polygon_reduces_but_cannot_cancel_the_error():
+    P0, P1 = ch2.nonrigid_polygon()
+    assert 1000 * np.linalg.norm(P1 - P0, axis=1).max() == pytest.approx(256, abs=10)
+    lines0, lines1 = ch2._poly_lines(P0), ch2._poly_lines(P1)
+    tr = ch2.servo_lines(ch2._rot_z(5.0), lines0, lines1, "current", 0.01, 1500, None, None,
+                         stop=ch2.STOP, stop_change=1e-9)
+    e = tr.mean_abs_error
+    assert e[-1] < 0.5 * e[0]
+    assert e[-1] > ch2.STOP  # a rigid camera cannot undo the shear

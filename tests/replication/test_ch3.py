@@ -1,0 +1,48 @@
+"""Ch. 3 (triangle moments vs lines, 4 DoF, multiple triangles)."""
+
+import numpy as np
+
+from lapservo.kinematic import CH3_TRIANGLE_0, CH3_TRIANGLE_1, rigid_transform
+from lapservo.replicate import ch3
+
+
+def test_one_triangle_moments_and_lines_converge_exactly_without_noise():
+    for kind in ("moments", "lines"):
+        task = ch3.TriangleTask(CH3_TRIANGLE_0, kind)
+        tr = ch3.servo_triangles([task], [None], ch3.thesis_start(), max_iter=150, stop=1e-6)
+        assert tr.converged, kind
+        assert tr.metrics["err_px"][-1] < 0.05, kind
+        assert tr.metrics["err_px"][0] > 400
+
+
+def test_one_triangle_with_3px_noise_stays_within_noise_level():
+    task = ch3.TriangleTask(CH3_TRIANGLE_0, "moments")
+    tr = ch3.servo_triangles([task], [None], ch3.thesis_start(), sigma_px=3.0, seed=0,
+                             max_iter=120, stop=None)
+    steady = tr.metrics["err_px"][-30:]
+    assert steady.mean() < 3.0
+
+
+def test_two_triangles_with_different_motions_stacked_and_averaged_both_settle():
+    tasks = [ch3.TriangleTask(P, "moments") for P in (CH3_TRIANGLE_0, CH3_TRIANGLE_1)]
+    moved = [rigid_transform(t.P_ref, ch3._motion(*ch3.MOTIONS[i])) for i, t in enumerate(tasks)]
+    final = {}
+    for fusion in ("stacked", "averaged"):
+        tr = ch3.servo_triangles(tasks, moved, ch3.thesis_start(), fusion=fusion, max_iter=600,
+                                 stop=ch3.STOP, stop_change=1e-6)
+        assert tr.stop_reason == "stalled" and tr.n_iter < 200, fusion  # thesis: ~150
+        final[fusion] = tr.metrics["err_px"][-1]
+        assert final[fusion] < tr.metrics["err_px"][0]
+    # Where we differ from the thesis: the stacked LS solution ends with the smaller error.
+    assert final["stacked"] <= final["averaged"]
+
+
+def test_deformed_triangle_moments_match_but_shape_cannot():
+    P_def = CH3_TRIANGLE_0.copy()
+    P_def[1, 2] -= 0.5
+    task = ch3.TriangleTask(CH3_TRIANGLE_0, "moments")
+    tr = ch3.servo_triangles([task], [P_def], ch3.thesis_start(), max_iter=600, stop=ch3.STOP,
+                             stop_change=1e-6)
+    assert tr.converged
+    assert tr.metrics["err_px"][-1] > 100  # 4 moments matched, vertices are not
+    assert np.all(np.diff(tr.mean_abs_error) <= 1e-12)
