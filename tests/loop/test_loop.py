@@ -1,0 +1,133 @@
+"""Closed loop on the real simulation: arm + scope through the trocar, breathing liver, tracker."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lapservo.config import BreathingSection, ConfigError, SceneConfig, load_scene_config
+from lapservo.loop import PlanError, run_closed_loop, with_overrides
+from lapservo.metrics import REQUIRED
+from lapservo.recording import read_entities
+from lapservo.run_config import PlanSection, RunConfig, RunSection, load_run_config
+
+BREATHING = SceneConfig(name="t_breathing", breathing=BreathingSection(enabled=True))
+
+
+def cfg(seconds, **kw):
+    return RunConfig(
+        plan=PlanSection(kind="hold", duration_s=5.0), run=RunSection(seconds=seconds, **kw)
+    )
+
+
+def test_closed_loop_smoke_klt(tmp_path):
+    res = run_closed_loop(BREATHING, cfg(1.5, metrics_every_s=0.5), tmp_path)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert res.completed and m["completed"] and m["error"] is None
+    for k in REQUIRED:
+        assert set(m[k]) >= {"mean", "p95", "max"} and m[k]["mean"] is not None, k
+    assert m["rcm_error_mm"]["max"] < 1.0
+    assert m["joint_limit_violations"] == 0
+    assert m["tracker_error_px"]["p95"] < 3.0
+    assert all(np.isfinite(v) for v in res.series["pose_deviation_mm"])
+    ents = read_entities(tmp_path / "recording.rrd")
+    for e in (
+        "/world/liver",
+        "/world/camera",
+        "/world/camera/image",
+        "/world/camera/image/tracked",
+        "/plots/rcm_error_mm",
+    ):
+        assert e in ents, (e, sorted(ents))
+    assert (tmp_path / "summary.png").stat().st_size > 10_000
+
+
+def test_servoing_with_truth_tracking_beats_open_loop_under_breathing():
+    base = with_overrides(cfg(3.0, record=False), tracker="truth")
+    open_ = run_closed_loop(BREATHING, with_overrides(base, controller="open_loop"), None)
+    thesis = run_closed_loop(BREATHING, with_overrides(base, controller="thesis"), None)
+    e_open = open_.metrics["roi_view_error_px"]["mean"]
+    e_th = thesis.metrics["roi_view_error_px"]["mean"]
+    assert e_open > 5.0  # breathing really moves the view
+    assert e_th < 0.5 * e_open, (e_open, e_th)
+    assert thesis.metrics["rcm_error_mm"]["max"] < 1.0
+
+
+def test_same_seed_same_numbers():
+    a = run_closed_loop(BREATHING, cfg(0.5, record=False), None)
+    b = run_closed_loop(BREATHING, cfg(0.5, record=False), None)
+    assert a.series["roi_view_error_px"] == b.series["roi_view_error_px"]
+    assert a.series["rcm_error_mm"] == b.series["rcm_error_mm"]
+
+
+_KILL_SCRIPT = """
+import sys
+from pathlib import Path
+from lapservo.config import BreathingSection, SceneConfig
+from lapservo.loop import run_closed_loop
+from lapservo.run_config import PlanSection, RunConfig, RunSection
+run_closed_loop(SceneConfig(name="killed", breathing=BreathingSection(enabled=True)),
+                RunConfig(plan=PlanSection(kind="hold", duration_s=5.0),
+                          run=RunSection(seconds=60.0, metrics_every_s=0.2)), Path(sys.argv[1]))
+"""
+
+
+def test_recording_and_metrics_survive_a_killed_process(tmp_path):
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    p = subprocess.Popen([sys.executable, "-c", _KILL_SCRIPT, str(tmp_path)], env=env)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            mj = tmp_path / "metrics.json"
+            if mj.exists() and json.loads(mj.read_text()).get("frames", 0) >= 12:
+                break
+            assert p.poll() is None, "the run ended before it could be killed"
+            time.sleep(0.2)
+        else:
+            pytest.fail("run did not reach 12 frames in time")
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["completed"] is False and m["frames"] >= 12
+    assert m["rcm_error_mm"]["n"] >= 12
+    ents = read_entities(tmp_path / "recording.rrd")
+    assert ents.get("/world/camera/image", 0) >= 12 and "/world/liver" in ents
+
+
+def test_bad_scene_files_and_infeasible_plans(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[breathing]\nenabled = true\namplitude_m = 0.5\n")
+    with pytest.raises(ConfigError, match=r"bad.toml.*breathing.amplitude_m"):
+        load_scene_config(bad)
+    bad.write_text("[controller]\nname = 'magic'\n")
+    with pytest.raises(ConfigError, match=r"controller.name"):
+        load_run_config(bad)
+    deep = dataclasses.replace(
+        cfg(1.0),
+        plan=PlanSection(
+            kind="waypoints", duration_s=2.0, waypoints=[[0, 0, 0, 0, 70], [2, 0, 0, 0, 200]]
+        ),
+    )
+    with pytest.raises(PlanError, match="insertion depth"):
+        run_closed_loop(BREATHING, deep, None)
+    far = dataclasses.replace(
+        cfg(1.0), plan=PlanSection(kind="sweep", duration_s=20.0, amplitude_m=0.06)
+    )
+    with pytest.raises(PlanError, match="leaves the view"):
+        run_closed_loop(BREATHING, far, None)
+
+
+def test_scene_files_in_repo_load_with_run_sections():
+    for p in sorted(Path(__file__).resolve().parents[2].glob("scenes/*.toml")):
+        load_scene_config(p)
+        load_run_config(p)
