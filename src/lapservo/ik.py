@@ -395,6 +395,10 @@ def trocar_twist(
 class ScopeIK:
     """mink differential IK of the laparoscope camera through a trocar.
 
+    Stateful in one respect: the joint-acceleration cap starts from the previous period's speed
+    command. A ``q`` more than ``RESET_JUMP_RAD`` away from the previous ``q_cmd`` (a new run,
+    a plan check before the run) restarts it from rest; :meth:`reset` does so explicitly.
+
     Args:
         arm_cfg: the arm (same config as the scene's arm).
         trocar_world: (3,) trocar point, world frame (m).
@@ -406,6 +410,8 @@ class ScopeIK:
     Joint vectors are ordered as :attr:`joint_names` (the arm's local names; in a scene, map
     them with ``lapservo.scene.arm.arm_handles``).
     """
+
+    RESET_JUMP_RAD = 0.05
 
     def __init__(
         self,
@@ -476,6 +482,7 @@ class ScopeIK:
             self.model.nv, np.full(self.model.nv, c.joint_accel_max_rad_s2)
         )
         self.n_accel_fallbacks = 0
+        self._last_q_cmd: np.ndarray | None = None
         self.tasks = [self.rcm_task, self.cam_task, self.posture_task]
 
     # ---------------------------------------------------------------- queries at a configuration
@@ -540,6 +547,8 @@ class ScopeIK:
             raise ValueError(f"dt must be in (0, 1] s, got {dt!r}")
         q = np.asarray(q, dtype=float)
         self._update(q)
+        if self._last_q_cmd is None or np.abs(q - self._last_q_cmd).max() > self.RESET_JUMP_RAD:
+            self.reset()  # not a continuation of the previous period: start the ramp from rest
         conf = self.configuration
         T_start = self._T_world_cam()
         rcm_start = float(np.linalg.norm(self.rcm_task.compute_error(conf)))
@@ -564,6 +573,7 @@ class ScopeIK:
         self.accel_limit.v_prev = v.copy()
         rates = self.speed_limit.rates_jacobian(conf) @ v
         q_cmd = conf.integrate(v, dt)
+        self._last_q_cmd = q_cmd.copy()
         conf.update(q_cmd)
         T_end = self._T_world_cam()
         keep = (

@@ -303,6 +303,21 @@ def test_acceleration_cap_smooths_a_step_command():
     np.testing.assert_allclose(tw, expect, atol=0.03 * np.abs(expect).max())
 
 
+def test_a_new_run_restarts_the_acceleration_ramp_from_rest():
+    """A plan check (or an earlier run) leaves the IK moving; restarting at home must not
+    inherit that speed."""
+    ik = make_ik()
+    a_max = ik.cfg.joint_accel_max_rad_s2
+    q_end, results = run_kinematic(ik, lambda q, k: ik.feasible_twist(q, [0.3, 0.0, 0.0]), 30)
+    assert np.abs(results[-1].qd_cmd).max() > 3 * a_max * DT
+    res = ik.step(ik.q_home, ik.feasible_twist(ik.q_home, [-0.3, 0.0, 0.0]), DT)
+    assert np.abs(res.qd_cmd).max() <= a_max * DT * (1 + 1e-6)
+    # a continuation (measured q close to the last command) keeps the ramp
+    res2 = ik.step(res.q_cmd + 1e-3, ik.feasible_twist(res.q_cmd, [-0.3, 0.0, 0.0]), DT)
+    assert np.abs(res2.qd_cmd - res.qd_cmd).max() <= a_max * DT * (1 + 1e-6)
+    assert np.abs(res2.qd_cmd).max() > a_max * DT * 1.5
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
