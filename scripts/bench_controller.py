@@ -27,7 +27,7 @@ from lapservo.control import (  # noqa: E402
     combine_weights,
     thesis_weights,
     weighted_ls_correction,
-    weighted_ls_correction_mesh,
+    weighted_ls_correction_points,
 )
 from lapservo.features import point_interaction_matrices  # noqa: E402
 from lapservo.geometry import grid_mesh, look_at, se3_exp, triangle_areas_2d  # noqa: E402
@@ -53,8 +53,7 @@ def make_case(n_side: int, seed: int = 0):
 def solve_mesh(F, xy0, a0, xy, Z):
     a = triangle_areas_2d(xy, F)
     w = combine_weights(thesis_weights(a, a0, area_scale=F_PX**2), floor=1.0)
-    L = point_interaction_matrices(xy, Z)
-    return weighted_ls_correction_mesh(L, xy - xy0, F, w)
+    return weighted_ls_correction_points(xy, Z, xy - xy0, F, w)
 
 
 def solve_naive(F, xy0, a0, xy, Z):

@@ -17,6 +17,7 @@ from lapservo.control import (
     thesis_weights,
     weighted_ls_correction,
     weighted_ls_correction_mesh,
+    weighted_ls_correction_points,
 )
 from lapservo.features import point_interaction_matrices, point_interaction_matrix
 from lapservo.geometry import (
@@ -212,3 +213,19 @@ def test_deformed_region_weighting_moves_camera_to_follow_the_weighted_region():
         return np.sqrt(np.mean(np.sum((xy - xy0)[moved] ** 2, axis=1)))
 
     assert region_err(T) < 0.02 * region_err(T_u)
+
+
+@pytest.mark.parametrize("mode", ["current", "desired", "mean"])
+def test_points_fast_path_equals_mesh_solve(mode):
+    rng = np.random.default_rng(5)
+    V, F, T_ref = _mesh_view(7)
+    xy, Z = observe(T_ref @ se3_exp(rng.normal(0, 0.01, 6)), V + rng.normal(0, 0.002, V.shape))
+    xy0, Z0 = observe(T_ref, V)
+    w = rng.uniform(0.0, 3.0, len(F))
+    L = select_interaction(
+        point_interaction_matrices(xy, Z), point_interaction_matrices(xy0, Z0), mode
+    )
+    ref = weighted_ls_correction_mesh(L, xy - xy0, F, w)
+    fast = weighted_ls_correction_points(xy, Z, xy - xy0, F, w, mode, xy0, Z0)
+    np.testing.assert_allclose(fast.dc, ref.dc, rtol=1e-9, atol=1e-14)
+    assert fast.case == ref.case and fast.residual == pytest.approx(ref.residual, rel=1e-7)

@@ -11,6 +11,7 @@ from lapservo.control.weighted_ls import (
     LSCorrection,
     weighted_ls_correction,
     weighted_ls_correction_mesh,
+    weighted_ls_correction_points,
 )
 from lapservo.control.weights import (
     combine_weights,
@@ -38,4 +39,5 @@ __all__ = [
     "uniform_weights",
     "weighted_ls_correction",
     "weighted_ls_correction_mesh",
+    "weighted_ls_correction_points",
 ]

@@ -25,7 +25,7 @@ import numpy as np
 from lapservo.camera import PinholeCamera
 from lapservo.control.fusion import fuse_averaged
 from lapservo.control.ibvs import INTERACTION_MODES, select_interaction
-from lapservo.control.weighted_ls import weighted_ls_correction_mesh
+from lapservo.control.weighted_ls import weighted_ls_correction_points
 from lapservo.control.weights import combine_weights, deformation_ratio_weights, thesis_weights
 from lapservo.features.points import point_interaction_matrices
 from lapservo.geometry import triangle_areas_2d
@@ -124,6 +124,20 @@ def servo_step(cfg: ServoConfig, m: ServoMeasurement, camera: PinholeCamera) -> 
     f = np.asarray(m.faces)
     xy = camera.pixel_to_normalized(m.uv_px)
     xy0 = camera.pixel_to_normalized(m.uv_ref_px)
+    roi = np.ones(T) if m.roi is None else np.asarray(m.roi, dtype=float)
+    if cfg.name in ("stacked", "thesis"):
+        if cfg.name == "stacked":
+            w = np.where(used, 1.0, 0.0)
+        else:
+            w = combine_weights(
+                thesis_weights(a, m.area_ref_px2), cfg.thesis_floor_px2, roi=roi, visible=used
+            )
+        res = weighted_ls_correction_points(
+            xy, m.Z_m, xy - xy0, f, w, cfg.interaction, xy0, m.Z_ref_m
+        )
+        if res.case == "none":
+            return ServoOutput(np.zeros(6), "fallback", n_used, w, used, {"reason": "rank"})
+        return ServoOutput(cfg.gain * res.dc, res.case, n_used, w, used, {"rank": res.rank})
     verts = np.unique(f[used])
     # Per-vertex L only where a used triangle needs it (depths elsewhere may be invalid).
     Lv = np.zeros((len(xy), 2, 6))
@@ -135,18 +149,6 @@ def servo_step(cfg: ServoConfig, m: ServoMeasurement, camera: PinholeCamera) -> 
     Lv[verts] = select_interaction(L_cur, L_des, cfg.interaction)
     err = np.zeros_like(xy)
     err[verts] = xy[verts] - xy0[verts]
-    roi = np.ones(T) if m.roi is None else np.asarray(m.roi, dtype=float)
-    if cfg.name in ("stacked", "thesis"):
-        if cfg.name == "stacked":
-            w = np.where(used, 1.0, 0.0)
-        else:
-            w = combine_weights(
-                thesis_weights(a, m.area_ref_px2), cfg.thesis_floor_px2, roi=roi, visible=used
-            )
-        res = weighted_ls_correction_mesh(Lv, err, f, w)
-        if res.case == "none":
-            return ServoOutput(np.zeros(6), "fallback", n_used, w, used, {"reason": "rank"})
-        return ServoOutput(cfg.gain * res.dc, res.case, n_used, w, used, {"rank": res.rank})
     # averaged / deformation: one 6x6 correction per used triangle, then the weighted mean.
     fu = f[used]
     Ls = Lv[fu].reshape(-1, 6, 6)

@@ -153,3 +153,84 @@ def weighted_ls_correction_mesh(
     if case is None:
         return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(EtE)))
     return LSCorrection(dc, case, rank, n_act * 6, res)
+
+
+def _point_rows(xy: np.ndarray, Z: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(6, 2N) transposed point interaction matrix with row k scaled by s_k: x-rows then y-rows."""
+    x, y = xy[:, 0], xy[:, 1]
+    n = x.size
+    siz = s / Z
+    xs, ys = x * s, y * s
+    A = np.zeros((6, 2 * n))
+    A[0, :n] = -siz
+    A[2, :n] = x * siz
+    A[3, :n] = y * xs
+    A[4, :n] = -(s + x * xs)
+    A[5, :n] = ys
+    A[1, n:] = -siz
+    A[2, n:] = y * siz
+    A[3, n:] = s + y * ys
+    A[4, n:] = -y * xs
+    A[5, n:] = -xs
+    return A
+
+
+def weighted_ls_correction_points(
+    xy: np.ndarray,
+    Z: np.ndarray,
+    err: np.ndarray,
+    faces: np.ndarray,
+    weights: np.ndarray,
+    interaction: str = "current",
+    xy_ref: np.ndarray | None = None,
+    Z_ref: np.ndarray | None = None,
+    rank_tol: float = 1e-6,
+) -> LSCorrection:
+    """Fast path of :func:`weighted_ls_correction_mesh` for point features (no (N,2,6) array).
+
+    Builds the weighted, transposed point interaction matrix row by row (contiguous writes) and
+    its normal equations directly. ``interaction`` picks L at (xy, Z) = current, at
+    (xy_ref, Z_ref) = desired, or their mean.
+
+    Args:
+        xy, err: (N, 2) current normalized coordinates and errors xy - xy_ref.
+        Z: (N,) current depths (> 0 where a weighted face uses the vertex).
+        faces: (T, 3) vertex indices; weights: (T,) >= 0.
+    """
+    f = np.asarray(faces)
+    w = np.asarray(weights, dtype=float).reshape(-1)
+    n = len(xy)
+    if w.shape != (f.shape[0],) or (w < 0).any() or not np.isfinite(w).all():
+        raise ValueError(f"weights must be (T,) = ({f.shape[0]},), finite and >= 0")
+    n_act = int(np.count_nonzero(w))
+    if n_act == 0:
+        return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
+    w2 = w * w
+    omega = (
+        np.bincount(f[:, 0], weights=w2, minlength=n)
+        + np.bincount(f[:, 1], weights=w2, minlength=n)
+        + np.bincount(f[:, 2], weights=w2, minlength=n)
+    )
+    used = omega > 0
+    s = np.sqrt(omega[used])
+    xy_u = np.asarray(xy, dtype=float)[used]
+    if interaction == "current":
+        A = _point_rows(xy_u, np.asarray(Z, dtype=float)[used], s)
+    elif interaction in ("desired", "mean"):
+        if xy_ref is None or Z_ref is None:
+            raise ValueError(f"interaction {interaction!r} needs xy_ref and Z_ref")
+        A = _point_rows(np.asarray(xy_ref, float)[used], np.asarray(Z_ref, float)[used], s)
+        if interaction == "mean":
+            A = 0.5 * (A + _point_rows(xy_u, np.asarray(Z, dtype=float)[used], s))
+    else:
+        raise ValueError(f"interaction {interaction!r} is not current, desired or mean")
+    if not np.isfinite(A).all():
+        raise ValueError("non-finite interaction rows (check depths Z > 0 of weighted vertices)")
+    e = np.asarray(err, dtype=float)[used]
+    es = np.concatenate([e[:, 0] * s, e[:, 1] * s])
+    H = A @ A.T
+    g = A @ es
+    dc, case, rank, res = _solve_normal(H, g, float(es @ es), n_act * 6, rank_tol)
+    if case is None:
+        return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(es @ es)))
+    return LSCorrection(dc, case, rank, n_act * 6, res)
