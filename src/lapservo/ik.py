@@ -596,6 +596,15 @@ class ScopeIK:
             solve_time_s=time.perf_counter() - t0,
         )
 
+    def set_keep_out(self, regions: Sequence[Region]) -> None:
+        """Replace the keep-out regions (world frame), e.g. each frame as the liver moves."""
+        self.keep_out_world = tuple(regions)
+        self.keep_out_limit.regions = tuple(r.transformed(self.T_base_world) for r in regions)
+        if regions and self.keep_out_limit not in self.limits:
+            self.limits.append(self.keep_out_limit)
+        elif not regions and self.keep_out_limit in self.limits:
+            self.limits.remove(self.keep_out_limit)
+
     def reset(self, qd: np.ndarray | None = None) -> None:
         """Forget the previous speed command (the acceleration cap starts from ``qd``, default
         rest). Call when the arm was moved by something else than this IK."""

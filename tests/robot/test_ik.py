@@ -288,6 +288,21 @@ def test_keep_out_region_stops_the_tip(kind):
             assert dmin < 0.0  # without the limit the tip does enter
 
 
+def test_keep_out_regions_can_be_replaced_per_frame():
+    ik = make_ik()
+    tip, a = ik.scope_geometry(ik.q_home)["tip"], ik.scope_geometry(ik.q_home)["shaft_axis"]
+    ik.set_keep_out([HalfSpace(tuple(tip + 0.015 * a), tuple(-a))])
+    q = ik.q_home.copy()
+    for _ in range(30):
+        q = ik.step(q, ik.feasible_twist(q, np.zeros(3), 0.035), DT).q_cmd
+    d_plane = ik.insertion_depth(q) - ik.insertion_depth(ik.q_home)
+    assert d_plane < 0.015 - ik.cfg.keep_out_margin_m + 5e-4
+    ik.set_keep_out([])  # removed: insertion continues
+    for _ in range(10):
+        q = ik.step(q, ik.feasible_twist(q, np.zeros(3), 0.035), DT).q_cmd
+    assert ik.insertion_depth(q) - ik.insertion_depth(ik.q_home) > d_plane + 0.005
+
+
 def test_acceleration_cap_smooths_a_step_command():
     ik = make_ik()
     a_max = ik.cfg.joint_accel_max_rad_s2

@@ -97,8 +97,8 @@ class ArmConfig:
     image x axis horizontal and the image top towards the lean. The default (trocar 0.35 m in
     front of the pedestal, 0.35 m up, leaning 30 deg sideways) came out of a search over trocar
     placements and lean directions: it maximizes the conditioning of pan/tilt/roll/insertion
-    (about 8x better than leaning straight away from the robot, where a 10 deg/s tilt needed
-    the wrist at 100 deg/s).
+    (about 7x better than leaning straight away from the robot, where an 11 deg/s tilt needed
+    the wrist at 120 deg/s; docs/robot.md).
     """
 
     pedestal_height_m: float = 0.30
