@@ -248,9 +248,13 @@ class InsertionDepthLimit(mink.Limit):
     damper): ``J_d dq <= g (d_max - d)`` and ``-J_d dq <= g (d - d_min)``.
     """
 
-    def __init__(self, trocar_base, shaft_length_m: float, d_min: float, d_max: float, gain):
+    def __init__(
+        self, trocar_base, shaft_length_m: float, d_min: float, d_max: float, gain: float,
+        recover_speed_m_s: float = 0.03,
+    ):
         self.trocar = np.asarray(trocar_base, dtype=float).copy()
         self.L, self.d_min, self.d_max, self.gain = shaft_length_m, d_min, d_max, gain
+        self.recover = recover_speed_m_s
 
     def depth(self, configuration: mink.Configuration) -> float:
         model, data = configuration.model, configuration.data
@@ -259,11 +263,13 @@ class InsertionDepthLimit(mink.Limit):
         return float(self.L + (R.T @ (data.site_xpos[sid] - self.trocar))[2])
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float):
-        del dt
         r, _, J_r = _shaft_state(configuration, self.trocar)
         d = self.L + r[2]
         J_d = J_r[2:3]
         h = np.array([self.gain * (self.d_max - d), self.gain * (d - self.d_min)])
+        # Outside the range: come back at most at recover_speed (under the insertion speed
+        # cap, so the QP stays feasible).
+        h = np.maximum(h, -self.recover * dt)
         return mink.Constraint(G=np.vstack([J_d, -J_d]), h=h)
 
 
@@ -459,7 +465,8 @@ class ScopeIK:
             insertion=c.insertion_speed_max_m_s,
         )
         self.depth_limit = InsertionDepthLimit(
-            self.trocar_base, self.arm_cfg.scope_length_m, *c.insertion_range_m, c.limit_gain
+            self.trocar_base, self.arm_cfg.scope_length_m, *c.insertion_range_m, c.limit_gain,
+            recover_speed_m_s=0.8 * c.insertion_speed_max_m_s,
         )
         self.keep_out_world = tuple(keep_out)
         self.keep_out_limit = KeepOutLimit(
@@ -566,10 +573,16 @@ class ScopeIK:
             # The acceleration cap conflicts with a position-type limit (joint range, depth,
             # keep-out) that needs a hard stop: those win; counted in n_accel_fallbacks.
             self.n_accel_fallbacks += 1
-            v = mink.solve_ik(
-                conf, self.tasks, dt, solver=self.cfg.solver, damping=self.cfg.damping,
-                limits=self.limits,
-            )
+            try:
+                v = mink.solve_ik(
+                    conf, self.tasks, dt, solver=self.cfg.solver, damping=self.cfg.damping,
+                    limits=self.limits,
+                )
+            except mink.NoSolutionFound as exc:
+                raise RuntimeError(
+                    "ScopeIK: no joint motion satisfies the limits at this q: "
+                    + self.diagnose(q)
+                ) from exc
         self.accel_limit.v_prev = v.copy()
         rates = self.speed_limit.rates_jacobian(conf) @ v
         q_cmd = conf.integrate(v, dt)
@@ -595,6 +608,29 @@ class ScopeIK:
             keep_out_distance_m=keep,
             solve_time_s=time.perf_counter() - t0,
         )
+
+    def diagnose(self, q: np.ndarray) -> str:
+        """Which limits ``q`` violates (joint ranges, insertion depth, keep-out), as text."""
+        self._update(q)
+        out = []
+        for i, name in enumerate(JOINT_NAMES):
+            if not self.q_lower[i] <= q[i] <= self.q_upper[i]:
+                out.append(
+                    f"{name} = {q[i]:.3f} rad outside [{self.q_lower[i]:.3f}, "
+                    f"{self.q_upper[i]:.3f}]"
+                )
+        d = self.depth_limit.depth(self.configuration)
+        lo, hi = self.cfg.insertion_range_m
+        if not lo <= d <= hi:
+            out.append(f"insertion depth {d * 1e3:.1f} mm outside [{lo * 1e3:.0f}, {hi * 1e3:.0f}]")
+        if self.keep_out_limit.regions:
+            dist = self.keep_out_limit.distances(self.configuration).min()
+            if dist < self.cfg.keep_out_margin_m:
+                out.append(f"scope {dist * 1e3:.1f} mm from a keep-out region (margin "
+                           f"{self.cfg.keep_out_margin_m * 1e3:.0f} mm)")
+        rcm = float(np.linalg.norm(self.rcm_task.compute_error(self.configuration)))
+        out.append(f"RCM error {rcm * 1e3:.2f} mm")
+        return "; ".join(out)
 
     def set_keep_out(self, regions: Sequence[Region]) -> None:
         """Replace the keep-out regions (world frame), e.g. each frame as the liver moves."""

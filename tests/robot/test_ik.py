@@ -446,3 +446,24 @@ def test_joint_mapping_drives_a_scene_model():
     dp, _ = pose_error(h.T_world_cam(data), res.T_world_cam)
     assert dp < 1e-3
     assert ik.rcm_error(h.q(data)) < 1e-3
+
+
+def test_starting_outside_the_insertion_range_recovers_within_the_caps():
+    """Home is 70 mm deep; a range of 80-150 mm must pull it in at <= the insertion cap."""
+    ik = make_ik(ik_cfg=IKConfig(insertion_range_m=(0.08, 0.15)))
+    q = ik.q_home.copy()
+    for _ in range(30):
+        res = ik.step(q, np.zeros(6), DT)
+        assert abs(res.scope_rates[3]) <= ik.cfg.insertion_speed_max_m_s * (1 + 1e-6)
+        assert res.rcm_error_m < 1e-3
+        q = res.q_cmd
+    assert ik.insertion_depth(q) >= 0.08 - 1e-4
+
+
+def test_diagnose_names_the_violated_limits():
+    ik = make_ik(ik_cfg=IKConfig(insertion_range_m=(0.08, 0.15)))
+    assert "insertion depth 70.0 mm" in ik.diagnose(ik.q_home)
+    assert "joint_" not in ik.diagnose(ik.q_home)
+    q = ik.q_home.copy()
+    q[1] = 0.5  # joint_2 below its range
+    assert "joint_2 = 0.500 rad" in ik.diagnose(q)
