@@ -45,10 +45,11 @@
       <site name="trocar" size="0.004" rgba="1 0.8 0 1" group="3"/>
     </body>
     <body name="probe" mocap="true" pos="0.55 0.5 -0.5">
-      <!-- instrument tip (retractor/probe), moved by lapservo.scene.deform.Probe -->
-      <geom name="probe_tip" type="sphere" size="0.008" material="probe_mat" contype="2"
+      <!-- instrument (a flat retractor paddle on a shaft), moved by lapservo.scene.deform.Probe;
+           the paddle face is normal to the body z axis, the shaft goes up +z -->
+      <geom name="probe_tip" type="cylinder" size="0.015 0.003" material="probe_mat" contype="2"
             conaffinity="0" condim="3" friction="0.3"/>
-      <geom name="probe_shaft" type="capsule" fromto="0 0 0.008 0 0 0.25" size="0.0025"
+      <geom name="probe_shaft" type="capsule" fromto="0 0 0.003 0 0 0.25" size="0.0025"
             material="probe_mat" contype="0" conaffinity="0"/>
     </body>
   </worldbody>

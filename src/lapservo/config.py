@@ -67,8 +67,15 @@ class LiverSection:
     young_pa: float = _f(5000.0, range=(500.0, 100_000.0), doc="PARAMETERS.md: 5 kPa (2-10)")
     poisson: float = _f(0.4, range=(0.0, 0.45), doc="PARAMETERS.md: 0.3-0.45 is stable")
     density_kg_m3: float = _f(1060.0, range=(500.0, 2000.0))
-    damping: float = _f(0.002, range=(0.0, 0.1))
-    cellcount: tuple[int, int, int] = _f((4, 3, 2), range=(1, 12), length=3)
+    damping: float = _f(
+        0.05, range=(0.0, 0.5), doc="elasticity damping (s); 0.002 lets a pushed 600-vertex "
+        "liver ring up and diverge within 10 s at dt = 1 ms, 0.05 decays in ~2 s"
+    )
+    cellcount: tuple[int, int, int] = _f(
+        (3, 3, 2), range=(1, 12), length=3,
+        doc="trilinear cells; (4, 3, 2) leaves near-empty cells at the thin left-lobe tip whose "
+        "nodes keep oscillating after a push",
+    )
     radius_m: float = _f(0.001, range=(0.0001, 0.005), doc="flex radius")
     texture_size: int = _f(1024, range=(64, 4096))
     texture_seed: int = _f(0, range=(0, 2**31 - 1))
@@ -130,15 +137,24 @@ class RetractionSection:
     enabled: bool = _f(False)
     region: str = _f("superior_medial")
     depth_m: float = _f(0.022, range=(0.0, 0.05), doc="thesis: 22 mm on the superior medial")
+    along_normal: bool = _f(
+        True, doc="push along the inward surface normal at the region centre (a push oblique "
+        "to the surface makes the tissue slip sideways under the paddle)"
+    )
     direction_liver: tuple[float, float, float] = _f(
-        (0.0, 0.0, -1.0), range=(-1.0, 1.0), length=3, doc="push direction, liver frame"
+        (0.0, 0.0, -1.0), range=(-1.0, 1.0), length=3,
+        doc="push direction, liver frame (when along_normal = false)",
     )
     start_s: float = _f(0.5, range=(0.0, 1e6))
     ramp_s: float = _f(1.0, range=(0.05, 100.0))
     hold_s: float = _f(1.0, range=(0.0, 1e6))
     release_s: float = _f(1.0, range=(0.05, 100.0))
     standoff_m: float = _f(0.005, range=(0.0, 0.05))
-    tip_radius_m: float = _f(0.008, range=(0.002, 0.03))
+    paddle_radius_m: float = _f(
+        0.015, range=(0.003, 0.04), doc="flat retractor face; a small sphere slips between the "
+        "vertices of a coarse mesh and under-pushes them by ~40%"
+    )
+    paddle_thickness_m: float = _f(0.006, range=(0.002, 0.02))
 
 
 @dataclass(frozen=True)

@@ -298,7 +298,8 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     liver_flex.add_liver_flex(base, mesh_l, params, "liver_material",
                               mjcf.Asset(liver_flex.mesh_to_obj_bytes(mesh_l), ".obj"), mass)
 
-    root.find("geom", "probe_tip").size = [cfg.retraction.tip_radius_m]
+    root.find("geom", "probe_tip").size = [cfg.retraction.paddle_radius_m,
+                                           cfg.retraction.paddle_thickness_m / 2]
     if cfg.arm.kind == "jaco":
         root.attach(arm_root)
     else:
@@ -348,9 +349,12 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     )
     probe_mocap = int(model.body_mocapid[model.body("probe").id])
     drivers = make_drivers(cfg, handles, mesh_l, probe_mocap)
-    # Orient the probe so its shaft points away from the push direction.
-    d_w = T_wl[:3, :3] @ np.asarray(cfg.retraction.direction_liver, dtype=float)
-    data.mocap_quat[probe_mocap] = _quat_from_R(_rot_z_to(-d_w))
+    # Orient the probe so its paddle faces the push direction, the shaft pointing back.
+    probe = next(d for d in drivers if isinstance(d, deform.Probe)) if any(
+        isinstance(d, deform.Probe) for d in drivers) else None
+    if probe is not None:
+        d_w = T_wl[:3, :3] @ probe.dir_liver
+        data.mocap_quat[probe_mocap] = _quat_from_R(_rot_z_to(-d_w))
     scene = Scene(
         model=model, data=data, cfg=cfg, camera_name=camera_name, cam_site_name=cam_site_name,
         liver=mesh_w, liver_local=mesh_l, T_world_liver=T_wl,
@@ -375,11 +379,16 @@ def make_drivers(cfg: SceneConfig, h: deform.LiverHandles, mesh_l: LiverMesh,
     else:
         out.append(deform.Breathing(h, 0.0, 0.2))  # keeps liver_base at rest
     r = cfg.retraction
+    ids = mesh_l.regions[r.region]
+    direction = r.direction_liver
+    if r.along_normal:
+        centre = deform.region_centre_vertex(mesh_l.vertices, ids)
+        direction = -mesh_l.vertex_normals()[centre]
     probe = deform.Probe(
-        h, probe_mocap, mesh_l.regions[r.region], depth_m=r.depth_m if r.enabled else 0.0,
-        direction_liver=r.direction_liver, start_s=r.start_s if r.enabled else 1e9,
+        h, probe_mocap, ids, depth_m=r.depth_m if r.enabled else 0.0,
+        direction_liver=direction, start_s=r.start_s if r.enabled else 1e9,
         ramp_s=r.ramp_s, hold_s=r.hold_s, release_s=r.release_s, standoff_m=r.standoff_m,
-        tip_radius_m=r.tip_radius_m,
+        tip_half_thickness_m=r.paddle_thickness_m / 2, paddle_radius_m=r.paddle_radius_m,
     )
     if r.enabled:
         out.append(probe)

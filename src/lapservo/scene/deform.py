@@ -89,14 +89,15 @@ class Probe:
     """Instrument mocap probe: approach, push a region by ``depth_m``, hold, release.
 
     The target is the region vertex closest to the region's centroid across the push
-    direction (the region's centre); the tip sphere starts ``standoff_m`` off the surface
-    and its front reaches ``depth_m`` beyond the target's rest position at full push. The
+    direction (the region's centre); the flat paddle face (normal to the push direction) starts
+    ``standoff_m`` off the target and reaches ``depth_m`` beyond its rest position at full push. The
     probe moves in the liver base frame, so breathing carries it along.
     """
 
     def __init__(self, handles: LiverHandles, probe_mocap: int, region_ids: np.ndarray,
                  depth_m=0.022, direction_liver=(0.0, 0.0, -1.0), start_s=0.5, ramp_s=1.0,
-                 hold_s=1.0, release_s=1.0, standoff_m=0.005, tip_radius_m=0.008) -> None:
+                 hold_s=1.0, release_s=1.0, standoff_m=0.005, tip_half_thickness_m=0.003,
+                 paddle_radius_m=0.015) -> None:
         self.h = handles
         self.probe_mocap = int(probe_mocap)
         d = np.asarray(direction_liver, dtype=float)
@@ -104,13 +105,27 @@ class Probe:
         self.depth_m = float(depth_m)
         self.start_s, self.ramp_s = float(start_s), float(ramp_s)
         self.hold_s, self.release_s = float(hold_s), float(release_s)
-        self.standoff_m, self.tip_radius_m = float(standoff_m), float(tip_radius_m)
-        V = handles.rest_vertices_liver[np.asarray(region_ids)]
-        c = V.mean(axis=0)
-        across = (V - c) - np.outer((V - c) @ self.dir_liver, self.dir_liver)
-        self.target_vertex = int(np.asarray(region_ids)[np.argmin(np.linalg.norm(across, axis=1))])
-        self.target_rest_liver = handles.rest_vertices_liver[self.target_vertex].copy()
-        self.region_ids = np.asarray(region_ids)
+        self.standoff_m, self.tip_half_thickness_m = float(standoff_m), float(tip_half_thickness_m)
+        self.paddle_radius_m = float(paddle_radius_m)
+        ids = np.asarray(region_ids)
+        V_all = handles.rest_vertices_liver
+
+        def across(P, o):
+            r = P - o
+            return np.linalg.norm(r - np.outer(r @ self.dir_liver, self.dir_liver), axis=1)
+
+        # The target is the region's central vertex, on the paddle axis; the depth is measured
+        # there. The start clears the highest rest vertex under the paddle face (a sloped
+        # surface touches the rim first).
+        self.target_vertex = region_centre_vertex(V_all, ids)
+        centre = V_all[self.target_vertex]
+        under = np.flatnonzero(across(V_all, centre) <= self.paddle_radius_m)
+        h = (V_all[under] - centre) @ (-self.dir_liver)
+        h = h[h > -0.5 * self.paddle_radius_m]  # the surface facing the paddle, not the back
+        self.clearance_m = float(max(h.max(initial=0.0), 0.0))
+        self.axis_point_liver = centre.copy()
+        self.target_rest_liver = centre.copy()
+        self.region_ids = ids
 
     @property
     def end_s(self) -> float:
@@ -130,15 +145,25 @@ class Probe:
         return float(1.0 - smooth_ramp(t / self.release_s))
 
     def tip_center_liver(self, t_s: float) -> np.ndarray:
-        """(3,) centre of the tip sphere at t, liver (base) frame."""
+        """(3,) centre of the paddle at t, liver (base) frame: on the axis through the region
+        centre, its face ``standoff_m`` clear of the surface at rest and ``depth_m`` past the target
+        at full push."""
         s = self.push_fraction(t_s)
-        travel = -self.standoff_m + s * (self.standoff_m + self.depth_m)
-        back = self.tip_radius_m + self.h.flex_radius_m
+        start = self.standoff_m + self.clearance_m
+        travel = -start + s * (start + self.depth_m)
+        back = self.tip_half_thickness_m + self.h.flex_radius_m
         return self.target_rest_liver + self.dir_liver * (travel - back)
 
     def apply(self, model, data, t_s: float) -> None:
         base = data.mocap_pos[self.h.base_mocap]
         data.mocap_pos[self.probe_mocap] = base + self.h.R_world_liver @ self.tip_center_liver(t_s)
+
+
+def region_centre_vertex(vertices: np.ndarray, region_ids: np.ndarray) -> int:
+    """Id of the region vertex nearest to the region's centroid (a vertex on the surface)."""
+    ids = np.asarray(region_ids)
+    V = np.asarray(vertices)[ids]
+    return int(ids[np.argmin(np.linalg.norm(V - V.mean(axis=0), axis=1))])
 
 
 class RegionForce:

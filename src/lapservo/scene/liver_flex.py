@@ -3,8 +3,7 @@
 Build path: the surface :class:`~lapservo.scene.liver.LiverMesh` is written as an OBJ with ``vt``
 lines (faces ``f a/a b/b c/c``), so the flex carries the texture coordinates; the flexcomp
 connects each surface triangle to an interior ``origin`` to make tetrahedra (dim 3), and its
-motion is parametrised by ``dof="trilinear"`` on a ``cellcount`` grid of nodes (DESIGN.md: about
-0.5 ms per 1 ms step for ~650 vertices). Nodes on the posterior face (node z index 0), except the
+motion is parametrised by ``dof="trilinear"`` on a ``cellcount`` grid of nodes (DESIGN.md). Nodes on the posterior face (node z index 0), except the
 cranial row, are pinned to the parent body ``liver_base`` (the "lower posterior segment fixed" of
 the thesis); ``liver_base`` is a mocap body, moved by the breathing driver.
 
@@ -40,7 +39,8 @@ class FlexParams:
 
     young_pa, poisson: elasticity (PARAMETERS.md: E 5 kPa default, 2-10 kPa; nu 0.3-0.45).
     density_kg_m3: for the total mass from the mesh volume (1060 kg/m^3).
-    damping: MuJoCo elasticity damping (s, Rayleigh-like, on the elastic forces).
+    damping: MuJoCo elasticity damping (s, Rayleigh-like, on the elastic forces); see
+        lapservo.config.LiverSection for why 0.05 and cells (3, 3, 2).
     cellcount: trilinear interpolation cells (x, y, z) in the liver frame.
     radius_m: flex collision/render radius (the rendered surface sits ~radius in front).
     """
@@ -48,8 +48,8 @@ class FlexParams:
     young_pa: float = 5000.0
     poisson: float = 0.4
     density_kg_m3: float = 1060.0
-    damping: float = 0.002
-    cellcount: tuple[int, int, int] = (4, 3, 2)
+    damping: float = 0.05
+    cellcount: tuple[int, int, int] = (3, 3, 2)
     radius_m: float = 0.001
 
 
@@ -174,3 +174,29 @@ def standalone_xml(obj_file: str = "assets/liver_coarse.obj", tex_file: str = "a
   </worldbody>
 </mujoco>
 """
+
+
+def write_standalone_model(models_dir, n_vertices: int = 600, texture_size: int = 256) -> None:
+    """Write ``liver_flex.xml`` and its assets (coarse OBJ with vt, texture PNG) to a folder.
+
+    ``python -m lapservo.scene.liver_flex models`` regenerates the committed copy.
+    """
+    from pathlib import Path
+
+    from lapservo.scene.liver import generate_liver_mesh
+    from lapservo.scene.texture import make_liver_texture, texture_png_bytes
+
+    d = Path(models_dir)
+    (d / "assets").mkdir(parents=True, exist_ok=True)
+    mesh = generate_liver_mesh(n_vertices)
+    (d / "assets" / "liver_coarse.obj").write_bytes(mesh_to_obj_bytes(mesh))
+    (d / "assets" / "liver_texture.png").write_bytes(
+        texture_png_bytes(make_liver_texture(texture_size))
+    )
+    (d / "liver_flex.xml").write_text(standalone_xml(origin=tuple(interior_origin(mesh))))
+
+
+if __name__ == "__main__":
+    import sys
+
+    write_standalone_model(sys.argv[1] if len(sys.argv) > 1 else "models")

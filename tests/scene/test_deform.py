@@ -1,0 +1,111 @@
+"""Deformation drivers measured on the real simulation: breathing amplitude and rate,
+retraction depth and return to rest, region forces, 30 s stability."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lapservo.config import ArmSection, BreathingSection, ForceItem, SceneConfig, load_scene_config
+from lapservo.scene import build_scene
+from lapservo.scene.deform import Probe
+
+SCENES = Path(__file__).resolve().parents[2] / "scenes"
+
+
+def _run(sc, t_end, every_s=0.01, fn=None):
+    out, ts = [], []
+    n_every = int(round(every_s / sc.model.opt.timestep))
+    k = 0
+    while sc.time_s < t_end - 1e-9:
+        sc.step(sc.home_q) if sc.arm is not None else sc.step()
+        k += 1
+        if k % n_every == 0:
+            ts.append(sc.time_s)
+            out.append(fn(sc))
+    return np.array(ts), np.array(out)
+
+
+def test_breathing_amplitude_and_rate_within_10_percent(breathing_scene):
+    sc = breathing_scene
+    cfg = sc.cfg.breathing
+    sc.reset()
+    # Liver centroid in the rest liver frame, over two breaths (0.2 Hz -> 10 s).
+    ts, c = _run(sc, 10.0, fn=lambda s: s.liver_surface_vertices_liver().mean(axis=0))
+    ptp = np.ptp(c, axis=0)
+    assert ptp[1] == pytest.approx(cfg.amplitude_m, rel=0.10)  # cranio-caudal
+    assert ptp[0] == pytest.approx(cfg.lateral_ratio * cfg.amplitude_m, rel=0.10)
+    assert ptp[2] == pytest.approx(cfg.ap_ratio * cfg.amplitude_m, rel=0.10)
+    # Rate: times of the two full-inhale peaks (most caudal, y minimum) -> period.
+    y = c[:, 1]
+    first = ts < 5.0
+    t1 = ts[first][np.argmin(y[first])]
+    t2 = ts[~first][np.argmin(y[~first])]
+    assert 1.0 / (t2 - t1) == pytest.approx(cfg.rate_hz, rel=0.10)
+    # Breathing moves the liver as a whole: its shape barely changes (< 0.5 mm).
+    V = sc.liver_surface_vertices_liver()
+    V -= V.mean(axis=0)
+    R = sc.liver_local.vertices - sc.liver_local.vertices.mean(axis=0)
+    assert np.abs(V - R).max() < 5e-4
+
+
+def test_retraction_depth_within_15_percent_and_return_to_rest():
+    sc = build_scene(SCENES / "retraction.toml")
+    r = sc.cfg.retraction
+    probe = next(d for d in sc.drivers if isinstance(d, Probe))
+    rest = sc.liver_surface_vertices_liver()
+    tv = probe.target_vertex
+    ts, disp = _run(sc, probe.end_s + 1.5, fn=lambda s: (
+        (s.liver_surface_vertices_liver()[tv] - rest[tv]) @ probe.dir_liver))
+    hold = (ts > r.start_s + r.ramp_s + 0.3) & (ts < r.start_s + r.ramp_s + r.hold_s)
+    assert disp[hold].mean() == pytest.approx(r.depth_m, rel=0.15)
+    # The superior medial region moved with it; the far left lobe tip much less.
+    # After release (+1.5 s) the liver is back near its rest shape.
+    V = sc.liver_surface_vertices_liver()
+    assert np.linalg.norm(V - rest, axis=1).max() < 1e-3
+    assert np.isfinite(sc.data.qpos).all()
+
+
+def test_region_force_pushes_the_region_along_the_force():
+    cfg = replace(SceneConfig(), arm=ArmSection(kind="free"),
+                  forces=[ForceItem(region="left_lobe", force_n=(0.0, 0.0, -0.5), start_s=0.0,
+                                    end_s=1.0)])
+    sc = build_scene(cfg)
+    rest = sc.liver_surface_vertices_liver()
+    _run(sc, 0.8, every_s=0.1, fn=lambda s: 0)
+    d = sc.liver_surface_vertices_liver() - rest
+    left = sc.liver.regions["left_lobe"]
+    right = sc.liver.regions["right_lobe"]
+    assert d[left, 2].mean() < -1e-3  # pushed posteriorly by > 1 mm
+    assert abs(d[left, 2].mean()) > 3 * abs(d[right, 2].mean())
+
+
+def test_combined_30_s_no_nan_no_warnings():
+    sc = build_scene(SCENES / "combined.toml")
+    cfg = load_scene_config(SCENES / "combined.toml")
+    assert cfg.breathing.enabled and cfg.retraction.enabled and cfg.forces
+    vmax = 0.0
+    while sc.time_s < 30.0:
+        sc.step(sc.home_q)
+        if int(round(sc.time_s * 1000)) % 100 == 0:
+            vmax = max(vmax, float(np.abs(sc.data.qvel).max()))
+    assert np.isfinite(sc.data.qpos).all() and np.isfinite(sc.data.qvel).all()
+    assert all(w.number == 0 for w in sc.data.warning), [w.number for w in sc.data.warning]
+    assert vmax < 1.0  # m/s or rad/s: no blow-up
+    # still breathing around the rest pose (no drift): within the breathing amplitude
+    V = sc.liver_surface_vertices_liver()
+    assert np.abs(V.mean(axis=0) - sc.liver_local.vertices.mean(axis=0)).max() < 0.012
+
+
+def test_breathing_waveform_is_cos4():
+    from lapservo.scene.deform import Breathing
+
+    class H:
+        R_world_liver = np.eye(3)
+        p_world_liver = np.zeros(3)
+
+    b = Breathing(H, amplitude_m=0.01, rate_hz=0.25)
+    assert b.phase(0.0) == 0.0 and b.phase(2.0) == pytest.approx(1.0)
+    assert b.phase(1.0) == pytest.approx(1 - np.cos(np.pi * 0.25) ** 4)
+    assert BreathingSection().amplitude_m == 0.010
