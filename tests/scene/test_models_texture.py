@@ -1,0 +1,56 @@
+"""models/ pieces compile on their own; the texture is rich enough for KLT; 12k liver builds."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import mujoco
+import numpy as np
+import pytest
+
+from lapservo.scene.texture import make_liver_texture
+
+MODELS = Path(__file__).resolve().parents[2] / "models"
+
+
+@pytest.mark.parametrize("name", ["arena.xml", "liver_flex.xml"])
+def test_model_pieces_compile_and_step(name):
+    model = mujoco.MjModel.from_xml_path(str(MODELS / name))
+    data = mujoco.MjData(model)
+    for _ in range(100):
+        mujoco.mj_step(model, data)
+    assert np.isfinite(data.qpos).all()
+    if name == "liver_flex.xml":
+        assert model.nflex == 1 and model.flex_dim[0] == 3
+
+
+def test_texture_deterministic_and_trackable():
+    a = make_liver_texture(512, seed=1)
+    assert a.shape == (512, 512, 3) and a.dtype == np.uint8
+    np.testing.assert_array_equal(a, make_liver_texture(512, seed=1))
+    assert not np.array_equal(a, make_liver_texture(512, seed=2))
+    # reddish-brown on average
+    mean = a.reshape(-1, 3).mean(axis=0)
+    assert mean[0] > 1.5 * mean[1] and mean[0] > 1.5 * mean[2]
+    # Shi-Tomasi corners everywhere: at least 40 in every 128x128 tile
+    gray = cv2.cvtColor(a, cv2.COLOR_RGB2GRAY)
+    for i in range(0, 512, 128):
+        for j in range(0, 512, 128):
+            c = cv2.goodFeaturesToTrack(gray[i:i + 128, j:j + 128], 500, 0.01, 3)
+            assert c is not None and len(c) >= 40
+    with pytest.raises(ValueError, match="texture size"):
+        make_liver_texture(10)
+
+
+def test_thesis_scale_12k_liver_builds_and_steps():
+    from lapservo.config import ArmSection, LiverSection, SceneConfig
+    from lapservo.scene import build_scene
+
+    cfg = replace(SceneConfig(), arm=ArmSection(kind="free"),
+                  liver=LiverSection(target_vertices=12226, texture_size=256))
+    sc = build_scene(cfg)
+    assert sc.liver.n_vertices == 12226
+    np.testing.assert_allclose(sc.liver_surface_vertices_world(), sc.liver.vertices, atol=1e-6)
+    for _ in range(100):
+        sc.step()
+    assert np.isfinite(sc.liver_surface_vertices_world()).all()
