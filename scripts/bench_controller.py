@@ -79,9 +79,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("out/bench_controller.json"))
     ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--sizes", default="1k,20k,130k", help="comma list of 1k, 20k, 130k")
     args = ap.parse_args(argv)
     rows = []
-    for label, n_side in (("1k", 24), ("20k", 101), ("130k", 256)):
+    sizes = {"1k": 24, "20k": 101, "130k": 256}
+    for label in args.sizes.split(","):
+        n_side = sizes[label]
         F, xy0, a0, xy, Z = make_case(n_side)
         med, p90 = timeit(solve_mesh, (F, xy0, a0, xy, Z), args.repeats)
         naive_med, _ = timeit(solve_naive, (F, xy0, a0, xy, Z), max(3, args.repeats // 5))

@@ -197,6 +197,7 @@ def run_closed_loop(
     from lapservo.scene.liver import vertex_normals
     from lapservo.tracking import KLTTracker, OracleTracker
     from lapservo.tracking.noise import NoiseConfig, NoisyTracker
+    from lapservo.tracking.oracle import surface_points
     from lapservo.tracking.selection import select_vertices
 
     if scene_cfg.arm.kind != "jaco":
@@ -228,16 +229,17 @@ def run_closed_loop(
     camera = frame0.camera
     check_plan(scene, traj, run_cfg, camera, ik)
 
-    # --- tracked subset, triangles, ROI
-    V_rest = scene.liver.vertices.copy()
+    # --- tracked subset, triangles, ROI. All image positions are of the rendered surface points
+    # (vertex + flex radius along the normal), the points a tracker actually sees.
+    off = scene.liver_surface_offset_m
     F_mesh = scene.liver.faces
-    ids, uv0 = select_vertices(
-        V_rest,
-        F_mesh,
-        frame0,
-        run_cfg.tracker.n_vertices,
-        surface_offset_m=scene.liver_surface_offset_m,
+    V_rest = surface_points(scene.liver.vertices, vertex_normals(scene.liver.vertices, F_mesh), off)
+    N_rest = vertex_normals(V_rest, F_mesh)
+    ids, _ = select_vertices(
+        scene.liver.vertices, F_mesh, frame0, run_cfg.tracker.n_vertices, surface_offset_m=off
     )
+    uv0 = camera.project(world_to_camera(frame0.T_world_cam, V_rest[ids]))
+    renderer.do_seg = False  # segmentation is only needed to choose the vertices
     if len(ids) < 6:
         raise PlanError(
             f"only {len(ids)} liver vertices are trackable in the home view (need >= 6)"
@@ -301,6 +303,7 @@ def run_closed_loop(
         "roi_region": run_cfg.plan.roi_region,
     }
     fallbacks = 0
+    fallback_reasons: dict[str, int] = {}
     v_fb_prev = np.zeros(6)
     q_lo, q_hi = ik.q_lower, ik.q_upper
     joint_limit_violations = 0
@@ -322,6 +325,7 @@ def run_closed_loop(
             wall_time_s=wall,
             real_time_factor=(sim / wall if wall > 0 else None),
             controller_fallbacks=fallbacks,
+            controller_fallback_reasons=dict(fallback_reasons),
             joint_limit_violations=joint_limit_violations,
             min_scope_liver_clearance_mm=(
                 min_clearance * 1e3 if np.isfinite(min_clearance) else None
@@ -358,7 +362,7 @@ def run_closed_loop(
             Z = (
                 Z_model
                 if cc.depth == "model"
-                else _depth_from_image(frame, tr_used.uv_px, Z_model, scene.liver_surface_offset_m)
+                else _depth_from_image(frame, tr_used.uv_px, Z_model, 0.0)
             )
             meas = ServoMeasurement(
                 uv_px=tr_used.uv_px,
@@ -373,6 +377,8 @@ def run_closed_loop(
             out = servo_step(servo_cfg, meas, camera)
             if out.case == "fallback":
                 fallbacks += 1
+                reason = out.info.get("reason", "?")
+                fallback_reasons[reason] = fallback_reasons.get(reason, 0) + 1
             v_fb = _rate_limit(out.twist, v_fb_prev, cc.max_twist_change, dt_frame)
             v_fb_prev = v_fb
             v = _feedforward(traj, t, dt_frame, T_cam) + v_fb
@@ -386,17 +392,16 @@ def run_closed_loop(
 
             # --- metrics at the frame time (before the physics of this period)
             V_now = scene.liver_surface_vertices_world()
+            N_now = vertex_normals(V_now, F_mesh)
             uv_gt, vis_gt = project_vertices(
-                V_now,
+                surface_points(V_now, N_now, off),
                 T_cam,
                 camera,
                 depth_m=frame.depth_m,
-                surface_offset_m=scene.liver_surface_offset_m,
-                normals_world=vertex_normals(V_now, F_mesh),
+                surface_offset_m=off,
+                normals_world=N_now,
             )
-            uv_r_all, vis_r = project_vertices(
-                V_rest, T_ref, camera, normals_world=vertex_normals(V_rest, F_mesh)
-            )
+            uv_r_all, vis_r = project_vertices(V_rest, T_ref, camera, normals_world=N_rest)
             both = vis_gt & vis_r
             roi_both = both & roi_mask_all
             d_m, d_rad = pose_error(T_cam, T_ref)
