@@ -12,7 +12,7 @@ import argparse
 import time
 from pathlib import Path
 
-from lapservo.replicate._common import write_json
+from lapservo.replicate._common import single_thread_blas, write_json
 
 CHAPTERS = ("ch2", "ch3", "ch4", "ch5")
 
@@ -36,11 +36,12 @@ def run(chapters: list[str], out_dir: Path, quick: bool = False) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     results: dict = {"quick": quick, "timing_s": {}}
-    for c in wanted:
-        t0 = time.perf_counter()
-        mod = importlib.import_module(f"lapservo.replicate.{c}")
-        results[c] = mod.run(out_dir, quick=quick)
-        results["timing_s"][c] = time.perf_counter() - t0
+    with single_thread_blas():
+        for c in wanted:
+            t0 = time.perf_counter()
+            mod = importlib.import_module(f"lapservo.replicate.{c}")
+            results[c] = mod.run(out_dir, quick=quick)
+            results["timing_s"][c] = time.perf_counter() - t0
     results["timing_s"]["total"] = sum(results["timing_s"].values())
     write_json(out_dir / "results.json", results)
     return results

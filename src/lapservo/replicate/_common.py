@@ -153,3 +153,46 @@ def plot_camera_paths(
     ax.legend(fontsize=7)
     fig.tight_layout()
     return savefig(fig, path)
+
+
+class single_thread_blas:
+    """Context manager: run numpy's OpenBLAS on one thread, restore the previous count after.
+
+    Why: the replication solves many small tall-skinny least-squares problems (6 unknowns,
+    thousands of rows); on this 2-core machine OpenBLAS's threading makes them ~6x slower
+    (2 ms -> 12 ms per 12k-vertex solve). Uses OpenBLAS's own ``*_set_num_threads`` entry
+    point found among the loaded libraries (what threadpoolctl does); a no-op when none is found.
+    """
+
+    def __init__(self) -> None:
+        self._lib = None
+        self._prev = None
+        try:
+            import ctypes
+            import re
+
+            maps = Path("/proc/self/maps").read_text()
+            for path in sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps))):
+                lib = ctypes.CDLL(path)
+                for get, set_ in (
+                    ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                    ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
+                    ("openblas_get_num_threads", "openblas_set_num_threads"),
+                ):
+                    if hasattr(lib, get) and hasattr(lib, set_):
+                        self._lib = (getattr(lib, get), getattr(lib, set_))
+                        break
+                if self._lib:
+                    break
+        except (OSError, ValueError):  # no /proc (not Linux) or library not loadable
+            self._lib = None
+
+    def __enter__(self):
+        if self._lib:
+            self._prev = int(self._lib[0]())
+            self._lib[1](1)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._lib and self._prev:
+            self._lib[1](self._prev)

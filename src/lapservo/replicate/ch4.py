@@ -166,10 +166,29 @@ def exp_grid(out: Path, quick: bool) -> dict:
     return res
 
 
+def exp_sensitivity(out: Path, quick: bool) -> dict:
+    """Final errors vs the hill's unstated width and height (the thesis gives 0.5 m only)."""
+    sigmas = [0.1, 0.2, 0.3] if not quick else [0.2]
+    hills = [0.25, 0.5]
+    rows = []
+    for h in hills:
+        for sg in sigmas:
+            V, V_def, F, T_ref = grid_scene(hill_m=h, sigma_m=sg)
+            row = {"hill_m": h, "sigma_m": sg}
+            for rule in RULES:
+                tr = servo_mesh(V, V_def, F, T_ref, rule, 80)
+                row[f"{rule}_initial_norm_px"] = float(tr.metrics["err_norm_px"][0])
+                row[f"{rule}_final_norm_px"] = float(tr.metrics["err_norm_px"][-1])
+                row[f"{rule}_final_hill_px"] = float(tr.metrics["err_hill_mean_px"][-1])
+            rows.append(row)
+    return {"iterations": 80, "rows": rows}
+
+
 def run(out_dir: Path, quick: bool = False) -> dict:
-    """Run the ch. 4 experiment; figures and results.json under ``out_dir``/ch4."""
+    """Run the ch. 4 experiments; figures and results.json under ``out_dir``/ch4."""
     out = Path(out_dir) / "ch4"
-    results = {"grid": exp_grid(out / "grid", quick)}
+    results = {"grid": exp_grid(out / "grid", quick),
+               "sensitivity": exp_sensitivity(out / "sensitivity", quick)}
     for name, r in results.items():
         write_json(out / name / "results.json", r)
     write_json(out / "results.json", results)
