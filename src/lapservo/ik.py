@@ -9,7 +9,7 @@ The QP (``dq`` over the 6 arm joints, ``v = dq / dt``):
 
 - tasks (least squares): :class:`RcmTask` (trocar / remote centre of motion, heavy cost), a
   ``mink.FrameTask`` on the camera site whose target is the current camera pose moved by
-  ``twist_cam * dt``, a light posture task (keeps the redundant wrist well conditioned);
+  ``twist_cam * dt``, a tiny posture regularizer;
 - limits (hard, linear inequalities): joint ranges (``mink.ConfigurationLimit``), joint speeds
   (``mink.VelocityLimit``), scope speed caps :class:`ScopeSpeedLimit` (20 deg/s pan/tilt, 30 deg/s
   roll, 35 mm/s insertion: LapGym's values, ../shared/PARAMETERS.md), the insertion-depth range
@@ -36,7 +36,7 @@ import mink
 import mujoco
 import numpy as np
 
-from lapservo.camera import R_world_mj_from_cv, T_world_cam_from_mujoco
+from lapservo.camera import R_MJ_CV, R_world_mj_from_cv, T_world_cam_from_mujoco
 from lapservo.geometry import make_T, se3_exp, se3_inv, se3_log, skew
 from lapservo.scene.arm import (
     CAM_SITE_NAME,
@@ -62,7 +62,9 @@ class IKConfig:
     30 deg/s, insertion 35 mm/s (LapGym), insertion depth 10-150 mm. Costs are relative: the RCM
     task (per metre of lateral error) outweighs the camera task (per metre and per radian /
     ``orientation_scale_m``) by ``rcm_cost / cam_position_cost`` = 1e3, so an infeasible twist
-    leaks into the trocar at about 1e-6 of its size.
+    leaks into the trocar at about 1e-6 of its size. The posture task (towards home) is only a
+    regularizer and must stay tiny: at 1e-3 it pulled the camera 0.1 deg / 0.14 mm off an
+    open-loop reference path within 3 s; at 1e-6 the drift is 0.017 deg / 0.04 mm.
     """
 
     pan_tilt_speed_max_deg_s: float = 20.0
@@ -73,12 +75,14 @@ class IKConfig:
     rcm_gain: float = 1.0
     cam_position_cost: float = 1.0
     cam_orientation_cost: float = 0.1
-    posture_cost: float = 1e-3
+    posture_cost: float = 1e-6
     damping: float = 1e-8
     joint_limit_gain: float = 0.5
     joint_limit_margin_rad: float = 0.02
     limit_gain: float = 0.5
     joint_accel_max_rad_s2: float = 3.0
+    carry_max_m: float = 0.002
+    carry_max_deg: float = 1.0
     keep_out_margin_m: float = 0.005
     keep_out_escape_speed_m_s: float = 0.01
     solver: str = "daqp"
@@ -99,6 +103,8 @@ class IKConfig:
             pos(key, 1.0)
         pos("damping")
         pos("joint_accel_max_rad_s2", 1000.0)
+        pos("carry_max_m", 0.05)
+        pos("carry_max_deg", 30.0)
         pos("keep_out_margin_m", 0.1)
         pos("keep_out_escape_speed_m_s", 1.0)
         if not 0 <= self.joint_limit_margin_rad < 0.5:
@@ -401,9 +407,20 @@ def trocar_twist(
 class ScopeIK:
     """mink differential IK of the laparoscope camera through a trocar.
 
-    Stateful in one respect: the joint-acceleration cap starts from the previous period's speed
-    command. A ``q`` more than ``RESET_JUMP_RAD`` away from the previous ``q_cmd`` (a new run,
-    a plan check before the run) restarts it from rest; :meth:`reset` does so explicitly.
+    Stateful while a run continues (``q`` within ``RESET_JUMP_RAD`` of the previous ``q_cmd``):
+
+    - the joint-acceleration cap starts from the previous period's speed command;
+    - the twist moves the camera from the pose commanded last period (the IK's
+      ``T_world_cam``), not from the measured one, so that the arm's tracking lag does not
+      accumulate over a run (0.68 deg / 0.55 mm off an open-loop reference path after 3 s
+      otherwise);
+    - plus the last period's linearization shortfall (the camera motion the QP predicted,
+      ``J dq``, minus the motion ``q_cmd`` really gives), clipped to ``carry_max_m`` /
+      ``carry_max_deg``. Only this second-order part is carried: what the caps or the trocar
+      refuse of a twist is dropped, never wound up.
+
+    The linearization point and the trocar error are always the measured ``q``. A ``q`` further
+    away (a new run, a plan check before the run) starts afresh; :meth:`reset` does so too.
 
     Args:
         arm_cfg: the arm (same config as the scene's arm).
@@ -458,6 +475,10 @@ class ScopeIK:
         )
         self.posture_task = mink.PostureTask(self.model, cost=c.posture_cost)
         self.posture_task.set_target(self.q_home)
+        # converge_to_trocar has only the RCM task besides: a firmer posture pull fixes its
+        # 4-dimensional null space.
+        self._converge_posture = mink.PostureTask(self.model, cost=1e-3)
+        self._converge_posture.set_target(self.q_home)
         self.speed_limit = ScopeSpeedLimit(
             self.trocar_base,
             pan_tilt=math.radians(c.pan_tilt_speed_max_deg_s),
@@ -490,6 +511,8 @@ class ScopeIK:
         )
         self.n_accel_fallbacks = 0
         self._last_q_cmd: np.ndarray | None = None
+        self._last_T_cmd: np.ndarray | None = None
+        self._carry = np.zeros(6)
         self.tasks = [self.rcm_task, self.cam_task, self.posture_task]
 
     # ---------------------------------------------------------------- queries at a configuration
@@ -554,14 +577,26 @@ class ScopeIK:
             raise ValueError(f"dt must be in (0, 1] s, got {dt!r}")
         q = np.asarray(q, dtype=float)
         self._update(q)
-        if self._last_q_cmd is None or np.abs(q - self._last_q_cmd).max() > self.RESET_JUMP_RAD:
+        if (
+            self._last_q_cmd is not None
+            and np.abs(q - self._last_q_cmd).max() > self.RESET_JUMP_RAD
+        ):
             self.reset()  # not a continuation of the previous period: start the ramp from rest
+        continuing = self._last_q_cmd is not None
         conf = self.configuration
         T_start = self._T_world_cam()
         rcm_start = float(np.linalg.norm(self.rcm_task.compute_error(conf)))
-        # Camera target: the current pose moved by the twist, in the arm-base frame, as the
-        # MuJoCo-axes camera site (lapservo.camera converts).
-        T_target_cv = self.T_base_world @ T_start @ se3_exp(twist * dt)
+        # Camera target: the pose this IK commanded last period (when continuing; else the
+        # measured one) moved by the twist. Planning from the measured q but aiming from the
+        # commanded pose keeps the arm's tracking lag from adding up period after period.
+        if continuing:
+            # plus the last period's linearization shortfall (bounded; caps and the trocar's
+            # refusals are not carried: they are not part of it)
+            T_from = self._last_T_cmd @ se3_exp(self._carry)
+        else:
+            T_from = T_start
+        T_target_world = T_from @ se3_exp(twist * dt)
+        T_target_cv = self.T_base_world @ T_target_world
         T_target_site = make_T(R_world_mj_from_cv(T_target_cv[:3, :3]), T_target_cv[:3, 3])
         self.cam_task.set_target(mink.SE3.from_matrix(T_target_site))
         try:
@@ -585,10 +620,17 @@ class ScopeIK:
                 ) from exc
         self.accel_limit.v_prev = v.copy()
         rates = self.speed_limit.rates_jacobian(conf) @ v
+        J_cam_site = conf.get_frame_jacobian(CAM_SITE_NAME, "site")  # body, MuJoCo axes
         q_cmd = conf.integrate(v, dt)
         self._last_q_cmd = q_cmd.copy()
         conf.update(q_cmd)
         T_end = self._T_world_cam()
+        self._last_T_cmd = T_end.copy()
+        # Linearization shortfall: the camera motion the QP predicted (J dq, at the measured q)
+        # minus the one that q_cmd really gives; both OpenCV camera frame at the period start.
+        xi_pred = np.concatenate([R_MJ_CV @ (J_cam_site[:3] @ v), R_MJ_CV @ (J_cam_site[3:] @ v)])
+        xi_real = se3_log(se3_inv(T_start) @ T_end) / dt
+        self._carry = self._bounded_carry((xi_pred - xi_real) * dt)
         keep = (
             float(self.keep_out_limit.distances(conf).min())
             if self.keep_out_limit.regions else math.inf
@@ -641,10 +683,24 @@ class ScopeIK:
         elif not regions and self.keep_out_limit in self.limits:
             self.limits.remove(self.keep_out_limit)
 
+    def _bounded_carry(self, xi: np.ndarray) -> np.ndarray:
+        """Shortfall twist (6,) with its translation clipped to ``carry_max_m`` and its rotation
+        to ``carry_max_deg``."""
+        xi = np.asarray(xi, dtype=float).copy()
+        for sl, cap in ((slice(0, 3), self.cfg.carry_max_m),
+                        (slice(3, 6), math.radians(self.cfg.carry_max_deg))):
+            n = float(np.linalg.norm(xi[sl]))
+            if n > cap:
+                xi[sl] *= cap / n
+        return xi
+
     def reset(self, qd: np.ndarray | None = None) -> None:
         """Forget the previous speed command (the acceleration cap starts from ``qd``, default
         rest). Call when the arm was moved by something else than this IK."""
         self.accel_limit.v_prev = np.zeros(6) if qd is None else np.asarray(qd, float).copy()
+        self._last_q_cmd = None
+        self._last_T_cmd = None
+        self._carry = np.zeros(6)
 
     def converge_to_trocar(self, q: np.ndarray, dt: float = 1 / 30, steps: int = 60) -> np.ndarray:
         """Joint angles near ``q`` whose shaft passes the trocar: IK steps with a zero twist but
@@ -653,7 +709,7 @@ class ScopeIK:
         Use once at start-up when the scene's trocar is not exactly on the home shaft.
         """
         saved = self.tasks
-        self.tasks = [self.rcm_task, self.posture_task]
+        self.tasks = [self.rcm_task, self._converge_posture]
         try:
             q = np.asarray(q, dtype=float).copy()
             for _ in range(steps):

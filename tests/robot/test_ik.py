@@ -397,9 +397,13 @@ def test_simulated_arm_tracks_ik_with_rcm_under_1mm(scope_type, timestep_s):
     h = arm_handles(model)
     n_sub = round(DT / timestep_s)
     rcm, pose_dev = [], []
+    T_start = h.T_world_cam(data)
+    T_open_loop = T_start.copy()  # where the commanded twists, integrated, lead
     for k in range(120):
         q = h.q(data)
-        res = ik.step(q, survey_twist(ik, q, k * DT), DT)
+        twist = survey_twist(ik, q, k * DT) * min(1.0, k / 15)  # 0.5 s ramp: within the
+        T_open_loop = integrate_twist(T_open_loop, twist, DT)  # acceleration cap
+        res = ik.step(q, twist, DT)
         for i in range(n_sub):
             h.set_command(data, res.q_target_at((i + 1) * timestep_s), res.qd_cmd)
             mujoco.mj_step(model, data)
@@ -411,8 +415,13 @@ def test_simulated_arm_tracks_ik_with_rcm_under_1mm(scope_type, timestep_s):
     assert max(rcm) < 1e-3
     pose_dev = np.array(pose_dev)
     assert pose_dev[:, 0].max() < 1e-3 and np.degrees(pose_dev[:, 1].max()) < 0.5
-    # the survey really moved the camera (about 40 mm around the circle)
-    assert np.linalg.norm(h.T_world_cam(data)[:3, 3] - res.T_world_cam_start[:3, 3]) > 1e-4
+    # the survey really moved the camera, and neither the arm's tracking lag nor the IK's
+    # linearization added up over the 120 periods: the camera ends where the integrated
+    # commands say (1.1 mm / 0.46 deg off when the IK aimed from the measured pose)
+    moved_m, moved_rad = pose_error(T_start, T_open_loop)
+    assert moved_m > 0.005 and np.degrees(moved_rad) > 5.0
+    dp, dr = pose_error(h.T_world_cam(data), T_open_loop)
+    assert dp < 5e-4 and np.degrees(dr) < 0.1
 
 
 def test_joint_mapping_drives_a_scene_model():
