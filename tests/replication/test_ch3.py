@@ -25,7 +25,8 @@ def test_one_triangle_with_3px_noise_stays_within_noise_level():
 
 def test_two_triangles_with_different_motions_stacked_and_averaged_both_settle():
     tasks = [ch3.TriangleTask(P, "moments") for P in (CH3_TRIANGLE_0, CH3_TRIANGLE_1)]
-    moved = [rigid_transform(t.P_ref, ch3._motion(*ch3.MOTIONS[i])) for i, t in enumerate(tasks)]
+    moved = [rigid_transform(P, ch3._motion(*ch3.MOTIONS[i]))
+             for i, P in enumerate((CH3_TRIANGLE_0, CH3_TRIANGLE_1))]
     final = {}
     for fusion in ("stacked", "averaged"):
         tr = ch3.servo_triangles(tasks, moved, ch3.thesis_start(), fusion=fusion, max_iter=600,
@@ -35,6 +36,20 @@ def test_two_triangles_with_different_motions_stacked_and_averaged_both_settle()
         assert final[fusion] < tr.metrics["err_px"][0]
     # Where we differ from the thesis: the stacked LS solution ends with the smaller error.
     assert final["stacked"] <= final["averaged"]
+
+
+def test_moment_alpha_error_is_wrapped_modulo_pi():
+    e = ch3.moment_error(np.array([1.0, 0.0, 0.0, np.pi / 2 - 0.01]),
+                         np.array([1.0, 0.0, 0.0, -np.pi / 2 + 0.01]))
+    np.testing.assert_allclose(e[3], -0.02, atol=1e-12)
+
+
+def test_vertex_order_of_moved_triangles_follows_the_reference():
+    task = ch3.TriangleTask(CH3_TRIANGLE_0, "moments")
+    assert (task.perm == [0, 2, 1]).all()  # p0 is clockwise in the image as the thesis lists it
+    tr = ch3.servo_triangles([task], [CH3_TRIANGLE_0], ch3.thesis_start(), max_iter=150,
+                             stop=1e-6)
+    assert tr.metrics["err_px"][-1] < 0.05  # same vertices, same order: exact convergence
 
 
 def test_deformed_triangle_moments_match_but_shape_cannot():

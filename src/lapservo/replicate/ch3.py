@@ -31,7 +31,6 @@ from lapservo.features import (
     triangle_moment_features,
     triangle_moment_interaction_matrix,
 )
-from lapservo.features.lines import wrap_angle
 from lapservo.geometry import make_T, se3_inv, so3_exp
 from lapservo.kinematic import (
     CH3_TRIANGLE_0,
@@ -69,11 +68,11 @@ def _cam_points(T_world_cam: np.ndarray, P_world: np.ndarray) -> np.ndarray:
     return P_world @ T[:3, :3].T + T[:3, 3]
 
 
-def _oriented(P: np.ndarray) -> np.ndarray:
-    """Reorder a 3-D triangle so its image from the reference camera has positive shoelace area."""
-    xy = P[:, :2] / P[:, 2:3]
+def _orientation(P_cam: np.ndarray) -> np.ndarray:
+    """Vertex order (3,) giving the camera-frame triangle a positive shoelace area in the image."""
+    xy = P_cam[:, :2] / P_cam[:, 2:3]
     d1, d2 = xy[1] - xy[0], xy[2] - xy[0]
-    return P if d1[0] * d2[1] - d1[1] * d2[0] > 0 else P[[0, 2, 1]]
+    return np.array([0, 1, 2]) if d1[0] * d2[1] - d1[1] * d2[0] > 0 else np.array([0, 2, 1])
 
 
 def moment_features_of(xy: np.ndarray) -> np.ndarray:
@@ -81,12 +80,14 @@ def moment_features_of(xy: np.ndarray) -> np.ndarray:
 
 
 def moment_error(s: np.ndarray, s_star: np.ndarray) -> np.ndarray:
-    e = s - s_star
-    e[3] = wrap_angle(e[3] + np.pi / 2) - np.pi / 2 if abs(e[3]) > np.pi / 2 else e[3]
+    """``s - s*`` of [a, xg, yg, alpha]; alpha is defined modulo pi, its error wrapped to
+    [-pi/2, pi/2)."""
+    e = np.asarray(s, dtype=float) - np.asarray(s_star, dtype=float)
+    e[3] = (e[3] + np.pi / 2) % np.pi - np.pi / 2
     return e
 
 
-def line_features_of_triangle(P_cam: np.ndarray, xy: np.ndarray) -> np.ndarray:
+def line_features_of_triangle(xy: np.ndarray) -> np.ndarray:
     """(6,) [rho, theta] of the three edges, from (possibly noisy) image vertices xy (3, 2)."""
     s = []
     for a, b in ((0, 1), (1, 2), (2, 0)):
@@ -103,33 +104,43 @@ def line_interaction_of_triangle(P_cam: np.ndarray) -> np.ndarray:
     n /= np.linalg.norm(n)
     plane = np.concatenate([n, [-n @ P_cam[0]]])
     xy = P_cam[:, :2] / P_cam[:, 2:3]
-    s = line_features_of_triangle(P_cam, xy)
+    s = line_features_of_triangle(xy)
     return np.vstack([line_interaction_matrix(s[2 * k], s[2 * k + 1], plane) for k in range(3)])
 
 
 class TriangleTask:
-    """Features and desired-pose interaction matrix of one triangle (moments or lines)."""
+    """Features and desired-pose interaction matrix of one triangle (moments or lines).
+
+    Args:
+        P_ref: (3, 3) world vertices [m] at rest. Their order is fixed once (``perm``) so the
+            image from the reference camera has positive shoelace area (CONVENTIONS.md); moved
+            or deformed copies passed to :func:`servo_triangles` use the same raw order.
+        kind: ``"moments"`` (a, xg, yg, alpha) or ``"lines"`` (rho, theta of the 3 edges).
+        T_ref: (4, 4) reference camera pose (default: identity).
+    """
 
     def __init__(self, P_ref: np.ndarray, kind: str, T_ref: np.ndarray | None = None):
         if kind not in ("moments", "lines"):
             raise ValueError(f"feature kind must be 'moments' or 'lines', got {kind!r}")
         self.kind = kind
         T_ref = np.eye(4) if T_ref is None else T_ref
-        self.P_ref = _oriented(np.asarray(P_ref, dtype=float))
+        P_raw = np.asarray(P_ref, dtype=float)
+        self.perm = _orientation(_cam_points(T_ref, P_raw))
+        self.P_ref = P_raw[self.perm]
         Pc = _cam_points(T_ref, self.P_ref)
         xy = Pc[:, :2] / Pc[:, 2:3]
         if kind == "moments":
             self.s_star = moment_features_of(xy)
             self.L_star = triangle_moment_interaction_matrix(xy, plane_from_points(Pc))
         else:
-            self.s_star = line_features_of_triangle(Pc, xy)
+            self.s_star = line_features_of_triangle(xy)
             self.L_star = line_interaction_of_triangle(Pc)
         self.xy_ref = xy
 
     def error(self, xy: np.ndarray) -> np.ndarray:
         if self.kind == "moments":
             return moment_error(moment_features_of(xy), self.s_star)
-        return line_error(line_features_of_triangle(None, xy), self.s_star)
+        return line_error(line_features_of_triangle(xy), self.s_star)
 
 
 def _restrict(L: np.ndarray) -> np.ndarray:
@@ -150,10 +161,17 @@ def servo_triangles(
     stop: float | None = STOP,
     stop_change: float | None = None,
 ):
-    """Servo the camera on one or more triangles; ``P_current`` are their (moved) 3-D vertices."""
+    """Servo the camera on triangles towards their reference views.
+
+    ``P_current``: per task, the moved/deformed (3, 3) world vertices in the task's raw vertex
+    order, or None for the rest triangle. fusion: ``"stacked"`` (eq. 3.44) or ``"averaged"``
+    (eq. 3.45-3.46). Noise of ``sigma_px`` is added to the image vertices at every iteration.
+    """
+    if fusion not in ("stacked", "averaged"):
+        raise ValueError(f"fusion must be 'stacked' or 'averaged', got {fusion!r}")
     rng = np.random.default_rng(seed)
-    P_cur = [t.P_ref if P is None else _oriented_like(t, P) for t, P in zip(tasks, P_current,
-                                                                            strict=True)]
+    P_cur = [t.P_ref if P is None else np.asarray(P, dtype=float)[t.perm]
+             for t, P in zip(tasks, P_current, strict=True)]
 
     def controller(T, k):
         errs, px = [], []
@@ -168,12 +186,6 @@ def servo_triangles(
 
     return run_servo(T0, controller, dt_s=DT_S, max_iter=max_iter, stop_mean_abs_error=stop,
                      stop_mean_abs_change=stop_change, f_px=THESIS_F_PX)
-
-
-def _oriented_like(task: TriangleTask, P: np.ndarray) -> np.ndarray:
-    """Apply the same vertex reordering as the task's reference triangle."""
-    P = np.asarray(P, dtype=float)
-    return P if np.allclose(_oriented(P), P) and task.P_ref is not None else P[[0, 2, 1]]
 
 
 def _plot_triangles(path: Path, title: str, views: list[tuple[np.ndarray, list, str, str]]):
@@ -259,7 +271,7 @@ def exp_multi(out: Path, quick: bool) -> dict:
     figs, curves = {}, {}
     for n in (2, 3):
         tasks = [TriangleTask(P, "moments") for P in tris[:n]]
-        moved = [rigid_transform(t.P_ref, _motion(*MOTIONS[i])) for i, t in enumerate(tasks)]
+        moved = [rigid_transform(P, _motion(*MOTIONS[i])) for i, P in enumerate(tris[:n])]
         for fusion in ("stacked", "averaged"):
             tr = servo_triangles(tasks, moved, T0, fusion=fusion, max_iter=600, stop=STOP,
                                  stop_change=1e-6)
