@@ -10,7 +10,7 @@
     <!-- no headlight: the laparoscope's tip light is the only strong light inside the abdomen -->
     <headlight ambient="0.08 0.08 0.08" diffuse="0 0 0" specular="0 0 0"/>
     <map znear="0.002" zfar="30"/>
-    <quality shadowsize="2048"/>
+    <quality shadowsize="2048" offsamples="0"/>
   </visual>
   <asset>
     <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.25 0.27 0.3" rgb2="0.2 0.22 0.25"

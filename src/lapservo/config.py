@@ -108,6 +108,10 @@ class RenderSection:
     width: int = _f(320, range=(16, 1920), doc="PARAMETERS.md: 320x240 CI, 640x480 review")
     height: int = _f(240, range=(16, 1440))
     fps_hz: float = _f(30.0, range=(1.0, 120.0), doc="PARAMETERS.md: 25-30 Hz")
+    msaa_samples: int = _f(
+        0, range=(0, 16), doc="off-screen multisampling; 4x costs ~4x the RGB time on a CPU "
+        "(llvmpipe) and changes only edge pixels (mean 0.1 grey level at 320x240)"
+    )
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,7 @@ def test_retraction_depth_within_15_percent_and_return_to_rest():
     rest = sc.liver_surface_vertices_liver()
     tv = probe.target_vertex
     ts, disp = _run(sc, probe.end_s + 1.5, fn=lambda s: (
-        (s.liver_surface_vertices_liver()[tv] - rest[tv]) @ probe.dir_liver))
+        (s.liver_surface_vertices_base()[tv] - rest[tv]) @ probe.dir_liver))
     hold = (ts > r.start_s + r.ramp_s + 0.3) & (ts < r.start_s + r.ramp_s + r.hold_s)
     assert disp[hold].mean() == pytest.approx(r.depth_m, rel=0.15)
     # The superior medial region moved with it; the far left lobe tip much less.

@@ -110,6 +110,12 @@ class Scene:
         T = self.T_world_liver
         return (self.liver_surface_vertices_world() - T[:3, 3]) @ T[:3, :3]
 
+    def liver_surface_vertices_base(self) -> np.ndarray:
+        """(N, 3) current surface vertices in the moving liver_base frame (breathing removed):
+        the deformation alone; equals ``liver_local.vertices`` at rest."""
+        p = self.data.mocap_pos[self.handles.base_mocap]
+        return (self.liver_surface_vertices_world() - p) @ self.T_world_liver[:3, :3]
+
     def liver_vertex_normals_world(self) -> np.ndarray:
         """(N, 3) current outward vertex normals, world frame."""
         from lapservo.scene.liver import vertex_normals
@@ -323,6 +329,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         if b.name.startswith(prefix) and b.name != liver_flex.BASE_BODY:
             b.gravcomp = 1.0  # the liver is carried by the viscera (PARAMETERS.md: no sag)
     model = spec.compile()
+    model.vis.quality.offsamples = int(cfg.render.msaa_samples)
     data = mujoco.MjData(model)
 
     arm_h = None
@@ -348,7 +355,8 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         rest_vertices_liver=mesh_l.vertices.copy(), flex_radius_m=params.radius_m,
     )
     probe_mocap = int(model.body_mocapid[model.body("probe").id])
-    drivers = make_drivers(cfg, handles, mesh_l, probe_mocap)
+    drivers = make_drivers(cfg, handles, mesh_l, probe_mocap,
+                           park_world=model.body_pos[model.body("probe").id].copy())
     # Orient the probe so its paddle faces the push direction, the shaft pointing back.
     probe = next(d for d in drivers if isinstance(d, deform.Probe)) if any(
         isinstance(d, deform.Probe) for d in drivers) else None
@@ -369,7 +377,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
 
 
 def make_drivers(cfg: SceneConfig, h: deform.LiverHandles, mesh_l: LiverMesh,
-                 probe_mocap: int) -> list:
+                 probe_mocap: int, park_world=(0.0, 0.0, -1.0)) -> list:
     """Drivers from the config, in order: breathing, retraction probe, region forces."""
     out: list = []
     b = cfg.breathing
@@ -389,6 +397,7 @@ def make_drivers(cfg: SceneConfig, h: deform.LiverHandles, mesh_l: LiverMesh,
         direction_liver=direction, start_s=r.start_s if r.enabled else 1e9,
         ramp_s=r.ramp_s, hold_s=r.hold_s, release_s=r.release_s, standoff_m=r.standoff_m,
         tip_half_thickness_m=r.paddle_thickness_m / 2, paddle_radius_m=r.paddle_radius_m,
+        park_world=park_world,
     )
     if r.enabled:
         out.append(probe)

@@ -97,8 +97,9 @@ class Probe:
     def __init__(self, handles: LiverHandles, probe_mocap: int, region_ids: np.ndarray,
                  depth_m=0.022, direction_liver=(0.0, 0.0, -1.0), start_s=0.5, ramp_s=1.0,
                  hold_s=1.0, release_s=1.0, standoff_m=0.005, tip_half_thickness_m=0.003,
-                 paddle_radius_m=0.015) -> None:
+                 paddle_radius_m=0.015, park_world=(0.0, 0.0, -1.0)) -> None:
         self.h = handles
+        self.park_world = np.asarray(park_world, dtype=float)
         self.probe_mocap = int(probe_mocap)
         d = np.asarray(direction_liver, dtype=float)
         self.dir_liver = d / np.linalg.norm(d)
@@ -154,7 +155,15 @@ class Probe:
         back = self.tip_half_thickness_m + self.h.flex_radius_m
         return self.target_rest_liver + self.dir_liver * (travel - back)
 
+    def active(self, t_s: float) -> bool:
+        """True from start_s to the end of the release (the probe is in the abdomen)."""
+        return self.start_s <= t_s <= self.end_s
+
     def apply(self, model, data, t_s: float) -> None:
+        if not self.active(t_s):
+            # parked out of the abdomen (its rest position in the model) so it hides nothing
+            data.mocap_pos[self.probe_mocap] = self.park_world
+            return
         base = data.mocap_pos[self.h.base_mocap]
         data.mocap_pos[self.probe_mocap] = base + self.h.R_world_liver @ self.tip_center_liver(t_s)
 
