@@ -44,3 +44,30 @@ def test_nonrigid_polygon_reduces_but_cannot_cancel_the_error():
     e = tr.mean_abs_error
     assert e[-1] < 0.5 * e[0]
     assert e[-1] > ch2.STOP  # a rigid camera cannot undo the shear
+
+
+def _random_pose(rng, scale_t=0.002, scale_r=0.05):
+    from lapservo.geometry import se3_exp
+
+    return se3_exp(np.concatenate([rng.normal(0, scale_t, 3), rng.normal(0, scale_r, 3)]))
+
+
+def test_line_state_matches_finite_differences_with_either_plane():
+    """L of the four lines (object plane moved into the camera frame, or a plane built from each
+    line alone) predicts the feature change of a small camera twist."""
+    from lapservo.features import line_error
+    from lapservo.geometry import se3_exp
+
+    rng = np.random.default_rng(3)
+    lines = ch2_lines_m()
+    for _ in range(5):
+        T = _random_pose(rng)
+        s0, L_obj = ch2.line_state(T, lines, CH2_PLANE_M)
+        _, L_own = ch2.line_state(T, lines, None)
+        np.testing.assert_allclose(L_own, L_obj, rtol=1e-9, atol=1e-9)
+        v = rng.normal(size=6)
+        h = 1e-7
+        sp, _ = ch2.line_state(T @ se3_exp(v * h), lines, CH2_PLANE_M)
+        sm, _ = ch2.line_state(T @ se3_exp(-v * h), lines, CH2_PLANE_M)
+        fd = line_error(sp, sm) / (2 * h)
+        np.testing.assert_allclose(L_obj @ v, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())

@@ -61,3 +61,22 @@ def test_deformed_triangle_moments_match_but_shape_cannot():
     assert tr.converged
     assert tr.metrics["err_px"][-1] > 100  # 4 moments matched, vertices are not
     assert np.all(np.diff(tr.mean_abs_error) <= 1e-12)
+
+
+def test_triangle_task_matrices_match_finite_differences():
+    """The desired-pose L of moments and of the three edge lines, against finite differences."""
+    from lapservo.geometry import se3_exp
+    from lapservo.kinematic import project_points
+
+    rng = np.random.default_rng(5)
+    P = np.array([[0.3, 0.2, 2.0], [-0.4, 0.1, 2.3], [0.1, -0.5, 1.8]])  # tilted plane
+    for kind in ("moments", "lines"):
+        task = ch3.TriangleTask(P, kind)
+        for _ in range(3):
+            v = rng.normal(size=6)
+            h = 1e-7
+            ep = task.error(project_points(se3_exp(v * h), task.P_ref)[0])
+            em = task.error(project_points(se3_exp(-v * h), task.P_ref)[0])
+            fd = (ep - em) / (2 * h)
+            np.testing.assert_allclose(task.L_star @ v, fd, rtol=1e-5,
+                                       atol=1e-6 * np.abs(fd).max(), err_msg=kind)
