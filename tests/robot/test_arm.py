@@ -191,3 +191,46 @@ def test_from_mapping_rejects_unknown_keys_with_location():
 def test_unreachable_home_is_a_clear_error():
     with pytest.raises(ValueError, match="home_trocar_m"):
         arm_mod.home_qpos(ArmConfig(home_trocar_m=(2.0, 0.0, 0.3)))
+
+
+def test_laparoscope_template_compiles_on_its_own():
+    from lapservo.scene.laparoscope import LAPAROSCOPE_XML
+
+    model = mujoco.MjModel.from_xml_path(str(LAPAROSCOPE_XML))
+    assert model.ncam == 1 and model.nsite == 4 and model.nlight == 1
+
+
+@pytest.mark.parametrize("scope_type", ["0deg", "30deg"])
+def test_rendered_marker_lands_where_the_camera_model_projects_it(scope_type):
+    """Optics check on a real render: a small sphere placed off-centre in front of the tip
+    camera appears at the pixel PinholeCamera.project predicts from home_scope_pose (< 1 px)."""
+    from lapservo.camera import PinholeCamera, world_to_camera
+
+    cfg = ArmConfig(scope_type=scope_type)
+    pose = home_scope_pose(cfg)
+    T = pose["T_world_cam"]
+    P_cam = np.array([0.012, -0.008, 0.09])  # right of and above the optical axis, 90 mm away
+    P_world = T[:3, :3] @ P_cam + T[:3, 3]
+    root = build_arm(cfg)
+    root.worldbody.add(
+        "geom", name="marker", type="sphere", size=[0.002], pos=P_world, rgba=[0, 1, 0, 1],
+        contype=0, conaffinity=0,
+    )
+    root.visual.headlight.ambient = [1, 1, 1]
+    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    W, H = 320, 240
+    cam = PinholeCamera(W, H, cfg.camera_fovy_deg)
+    uv = cam.project(world_to_camera(T, P_world[None]))[0]
+    with mujoco.Renderer(model, H, W) as r:
+        r.enable_segmentation_rendering()
+        r.update_scene(data, camera=CAMERA_NAME)
+        seg = r.render()
+    mask = seg[:, :, 0] == model.geom("marker").id
+    assert mask.sum() > 10
+    vs, us = np.nonzero(mask)
+    # pixel centres: column u covers [u, u+1), its centre is u + 0.5 in continuous coordinates
+    centroid = np.array([us.mean() + 0.5, vs.mean() + 0.5])
+    assert np.linalg.norm(centroid - uv) < 1.0, (centroid, uv)
