@@ -26,6 +26,7 @@ import numpy as np
 from lapservo.camera import PinholeCamera, world_to_camera
 from lapservo.config import ConfigError, SceneConfig
 from lapservo.control.servo import ServoConfig, ServoMeasurement, servo_step
+from lapservo.control.weighted_ls import rcm_twist_basis
 from lapservo.geometry import adjoint, pose_error, se3_inv, triangle_areas_2d
 from lapservo.metrics import MetricsLog
 from lapservo.run_config import RunConfig
@@ -170,6 +171,18 @@ def _rate_limit(v: np.ndarray, v_prev: np.ndarray, max_change: tuple[float, floa
     return out
 
 
+def _cap_scope_speed(v, T_cam, trocar, shaft_axis, caps) -> np.ndarray:
+    """Scale a feedback twist down so its pan/tilt, roll and insertion rates respect the scope
+    speed caps (rad/s, rad/s, m/s); the direction is kept."""
+    B = rcm_twist_basis(T_cam, trocar, shaft_axis)
+    u = np.linalg.lstsq(B, v, rcond=None)[0]  # (w_cam (3,), insertion)
+    a = T_cam[:3, :3].T @ shaft_axis
+    w_roll = float(u[:3] @ a)
+    w_pan_tilt = float(np.linalg.norm(u[:3] - w_roll * a))
+    ratio = max(w_pan_tilt / caps[0], abs(w_roll) / caps[1], abs(u[3]) / caps[2], 1.0)
+    return v / ratio
+
+
 def _rcm_error_m(T_world_cam: np.ndarray, R_scope_cv: np.ndarray, trocar: np.ndarray) -> float:
     axis = (T_world_cam[:3, :3] @ R_scope_cv.T)[:, 2]
     d = trocar - T_world_cam[:3, 3]
@@ -270,6 +283,12 @@ def run_closed_loop(
         thesis_floor_px2=cc.thesis_floor_px2,
         deformation_floor=cc.deformation_floor,
         min_triangles=cc.min_triangles,
+    )
+    lim = PlanLimits()
+    speed_caps = (
+        np.radians(lim.pan_tilt_speed_deg_s),
+        np.radians(lim.roll_speed_deg_s),
+        lim.insertion_speed_m_s,
     )
     lag = int(round(cc.latency_s * fps))
     delayed: deque = deque(maxlen=lag + 1)
@@ -374,12 +393,15 @@ def run_closed_loop(
                 area_ref_px2=triangle_areas_2d(uv_ref, faces),
                 roi=roi_tri,
             )
-            out = servo_step(servo_cfg, meas, camera)
+            shaft_axis = T_cam[:3, :3] @ R_sc.T[:, 2]
+            basis = rcm_twist_basis(T_cam, trocar, shaft_axis) if cc.rcm_subspace else None
+            out = servo_step(servo_cfg, meas, camera, basis=basis)
             if out.case == "fallback":
                 fallbacks += 1
                 reason = out.info.get("reason", "?")
                 fallback_reasons[reason] = fallback_reasons.get(reason, 0) + 1
-            v_fb = _rate_limit(out.twist, v_fb_prev, cc.max_twist_change, dt_frame)
+            v_fb = _cap_scope_speed(out.twist, T_cam, trocar, shaft_axis, speed_caps)
+            v_fb = _rate_limit(v_fb, v_fb_prev, cc.max_twist_change, dt_frame)
             v_fb_prev = v_fb
             v = _feedforward(traj, t, dt_frame, T_cam) + v_fb
             c3 = time.perf_counter()

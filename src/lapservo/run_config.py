@@ -47,6 +47,9 @@ class ControllerSection:
         length=2,
         doc="largest change of the feedback twist per second^2: (m/s^2, rad/s^2); no jumps",
     )
+    rcm_subspace: bool = _f(
+        True, doc="solve for the 4 trocar-feasible DoF (pan, tilt, roll, insertion), not 6"
+    )
     latency_s: float = _f(0.0, range=(0.0, 1.0), doc="added measurement latency")
     pixel_noise_px: float = _f(0.0, range=(0.0, 20.0), doc="Gaussian noise on tracked pixels")
 

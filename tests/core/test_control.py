@@ -229,3 +229,41 @@ def test_points_fast_path_equals_mesh_solve(mode):
     fast = weighted_ls_correction_points(xy, Z, xy - xy0, F, w, mode, xy0, Z0)
     np.testing.assert_allclose(fast.dc, ref.dc, rtol=1e-9, atol=1e-14)
     assert fast.case == ref.case and fast.residual == pytest.approx(ref.residual, rel=1e-7)
+
+
+def test_rcm_basis_keeps_the_shaft_through_the_trocar_and_restricted_ls_is_exact():
+    from lapservo.control import rcm_twist_basis
+
+    rng = np.random.default_rng(7)
+    trocar = np.array([0.1, -0.05, 0.4])
+    T = look_at(trocar + np.array([0.02, 0.01, -0.08]), [0, 0, 0], up=[0, 1, 0])
+    axis = T[:3, 3] - trocar
+    axis /= np.linalg.norm(axis)
+    B = rcm_twist_basis(T, trocar, axis)
+
+    def shaft_dist(Tc, a):
+        d = trocar - Tc[:3, 3]
+        return np.linalg.norm(d - (d @ a) * a)
+
+    R0T = T[:3, :3].T
+    for _ in range(5):
+        u = rng.normal(size=4)
+        for h in (1e-3, 1e-4):
+            T2 = T @ se3_exp(B @ u * h)
+            a2 = T2[:3, :3] @ (R0T @ axis)  # the shaft is rigid in the camera frame
+            assert shaft_dist(T2, a2) < 50 * h**2  # second order only
+    # Restricted solve equals the explicit least squares over W B.
+    V, F, T_ref = _mesh_view(6)
+    xy0, Z0 = observe(T_ref, V)
+    xy, Z = observe(T_ref, V + np.array([0.01, -0.004, 0.002]))
+    Bm = rcm_twist_basis(T_ref, T_ref[:3, 3] - 0.07 * T_ref[:3, 2], T_ref[:3, 2])
+    w = rng.uniform(0.5, 2.0, len(F))
+    r = weighted_ls_correction_points(xy, Z, xy - xy0, F, w, basis=Bm)
+    Lv = point_interaction_matrices(xy, Z)
+    W = (Lv[F] * w[:, None, None, None]).reshape(-1, 6)
+    E = ((xy - xy0)[F] * w[:, None, None]).reshape(-1)
+    u = -np.linalg.lstsq(W @ Bm, E, rcond=None)[0]
+    assert r.case == "full_column" and r.rank == 4
+    np.testing.assert_allclose(r.dc, Bm @ u, rtol=1e-8, atol=1e-13)
+    gen = weighted_ls_correction(Lv[F].reshape(-1, 6, 6), (xy - xy0)[F].reshape(-1, 6), w, basis=Bm)
+    np.testing.assert_allclose(gen.dc, r.dc, rtol=1e-8, atol=1e-13)

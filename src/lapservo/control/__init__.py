@@ -9,6 +9,7 @@ from lapservo.control.ibvs import INTERACTION_MODES, ibvs_twist, select_interact
 from lapservo.control.weighted_ls import (
     RANK_CASES,
     LSCorrection,
+    rcm_twist_basis,
     weighted_ls_correction,
     weighted_ls_correction_mesh,
     weighted_ls_correction_points,
@@ -33,6 +34,7 @@ __all__ = [
     "fuse_averaged",
     "fuse_stacked",
     "ibvs_twist",
+    "rcm_twist_basis",
     "roi_weights",
     "select_interaction",
     "thesis_weights",

@@ -109,8 +109,19 @@ def usable_triangles(m: ServoMeasurement, min_area_px2: float) -> tuple[np.ndarr
     return ok, a
 
 
-def servo_step(cfg: ServoConfig, m: ServoMeasurement, camera: PinholeCamera) -> ServoOutput:
-    """Feedback twist for one frame (see the module docstring for the controllers)."""
+def servo_step(
+    cfg: ServoConfig,
+    m: ServoMeasurement,
+    camera: PinholeCamera,
+    basis: np.ndarray | None = None,
+) -> ServoOutput:
+    """Feedback twist for one frame (see the module docstring for the controllers).
+
+    ``basis`` (6, k) restricts the twist to the motions the camera can make; for a scope through a
+    trocar use :func:`lapservo.control.weighted_ls.rcm_twist_basis` (4 DoF: pan, tilt, roll,
+    insertion). Without it the controllers command a free 6-DoF twist, as in the thesis; through a
+    trocar the IK would then realize only its RCM-feasible part, which need not reduce the error.
+    """
     T = len(m.faces)
     zeros = np.zeros(T)
     if cfg.name == "open_loop":
@@ -133,7 +144,7 @@ def servo_step(cfg: ServoConfig, m: ServoMeasurement, camera: PinholeCamera) -> 
                 thesis_weights(a, m.area_ref_px2), cfg.thesis_floor_px2, roi=roi, visible=used
             )
         res = weighted_ls_correction_points(
-            xy, m.Z_m, xy - xy0, f, w, cfg.interaction, xy0, m.Z_ref_m
+            xy, m.Z_m, xy - xy0, f, w, cfg.interaction, xy0, m.Z_ref_m, basis=basis
         )
         if res.case == "none":
             return ServoOutput(np.zeros(6), "fallback", n_used, w, used, {"reason": "rank"})
@@ -158,7 +169,12 @@ def servo_step(cfg: ServoConfig, m: ServoMeasurement, camera: PinholeCamera) -> 
     else:
         wu = deformation_ratio_weights(a[used], m.area_ref_px2[used]) + cfg.deformation_floor
         wu = wu * roi[used]
-    fused = fuse_averaged(es, Ls, cfg.gain, wu)
+    if basis is not None:
+        B = np.asarray(basis, dtype=float)
+        u_i = -cfg.gain * np.einsum("pij,pj->pi", np.linalg.pinv(Ls @ B), es)
+        twist = B @ ((wu @ u_i) / wu.sum()) if wu.sum() > 0 else np.zeros(6)
+    else:
+        twist = fuse_averaged(es, Ls, cfg.gain, wu).twist
     w = zeros.copy()
     w[used] = wu
-    return ServoOutput(fused.twist, "averaged", n_used, w, used)
+    return ServoOutput(twist, "averaged", n_used, w, used)

@@ -43,21 +43,63 @@ class LSCorrection:
     residual: float
 
 
-def _solve_normal(H: np.ndarray, g: np.ndarray, EtE: float, n_rows: int, rank_tol: float):
-    lam, Q = np.linalg.eigh(H)
+def _solve_normal(
+    H: np.ndarray,
+    g: np.ndarray,
+    EtE: float,
+    n_rows: int,
+    rank_tol: float,
+    basis: np.ndarray | None = None,
+):
+    """Full-column-rank solve of the normal equations, optionally in a twist subspace.
+
+    With ``basis`` B (6, k) the twist is restricted to ``dc = B u`` (e.g. the motions a scope can
+    make through its trocar): ``u = -(B^T H B)^-1 B^T g`` and full column rank means rank k.
+    """
+    B = None if basis is None else np.asarray(basis, dtype=float)
+    Hr, gr = (H, g) if B is None else (B.T @ H @ B, B.T @ g)
+    k = Hr.shape[0]
+    lam, Q = np.linalg.eigh(Hr)
     lam = np.clip(lam, 0.0, None)
     s = np.sqrt(lam)
     smax = float(s.max()) if s.size else 0.0
     rank = int(np.sum(s > rank_tol * smax)) if smax > 0 else 0
-    if rank == 6:
-        dc = -(Q @ ((Q.T @ g) / lam))
+    if rank == k:
+        u = -(Q @ ((Q.T @ gr) / lam))
+        dc = u if B is None else B @ u
         res2 = EtE + 2.0 * g @ dc + dc @ H @ dc
         return dc, "full_column", rank, float(np.sqrt(max(res2, 0.0)))
     return None, None, rank, None
 
 
+def rcm_twist_basis(
+    T_world_cam: np.ndarray, trocar_world: np.ndarray, shaft_axis_world: np.ndarray
+):
+    """(6, 4) basis of the camera twists allowed by a trocar (remote centre of motion).
+
+    Columns: rotations about the trocar point (3, camera-frame angular velocity w, with the linear
+    part ``w x r``, r = camera origin minus trocar) and insertion along the shaft (1). Any
+    ``B @ u`` keeps the shaft through the trocar to first order.
+    """
+    T = np.asarray(T_world_cam, dtype=float)
+    R = T[:3, :3]
+    r = R.T @ (T[:3, 3] - np.asarray(trocar_world, dtype=float))
+    a = R.T @ np.asarray(shaft_axis_world, dtype=float)
+    a = a / np.linalg.norm(a)
+    B = np.zeros((6, 4))
+    # w x r = -r x w = -[r]x w
+    B[:3, :3] = -np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    B[3:, :3] = np.eye(3)
+    B[:3, 3] = a
+    return B
+
+
 def weighted_ls_correction(
-    Ls: np.ndarray, errors: np.ndarray, weights: np.ndarray, rank_tol: float = 1e-6
+    Ls: np.ndarray,
+    errors: np.ndarray,
+    weights: np.ndarray,
+    rank_tol: float = 1e-6,
+    basis: np.ndarray | None = None,
 ) -> LSCorrection:
     """Weighted LS correction over P primitives with k features each.
 
@@ -66,6 +108,8 @@ def weighted_ls_correction(
         errors: (P, k) feature errors im - im0 (current minus reference).
         weights: (P,) non-negative weights w_i.
         rank_tol: relative singular-value tolerance of the rank test.
+        basis: optional (6, k) twist basis; the correction is restricted to its span
+            (e.g. :func:`rcm_twist_basis`), and the rank cases count k columns.
     """
     L = np.asarray(Ls, dtype=float)
     e = np.asarray(errors, dtype=float)
@@ -81,22 +125,25 @@ def weighted_ls_correction(
     act = w > 0
     W = (L[act] * w[act, None, None]).reshape(-1, 6)
     E = (e[act] * w[act, None]).reshape(-1)
-    return _finish(W.T @ W, W.T @ E, float(E @ E), W, E, rank_tol)
+    return _finish(W.T @ W, W.T @ E, float(E @ E), W, E, rank_tol, basis)
 
 
-def _finish(H, g, EtE, W_small, E_small, rank_tol) -> LSCorrection:
+def _finish(H, g, EtE, W_small, E_small, rank_tol, basis=None) -> LSCorrection:
     n_rows = 0 if W_small is None else int(W_small.shape[0])
-    if W_small is None or n_rows >= 6:
-        dc, case, rank, res = _solve_normal(H, g, EtE, n_rows, rank_tol)
+    k = 6 if basis is None else np.asarray(basis).shape[1]
+    if W_small is None or n_rows >= k:
+        dc, case, rank, res = _solve_normal(H, g, EtE, n_rows, rank_tol, basis)
         if case is not None:
             return LSCorrection(dc, case, rank, n_rows, res)
         return LSCorrection(np.zeros(6), "none", rank, n_rows, float(np.sqrt(EtE)))
     if n_rows == 0:
         return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
-    s = np.linalg.svd(W_small, compute_uv=False)
+    Wb = W_small if basis is None else W_small @ np.asarray(basis, dtype=float)
+    s = np.linalg.svd(Wb, compute_uv=False)
     rank = int(np.sum(s > rank_tol * s[0])) if s[0] > 0 else 0
     if rank == n_rows:
-        dc = -W_small.T @ np.linalg.solve(W_small @ W_small.T, E_small)
+        u = -Wb.T @ np.linalg.solve(Wb @ Wb.T, E_small)
+        dc = u if basis is None else np.asarray(basis, dtype=float) @ u
         return LSCorrection(
             dc, "full_row", rank, n_rows, float(np.linalg.norm(W_small @ dc + E_small))
         )
@@ -185,6 +232,7 @@ def weighted_ls_correction_points(
     xy_ref: np.ndarray | None = None,
     Z_ref: np.ndarray | None = None,
     rank_tol: float = 1e-6,
+    basis: np.ndarray | None = None,
 ) -> LSCorrection:
     """Fast path of :func:`weighted_ls_correction_mesh` for point features (no (N,2,6) array).
 
@@ -196,6 +244,7 @@ def weighted_ls_correction_points(
         xy, err: (N, 2) current normalized coordinates and errors xy - xy_ref.
         Z: (N,) current depths (> 0 where a weighted face uses the vertex).
         faces: (T, 3) vertex indices; weights: (T,) >= 0.
+        basis: optional (6, k) twist basis (see :func:`weighted_ls_correction`).
     """
     f = np.asarray(faces)
     w = np.asarray(weights, dtype=float).reshape(-1)
@@ -230,7 +279,7 @@ def weighted_ls_correction_points(
     es = np.concatenate([e[:, 0] * s, e[:, 1] * s])
     H = A @ A.T
     g = A @ es
-    dc, case, rank, res = _solve_normal(H, g, float(es @ es), n_act * 6, rank_tol)
+    dc, case, rank, res = _solve_normal(H, g, float(es @ es), n_act * 6, rank_tol, basis)
     if case is None:
         return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(es @ es)))
     return LSCorrection(dc, case, rank, n_act * 6, res)

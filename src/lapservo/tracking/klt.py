@@ -43,12 +43,28 @@ class KLTConfig:
         max_level: pyramid levels of the optional frame-to-frame LK (0 = no pyramid).
         refine_level: pyramid levels of the reference LK; with the default 15 px window,
             2 levels capture inter-frame motions up to about 20 px.
-        frame_to_frame: run a frame-to-frame LK first to get the initial guesses and the
-            homography (for fast image motion; one more LK call). Off: the previous
-            positions and homography are the initial guesses.
-        fb_check: run the backward LK of the forward-backward check (one more LK call).
+        frame_to_frame: run a frame-to-frame LK first: initial guesses, the homography, and
+            the fallback ("coasting") track while the reference appearance does not match.
+            Off: one LK call less; the previous positions and homography are the guesses
+            and a vertex whose reference match fails is invalid at once.
+        fb_check: run the backward LK of the forward-backward check (one more LK call);
+            ``reference="homography"`` only.
+        reference: how the reference appearance is matched. ``"affine"``: each vertex's
+            reference patch is warped by the local affine map of its neighbours and refined
+            by inverse-compositional LK with gain/offset normalisation (robust to view
+            changes on the curved liver). ``"homography"``: OpenCV LK from the reference
+            image warped by one global homography (cheaper, biased under strong view change).
+        lk_iters_ref, converge_px: most iterations of the affine refinement (a vertex stops
+            once its step is below 0.02 px) and the largest last step (px) counted as
+            converged.
+        max_coast_frames: longest run of frames a vertex stays valid on its frame-to-frame
+            track alone (3 s at 30 Hz).
+        coast_ncc_min, coast_ncc_drop: coasting also needs the reference NCC to stay above
+            ``coast_ncc_min`` and to fall by at most ``coast_ncc_drop`` per frame (an occluder
+            sliding over a vertex makes it fall fast; a view change, slowly).
         lk_iters, lk_eps: LK stopping criteria (iterations, pixel step).
-        fb_max_px: maximum forward-backward error of the reference LK.
+        fb_max_px: maximum forward-backward error of the reference LK (homography mode; in
+            affine mode the last LK step must be below ``converge_px`` instead).
         patch_px: side of the NCC patch (odd).
         ncc_min: minimum NCC of current vs (warped) reference patch, in [-1, 1].
         coherence_max_px: maximum distance between a vertex and its neighbours' local-affine
@@ -65,13 +81,19 @@ class KLTConfig:
     win_px: int = 15
     max_level: int = 3
     refine_level: int = 2
-    frame_to_frame: bool = False
+    frame_to_frame: bool = True
     fb_check: bool = True
+    max_coast_frames: int = 90
+    reference: str = "affine"
+    lk_iters_ref: int = 10
+    converge_px: float = 0.1
+    coast_ncc_min: float = 0.5
+    coast_ncc_drop: float = 0.08
     lk_iters: int = 20
     lk_eps: float = 0.01
     fb_max_px: float = 0.8
     patch_px: int = 11
-    ncc_min: float = 0.8
+    ncc_min: float = 0.9
     coherence_max_px: float = 2.0
     min_area_ratio: float = 0.25
     border_px: float = 4.0
@@ -94,6 +116,12 @@ class KLTConfig:
             raise bad("refine_level", "0..6")
         if not -1.0 <= self.ncc_min < 1.0:
             raise bad("ncc_min", "[-1, 1)")
+        if self.reference not in ("affine", "homography"):
+            raise bad("reference", "'affine' or 'homography'")
+        if self.lk_iters_ref < 1:
+            raise bad("lk_iters_ref", "integer >= 1")
+        if self.max_coast_frames < 0:
+            raise bad("max_coast_frames", "integer >= 0")
         if self.reacquire_frames < 1:
             raise bad("reacquire_frames", "integer >= 1")
         if self.max_neighbours < 3:
@@ -167,8 +195,8 @@ def homography_area_ratio(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 
 def local_affine(
-    uv0: np.ndarray, uv: np.ndarray, nbrs: np.ndarray, use: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    uv0: np.ndarray, uv: np.ndarray, nbrs: np.ndarray, use: np.ndarray, return_A: bool = False
+) -> tuple[np.ndarray, ...]:
     """Per-vertex affine map from reference to current positions, fitted on its neighbours.
 
     Args:
@@ -180,6 +208,8 @@ def local_affine(
         pred (N, 2) position of each vertex predicted by its neighbours' affine map (the vertex
         itself is excluded from its own fit), det (N,) the map's area ratio, count (N,) the
         number of neighbours used. pred/det are NaN where fewer than 3 neighbours are usable.
+        With ``return_A`` also A (N, 2, 2), the linear part (current = A @ reference + b),
+        NaN where unavailable.
     """
     have = nbrs >= 0
     j = np.where(have, nbrs, 0)
@@ -205,7 +235,103 @@ def local_affine(
         params = np.linalg.solve(M[ok], rhs[ok])  # (n_ok, 3, 2): rows A^T (2) then b
         pred[ok] = params[:, 2, :]
         det[ok] = np.linalg.det(params[:, :2, :])
+    if return_A:
+        A = np.full((uv.shape[0], 2, 2), np.nan)
+        if ok.any():
+            A[ok] = params[:, :2, :].transpose(0, 2, 1)
+        return pred, det, count, A
     return pred, det, count
+
+
+def homography_jacobian(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) Jacobian d H(uv) / d uv of homography ``H`` at (N, 2) pixels."""
+    uv = np.asarray(uv, dtype=float)
+    w = uv @ H[2, :2] + H[2, 2]
+    p = apply_homography(H, uv)
+    return (H[None, :2, :2] - p[:, :, None] * H[None, 2, None, :2]) / w[:, None, None]
+
+
+def affine_templates(
+    ref: np.ndarray, uv0: np.ndarray, A: np.ndarray, half: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Reference patches warped into the current view by per-vertex affine maps.
+
+    ``T_i(o) = ref(uv0_i + A_i^-1 o)`` for integer offsets ``o`` in [-half, half]^2, so that
+    ``T_i`` looks like the current image around vertex i. Returns T (N, p, p) float32 and its
+    central-difference gradients gx, gy (N, p, p) along u and v.
+    """
+    n = uv0.shape[0]
+    p = 2 * half + 1
+    o = np.arange(-half - 1, half + 2, dtype=np.float64)  # one extra ring for the gradients
+    ou, ov = np.meshgrid(o, o)  # (p+2, p+2): ou varies along columns
+    Ainv = np.linalg.inv(A)  # (N, 2, 2)
+    mx = uv0[:, 0, None, None] + Ainv[:, 0, 0, None, None] * ou + Ainv[:, 0, 1, None, None] * ov
+    my = uv0[:, 1, None, None] + Ainv[:, 1, 0, None, None] * ou + Ainv[:, 1, 1, None, None] * ov
+    q = p + 2
+    big = cv2.remap(
+        ref,
+        mx.reshape(n * q, q).astype(np.float32),
+        my.reshape(n * q, q).astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    ).reshape(n, q, q)
+    big = big.astype(np.float32)
+    T = big[:, 1:-1, 1:-1]
+    gx = 0.5 * (big[:, 1:-1, 2:] - big[:, 1:-1, :-2])
+    gy = 0.5 * (big[:, 2:, 1:-1] - big[:, :-2, 1:-1])
+    return T, gx, gy
+
+
+def refine_translation(
+    img: np.ndarray,
+    T: np.ndarray,
+    gx: np.ndarray,
+    gy: np.ndarray,
+    uv_init: np.ndarray,
+    iters: int = 4,
+    step_eps_px: float = 0.02,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse-compositional Lucas-Kanade (translation) of templates T (N, p, p) in ``img``.
+
+    Brightness gain and offset between template and image are removed per patch (zero mean,
+    matched standard deviation), so smooth lighting changes do not bias the estimate.
+
+    Returns the refined (N, 2) positions, the last step length (N,) in pixels and the NCC (N,)
+    of template and image patch at the result.
+    """
+    half = T.shape[1] // 2
+    n = T.shape[0]
+    Tz = T - T.mean(axis=(1, 2), keepdims=True)
+    t_std = np.sqrt((Tz * Tz).mean(axis=(1, 2))) + 1e-6
+    Tn = Tz / t_std[:, None, None]
+    gxn = gx / t_std[:, None, None]
+    gyn = gy / t_std[:, None, None]
+    hxx = (gxn * gxn).sum(axis=(1, 2))
+    hxy = (gxn * gyn).sum(axis=(1, 2))
+    hyy = (gyn * gyn).sum(axis=(1, 2))
+    det = hxx * hyy - hxy * hxy
+    ok = det > 1e-9
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    uv = np.array(uv_init, dtype=float)
+    step = np.full(n, np.inf)
+    act = np.arange(n)  # vertices still moving by more than step_eps_px
+    for _ in range(iters):
+        if act.size == 0:
+            break
+        I = sample_patches(img, uv[act], half)
+        Iz = I - I.mean(axis=(1, 2), keepdims=True)
+        i_std = np.sqrt((Iz * Iz).mean(axis=(1, 2))) + 1e-6
+        e = Iz / i_std[:, None, None] - Tn[act]
+        bx = (gxn[act] * e).sum(axis=(1, 2))
+        by = (gyn[act] * e).sum(axis=(1, 2))
+        du = inv[act] * (hyy[act] * bx - hxy[act] * by)
+        dv = inv[act] * (hxx[act] * by - hxy[act] * bx)
+        uv[act, 0] -= du
+        uv[act, 1] -= dv
+        step[act] = np.hypot(du, dv)
+        act = act[~(step[act] < step_eps_px)]
+    I = sample_patches(img, uv, half)
+    return uv, step, ncc(T, I)
 
 
 class KLTTracker:
@@ -241,6 +367,7 @@ class KLTTracker:
         self._ids = ids
         self._uv0 = uv0
         self._ref_gray = to_gray(rgb)
+        self._ref_f32 = self._ref_gray.astype(np.float32)
         self._nbrs = tracked_neighbours(ids, uv0, faces, max_neighbours=cfg.max_neighbours)
         self._win = (cfg.win_px, cfg.win_px)
         self._criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.lk_iters, cfg.lk_eps)
@@ -248,6 +375,8 @@ class KLTTracker:
         self._uv = uv0.copy()
         self._valid = self._in_image(uv0)
         self._streak = np.zeros(ids.size, dtype=np.int64)
+        self._coast = np.zeros(ids.size, dtype=np.int64)
+        self._ncc_prev = np.ones(ids.size)
         self._H = np.eye(3)
         self._half = cfg.patch_px // 2
         self._registered = True
@@ -276,25 +405,177 @@ class KLTTracker:
         self._require()
         cfg = self.config
         gray = to_gray(frame_rgb(frame, self._hw))
-        # OpenCV 5.1's Python binding no longer accepts pyramids from buildOpticalFlowPyramid
-        # in calcOpticalFlowPyrLK, so each call builds its own (about 0.1 ms at 320x240).
         n = self._ids.size
         uv0 = self._uv0
+        was = self._valid
 
-        # 1. Initial guesses and the reference -> current homography.
+        # 1. Frame-to-frame LK of the valid vertices (initial guesses, and the fallback while
+        #    the reference appearance does not match), then the reference -> current homography.
         if cfg.frame_to_frame:
-            guess, H = self._frame_to_frame_guess(gray)
+            p_ff, ff_ok, ncc_ff = self._frame_to_frame(gray)
         else:
-            # Last frame's positions (lost vertices: their predictions) and homography; the
-            # reference LK below absorbs the inter-frame motion through its pyramid.
-            guess, H = self._uv.copy(), self._H
+            p_ff, ff_ok, ncc_ff = self._uv.copy(), np.zeros(n, bool), np.zeros(n)
+            p_ff[~was] = np.nan
+        have = ff_ok if cfg.frame_to_frame else was
+        if cfg.frame_to_frame and have.sum() >= 8:
+            H_ff, _ = cv2.findHomography(uv0[have], p_ff[have], cv2.RANSAC, cfg.ransac_px)
+            if H_ff is not None and np.isfinite(H_ff).all() and abs(H_ff[2, 2]) > 1e-12:
+                self._H = H_ff / H_ff[2, 2]
+        H = self._H
+        guess = np.where(have[:, None], p_ff, self._uv)
+        # Lost vertices: guess from tracked neighbours (local affine), else from the homography.
+        lost_in = ~have
+        if lost_in.any():
+            pred_nb, _, _ = local_affine(uv0, np.where(have[:, None], p_ff, 0.0), self._nbrs, have)
+            g = pred_nb[lost_in]
+            bad = ~np.isfinite(g).all(axis=1)
+            g[bad] = apply_homography(H, uv0[lost_in][bad])
+            guess[lost_in] = g
+        guess = np.clip(guess, -1e4, 1e4)
 
-        # 2. Drift-free re-tracking from the reference image warped by H.
+        # 2. Drift control: re-track every vertex against its reference appearance.
+        if cfg.reference == "affine":
+            r, fb, ncc_ref, lk_ok, T_ref = self._refine_affine(gray, guess, have, H)
+        else:
+            r, fb, ncc_ref, lk_ok, T_ref = self._refine_homography(gray, guess, H)
+
+        # 3. Appearance against the reference (NCC), forward-backward, agreement with the
+        #    frame-to-frame track: "anchored" measurements.
+        jump = np.linalg.norm(r - guess, axis=1)
+        anchored = lk_ok & (fb <= cfg.fb_max_px) & (ncc_ref >= cfg.ncc_min)
+        anchored &= ~have | (jump <= cfg.reacquire_max_px)
+        # Coasting: a valid vertex whose reference match fails (strong view change, specular
+        # highlight) keeps its frame-to-frame track while that track looks like the previous
+        # frame, for at most max_coast_frames (drift accumulates only meanwhile).
+        coasting = (
+            cfg.frame_to_frame
+            & was
+            & ff_ok
+            & ~anchored
+            & (ncc_ff >= cfg.ncc_min)
+            & (self._coast < cfg.max_coast_frames)
+        )
+        ncc_coast = np.full(n, -1.0)
+        ic = np.flatnonzero(coasting)
+        if ic.size:
+            # The reference appearance at the coasting position itself: an occluder sliding
+            # over the patch drops it within a few frames; a view change, slowly.
+            ncc_coast[ic] = ncc(
+                T_ref[ic], sample_patches(gray.astype(np.float32), p_ff[ic], T_ref.shape[1] // 2)
+            )
+        coasting &= (ncc_coast >= cfg.coast_ncc_min) & (
+            self._ncc_prev - ncc_coast <= cfg.coast_ncc_drop
+        )
+        pos = np.where(anchored[:, None], r, np.where(coasting[:, None], p_ff, guess))
+        inside = self._in_image(pos)
+        cand = (anchored | coasting) & inside
+
+        # 4. Mesh coherence: two passes of leave-one-out local-affine fits.
+        pred, det, cnt = local_affine(uv0, pos, self._nbrs, cand)
+        resid = np.linalg.norm(pos - pred, axis=1)
+        coherent = ~(resid > cfg.coherence_max_px)  # NaN (too few neighbours) passes here
+        pred, det, cnt = local_affine(uv0, pos, self._nbrs, cand & coherent)
+        resid = np.linalg.norm(pos - pred, axis=1)
+        coherent = ~(resid > cfg.coherence_max_px)
+        # Where too few neighbours are valid to judge, compare with the global homography
+        # instead, with twice the tolerance (the homography ignores local deformation).
+        lone = cand & ~np.isfinite(resid)
+        if lone.any():
+            r_h = np.linalg.norm(pos[lone] - apply_homography(H, uv0[lone]), axis=1)
+            coherent[lone] = r_h <= 2.0 * cfg.coherence_max_px
+        area_ref = homography_area_ratio(H, uv0)
+        flat = (det / area_ref) < cfg.min_area_ratio  # NaN -> False: cannot judge, keep
+        # A coasting vertex must be confirmed by enough valid neighbours.
+        good = cand & coherent & ~flat & ~(coasting & ~np.isfinite(resid))
+
+        # 5. Hysteresis for re-acquisition of lost vertices (anchored measurements only).
+        self._streak = np.where(good & anchored, self._streak + 1, 0)
+        valid = good & (was | (self._streak >= cfg.reacquire_frames))
+        self._coast = np.where(valid & coasting, self._coast + 1, 0)
+
+        # 6. Positions: measurements where valid, neighbour predictions elsewhere.
+        out = pos.copy()
+        lost = ~valid
+        if lost.any():
+            p_nb, _, _ = local_affine(uv0, pos, self._nbrs, valid)
+            p_lost = p_nb[lost]
+            bad = ~np.isfinite(p_lost).all(axis=1)
+            p_lost[bad] = apply_homography(H, uv0[lost][bad])
+            out[lost] = p_lost
+        score = np.where(anchored, ncc_ref, ncc_coast)
+        conf = np.clip((score - cfg.ncc_min) / (1.0 - cfg.ncc_min), 0.0, 1.0)
+        conf *= np.where(anchored, np.exp(-((fb / cfg.fb_max_px) ** 2)), 0.5)
+        conf = np.where(valid, conf, 0.0)
+
+        # 7. Homography for the next frame, on the accepted measurements (outliers are gone).
+        if valid.sum() >= 8:
+            H_new, _ = cv2.findHomography(uv0[valid], out[valid], 0)
+            if H_new is not None and np.isfinite(H_new).all() and abs(H_new[2, 2]) > 1e-12:
+                self._H = H_new / H_new[2, 2]
+        self._uv = out
+        self._valid = valid
+        self._prev_gray = gray
+        self._ncc_prev = np.where(valid, np.where(anchored, ncc_ref, ncc_coast), 1.0)
+        self.last_diagnostics = {
+            "fb_px": fb,
+            "ncc": ncc_ref,
+            "ncc_ff": ncc_ff,
+            "anchored": anchored,
+            "coasting": coasting & valid,
+            "ncc_coast": ncc_coast,
+            "coherence_resid_px": resid,
+            "area_ratio": det / area_ref,
+            "neighbours_used": cnt,
+            "inside": inside,
+        }
+        return TrackResult(out.copy(), valid.copy(), conf, self._ids.copy(), _index(frame))
+
+    def _frame_to_frame(self, gray: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pyramidal LK previous -> current of the valid vertices.
+
+        Returns positions (N, 2) (NaN where not tracked), ok (N,) and the NCC (N,) of the
+        patch in the previous frame against the patch in the current one.
+        """
+        cfg = self.config
+        n = self._ids.size
+        p = np.full((n, 2), np.nan)
+        ok = np.zeros(n, bool)
+        score = np.zeros(n)
+        iv = np.flatnonzero(self._valid)
+        if iv.size == 0:
+            return p, ok, score
+        p0 = self._uv[iv]
+        p1, st, _ = cv2.calcOpticalFlowPyrLK(
+            self._prev_gray,
+            gray,
+            p0.astype(np.float32).reshape(-1, 1, 2),
+            None,
+            winSize=self._win,
+            maxLevel=cfg.max_level,
+            criteria=self._criteria,
+        )
+        p1 = p1.reshape(-1, 2).astype(float)
+        good = (st.ravel() == 1) & np.isfinite(p1).all(axis=1)
+        p[iv[good]] = p1[good]
+        ok[iv[good]] = True
+        s = ncc(
+            sample_patches(self._prev_gray, p0[good], self._half),
+            sample_patches(gray, p1[good], self._half),
+        )
+        score[iv[good]] = s
+        return p, ok, score
+
+    def _refine_homography(
+        self, gray: np.ndarray, guess: np.ndarray, H: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """LK from the reference image warped by the global homography H (OpenCV)."""
+        cfg = self.config
+        n = guess.shape[0]
         h, w = self._hw
         ref_w = cv2.warpPerspective(
             self._ref_gray, H, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         )
-        q = apply_homography(H, uv0)
+        q = apply_homography(H, self._uv0)
         q32 = q.astype(np.float32).reshape(-1, 1, 2)
         flags = cv2.OPTFLOW_USE_INITIAL_FLOW
         r, st_f, _ = cv2.calcOpticalFlowPyrLK(
@@ -315,7 +596,7 @@ class KLTTracker:
                 r,
                 q32.copy(),
                 winSize=self._win,
-                maxLevel=cfg.refine_level,
+                maxLevel=0,
                 criteria=self._criteria,
                 flags=flags,
             )
@@ -327,95 +608,36 @@ class KLTTracker:
         finite = np.isfinite(r).all(axis=1) & np.isfinite(fb)
         r[~finite] = guess[~finite]
         lk_ok &= finite
+        gray_f = gray.astype(np.float32)
+        T_ref = sample_patches(ref_w.astype(np.float32), q, self._half)
+        scores = ncc(T_ref, sample_patches(gray_f, r, self._half))
+        return r, fb, scores, lk_ok, T_ref
 
-        # 3. Appearance against the reference (NCC), borders, forward-backward.
-        scores = ncc(sample_patches(ref_w, q, self._half), sample_patches(gray, r, self._half))
-        inside = self._in_image(r)
-        cand = lk_ok & inside & (fb <= cfg.fb_max_px) & (scores >= cfg.ncc_min)
+    def _refine_affine(
+        self, gray: np.ndarray, guess: np.ndarray, have: np.ndarray, H: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """Per-vertex affine-warped reference templates, refined by inverse-compositional LK.
 
-        # 4. Mesh coherence: two passes of leave-one-out local-affine fits.
-        pred, det, cnt = local_affine(uv0, r, self._nbrs, cand)
-        resid = np.linalg.norm(r - pred, axis=1)
-        coherent = ~(resid > cfg.coherence_max_px)  # NaN (too few neighbours) passes here
-        pred, det, cnt = local_affine(uv0, r, self._nbrs, cand & coherent)
-        resid = np.linalg.norm(r - pred, axis=1)
-        coherent = ~(resid > cfg.coherence_max_px)
-        area_ref = homography_area_ratio(H, uv0)
-        flat = (det / area_ref) < cfg.min_area_ratio  # NaN -> False: cannot judge, keep
-        good = cand & coherent & ~flat
-
-        # 5. Hysteresis for re-acquisition of lost vertices.
-        was = self._valid
-        near_pred = np.linalg.norm(r - guess, axis=1) <= cfg.reacquire_max_px
-        self._streak = np.where(good & (was | near_pred), self._streak + 1, 0)
-        valid = good & (was | (self._streak >= cfg.reacquire_frames))
-
-        # 6. Positions: measurements where valid, neighbour predictions elsewhere.
-        out = r.copy()
-        lost = ~valid
-        if lost.any():
-            p_nb, _, _ = local_affine(uv0, r, self._nbrs, valid)
-            p_lost = p_nb[lost]
-            bad = ~np.isfinite(p_lost).all(axis=1)
-            p_lost[bad] = apply_homography(H, uv0[lost][bad])
-            out[lost] = p_lost
-        conf = np.where(
-            valid,
-            np.clip((scores - cfg.ncc_min) / (1.0 - cfg.ncc_min), 0.0, 1.0)
-            * np.exp(-((fb / cfg.fb_max_px) ** 2)),
-            0.0,
-        )
-        # 7. Homography for the next frame, on the accepted measurements (outliers are gone).
-        if valid.sum() >= 8:
-            H_new, _ = cv2.findHomography(uv0[valid], r[valid], 0)
-            if H_new is not None and np.isfinite(H_new).all() and abs(H_new[2, 2]) > 1e-12:
-                self._H = H_new / H_new[2, 2]
-        self._uv = out
-        self._valid = valid
-        self._prev_gray = gray
-        self.last_diagnostics = {
-            "fb_px": fb,
-            "ncc": scores,
-            "coherence_resid_px": resid,
-            "area_ratio": det / area_ref,
-            "neighbours_used": cnt,
-            "inside": inside,
-        }
-        return TrackResult(out.copy(), valid.copy(), conf, self._ids.copy(), _index(frame))
-
-    def _frame_to_frame_guess(self, gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pyramidal LK previous -> current of the valid vertices, then a RANSAC homography."""
+        The affine map of each vertex is fitted on its neighbours' guesses (reference ->
+        current); without enough neighbours the homography's Jacobian is used. Returns the
+        positions, the last LK step (px, small when converged), the template NCC, ok and the
+        templates (N, p, p).
+        """
         cfg = self.config
-        n = self._ids.size
         uv0 = self._uv0
-        guess = np.full((n, 2), np.nan)
-        iv = np.flatnonzero(self._valid)
-        if iv.size:
-            p1, st, _ = cv2.calcOpticalFlowPyrLK(
-                self._prev_gray,
-                gray,
-                self._uv[iv].astype(np.float32).reshape(-1, 1, 2),
-                None,
-                winSize=self._win,
-                maxLevel=cfg.max_level,
-                criteria=self._criteria,
-            )
-            p1 = p1.reshape(-1, 2).astype(float)
-            ok = (st.ravel() == 1) & np.isfinite(p1).all(axis=1)
-            guess[iv[ok]] = p1[ok]
-        have = np.isfinite(guess).all(axis=1)
-        if have.sum() >= 8:
-            H, _ = cv2.findHomography(uv0[have], guess[have], cv2.RANSAC, cfg.ransac_px)
-            if H is not None and np.isfinite(H).all() and abs(H[2, 2]) > 1e-12:
-                self._H = H / H[2, 2]
-        H = self._H
-        # Lost vertices: guess from neighbours (local affine), else from the homography.
-        pred_nb, _, _ = local_affine(uv0, np.where(have[:, None], guess, 0.0), self._nbrs, have)
-        miss = ~have
-        guess[miss] = pred_nb[miss]
-        still = ~np.isfinite(guess).all(axis=1)
-        guess[still] = apply_homography(H, uv0[still])
-        return guess, H
+        _, _, _, A = local_affine(uv0, np.where(have[:, None], guess, 0.0), self._nbrs, have, True)
+        J = homography_jacobian(H, uv0)
+        dets = np.linalg.det(np.where(np.isfinite(A), A, 0.0))
+        bad = ~np.isfinite(A).all(axis=(1, 2)) | (dets <= 1e-3 * np.abs(np.linalg.det(J)))
+        A[bad] = J[bad]
+        T, gx, gy = affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2)
+        r, step, scores = refine_translation(
+            gray.astype(np.float32), T, gx, gy, guess, iters=cfg.lk_iters_ref
+        )
+        finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
+        r[~finite] = guess[~finite]
+        ok = finite & (step <= cfg.converge_px)
+        return r, np.where(finite, step, np.inf), np.where(finite, scores, -1.0), ok, T
 
     # --- helpers ----------------------------------------------------------------------------
     def _in_image(self, uv: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from lapservo.tracking.oracle import _vertex_normals
+from lapservo.tracking.oracle import _vertex_normals, surface_points
 
 
 def farthest_point_subset(
@@ -73,7 +73,8 @@ def select_vertices(
         frame: the reference :class:`lapservo.render.Frame` (uses ``T_world_cam``, ``camera``,
             ``depth_m``, ``rgb`` and, when present, ``seg_liver``).
         count: number of vertices wanted (fewer are returned if fewer qualify).
-        surface_offset_m: rendered surface offset in front of the vertices (flex radius).
+        surface_offset_m: rendered surface offset in front of the vertices along their normals
+            (flex radius); the returned ``uv0_px`` are those of the offset surface points.
         border_px: minimum distance to the image border.
         silhouette_margin_px: minimum distance to non-liver pixels of ``frame.seg_liver``.
         min_texture_quantile: drop this lower fraction of candidates by texture strength.
@@ -96,8 +97,9 @@ def select_vertices(
     if ids.size and (ids.min() < 0 or ids.max() >= V.shape[0]):
         raise ValueError(f"candidate_ids not in the mesh (0..{V.shape[0] - 1})")
     normals = _vertex_normals(V, F)
+    # Image positions of the rendered surface points (see oracle.py): what the KLT follows.
     uv, vis = project_vertices(
-        V[ids],
+        surface_points(V[ids], normals[ids], surface_offset_m),
         frame.T_world_cam,
         frame.camera,
         depth_m=getattr(frame, "depth_m", None),
