@@ -40,7 +40,10 @@ def warp(img: np.ndarray, g: BackwardMap) -> np.ndarray:
     xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     mx, my = g(xs, ys)
     return cv2.remap(
-        img, mx.astype(np.float32), my.astype(np.float32), cv2.INTER_LINEAR,
+        img,
+        mx.astype(np.float32),
+        my.astype(np.float32),
+        cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_REFLECT,
     )
 
@@ -80,7 +83,12 @@ def grid_points(width: int = 320, height: int = 240, step: int = 16, margin: int
     pts = np.column_stack([U.ravel(), V.ravel()])
     nu, nv = us.size, vs.size
     idx = np.arange(nu * nv).reshape(nv, nu)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    a, b, c, d = (
+        idx[:-1, :-1].ravel(),
+        idx[:-1, 1:].ravel(),
+        idx[1:, 1:].ravel(),
+        idx[1:, :-1].ravel(),
+    )
     faces = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
     return pts, faces
 
@@ -90,11 +98,12 @@ def paint_bar(
 ) -> tuple[np.ndarray, Callable[[np.ndarray], np.ndarray]]:
     """Paint an instrument-like grey shaft (shaded cylinder, specular line) across ``img``.
 
-    Returns the image and a function (N, 2) pixels -> (N,) bool, True where covered.
+    Returns the image and a function ``covered(uv (N, 2), inset_px=0) -> (N,) bool``.
     """
     h, w = img.shape[:2]
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
     a = np.radians(angle_deg)
+
     # Signed distance across the shaft axis (the axis passes through (x0, h/2)).
     def across(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return (u - x0_px) * np.cos(a) + (v - h / 2.0) * np.sin(a)
@@ -104,11 +113,10 @@ def paint_bar(
     shade = np.sqrt(np.clip(1.0 - (2.0 * d / width_px) ** 2, 0.0, 1.0))
     grey = 70.0 + 110.0 * shade + 60.0 * np.exp(-(((d - 0.2 * width_px) / 2.0) ** 2))
     out = img.copy()
-    out[inside] = np.clip(grey[inside, None] * np.array([0.95, 0.97, 1.0]), 0, 255).astype(
-        np.uint8
-    )
+    out[inside] = np.clip(grey[inside, None] * np.array([0.95, 0.97, 1.0]), 0, 255).astype(np.uint8)
 
-    def covered(uv: np.ndarray) -> np.ndarray:
-        return np.abs(across(uv[:, 0], uv[:, 1])) <= width_px / 2.0
+    def covered(uv: np.ndarray, inset_px: float = 0.0) -> np.ndarray:
+        """True for points at least ``inset_px`` inside the shaft."""
+        return np.abs(across(uv[:, 0], uv[:, 1])) <= width_px / 2.0 - inset_px
 
     return out, covered
