@@ -11,6 +11,7 @@ from dm_control import mjcf
 
 from lapservo.geometry import integrate_twist, make_T, pose_error, so3_exp, so3_log
 from lapservo.ik import (
+    Ellipsoid,
     HalfSpace,
     IKConfig,
     KeepOutLimit,
@@ -113,7 +114,12 @@ def test_scope_rates_and_depth_jacobians_match_finite_differences():
 def test_keep_out_rows_match_finite_differences():
     ik = make_ik()
     conf = ik.configuration
-    regions = [Sphere((0.35, 0.1, 0.15), 0.05), HalfSpace((0.3, 0.0, 0.1), (0.1, 0.2, 1.0))]
+    R = so3_exp([0.3, -0.2, 0.5])
+    regions = [
+        Sphere((0.35, 0.1, 0.15), 0.05),
+        HalfSpace((0.3, 0.0, 0.1), (0.1, 0.2, 1.0)),
+        Ellipsoid((0.36, 0.05, 0.12), (0.11, 0.08, 0.05), tuple(map(tuple, R))),
+    ]
     lim = KeepOutLimit(regions, (0.0, 0.02), margin_m=0.0, gain=1.0, escape_speed_m_s=1e9)
     for q0 in random_qs(ik, 3, seed=2):
         conf.update(q0)
@@ -264,14 +270,17 @@ def test_joint_range_override_holds_and_rcm_survives():
         assert r.rcm_error_m < 1e-3
 
 
-@pytest.mark.parametrize("kind", ["plane", "sphere"])
+@pytest.mark.parametrize("kind", ["plane", "sphere", "ellipsoid"])
 def test_keep_out_region_stops_the_tip(kind):
     pose = home_scope_pose(ArmConfig())
     tip, a = pose["tip_world"], pose["shaft_axis_world"]
     if kind == "plane":
         region = HalfSpace(tuple(tip + 0.02 * a), tuple(-a))  # 20 mm ahead of the tip
-    else:
+    elif kind == "sphere":
         region = Sphere(tuple(tip + 0.05 * a), 0.03)
+    else:  # a flat liver-like ellipsoid whose top is 25 mm ahead of the tip
+        region = Ellipsoid(tuple(tip + 0.055 * a), (0.1, 0.07, 0.03),
+                           tuple(map(tuple, home_scope_pose(ArmConfig())["T_world_cam"][:3, :3])))
     margin = IKConfig().keep_out_margin_m
     for with_limit in (True, False):
         ik = make_ik(keep_out=[region] if with_limit else [])
@@ -286,6 +295,22 @@ def test_keep_out_region_stops_the_tip(kind):
             assert dmin >= margin - 5e-4
         else:
             assert dmin < 0.0  # without the limit the tip does enter
+
+
+def test_enclosing_ellipsoid_contains_the_points_and_is_tight():
+    rng = np.random.default_rng(4)
+    R = so3_exp([0.4, 0.1, -0.7])
+    P = (rng.normal(size=(500, 3)) * [0.08, 0.05, 0.03]) @ R.T + [0.3, 0.1, 0.1]
+    ell = Ellipsoid.enclosing(P)
+    d = np.array([ell.signed_distance(p)[0] for p in P])
+    assert d.max() <= 1e-9 and d.max() > -1e-6  # all inside, one on the surface
+    # the conservative distance never exceeds the true one: a point 20 mm out along the
+    # longest axis reads less than 20 mm
+    axis = np.asarray(ell.R)[:, int(np.argmax(ell.radii))]
+    p_out = np.asarray(ell.center) + (max(ell.radii) + 0.02) * axis
+    assert 0.0 < ell.signed_distance(p_out)[0] <= 0.02 + 1e-12
+    grown = Ellipsoid.enclosing(P, pad_m=0.01)
+    assert np.allclose(np.asarray(grown.radii) - np.asarray(ell.radii), 0.01)
 
 
 def test_keep_out_regions_can_be_replaced_per_frame():
