@@ -30,6 +30,7 @@ _BENCHES = {
     "scene": "bench_scene.py",
     "tracking": "bench_tracking.py",
     "ik": "bench_ik.py",
+    "loop": "bench_loop.py",
 }
 
 
