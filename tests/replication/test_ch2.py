@@ -71,3 +71,16 @@ def test_line_state_matches_finite_differences_with_either_plane():
         sm, _ = ch2.line_state(T @ se3_exp(-v * h), lines, CH2_PLANE_M)
         fd = line_error(sp, sm) / (2 * h)
         np.testing.assert_allclose(L_obj @ v, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_backward_basin_mean_beats_current_at_300mm():
+    """Thesis: fails beyond 300 mm. Ours: L = current fails 300 mm back, L = mean converges."""
+    lines = ch2_lines_m()
+    T0 = ch2._rot_z(5.0)
+    T0[2, 3] = -0.3
+    res = {}
+    for mode in ("current", "mean"):
+        tr = ch2.servo_lines(T0, lines, lines, mode, 0.1, 600, CH2_PLANE_M, CH2_PLANE_M,
+                             stop=1e-5)
+        res[mode] = tr.converged and pose_offset(np.eye(4), tr.poses[-1])[0] < 1e-4
+    assert res == {"current": False, "mean": True}

@@ -235,44 +235,62 @@ def exp_gain_sweep(out: Path, quick: bool) -> dict:
     return {"gains": gains, "results": table, "largest_converging_gain": largest}
 
 
+#: Initial camera offsets of the basin sweep (mm): along x up to 19 mm (at 20 mm the camera
+#: centre lies in the object plane X + Y + Z = 20 mm, which then projects to a single line), one
+#: beyond it, and backwards along -z up to 1 m.
+BASIN_OFFSETS_MM = {
+    "0": (0, 0, 0), "x5": (5, 0, 0), "x10": (10, 0, 0), "x15": (15, 0, 0), "x19": (19, 0, 0),
+    "x30": (30, 0, 0), "-z30": (0, 0, -30), "-z100": (0, 0, -100), "-z300": (0, 0, -300),
+    "-z1000": (0, 0, -1000),
+}
+
+
 def exp_basin(out: Path, quick: bool) -> dict:
-    """Convergence vs initial rotation about the optical axis and translation along x."""
+    """Convergence vs initial rotation about the optical axis and initial translation."""
     lines = ch2_lines_m()
     rots = [5, 10, 20, 45, 90, 135, 170] if not quick else [5, 10, 45, 170]
-    trans_mm = [0, 5, 10, 20, 30, 50, 100, 300] if not quick else [0, 10, 300]
+    offsets = BASIN_OFFSETS_MM if not quick else {
+        k: BASIN_OFFSETS_MM[k] for k in ("0", "x10", "x30", "-z300")}
     gain, max_iter = 0.1, 600  # faster gain than the thesis's 0.001, same flow (see docs)
-    grid = {m: np.zeros((len(rots), len(trans_mm)), dtype=bool) for m in MODES}
-    reasons = {m: [["" for _ in trans_mm] for _ in rots] for m in MODES}
+    names = list(offsets)
+    grid = {m: np.zeros((len(rots), len(names)), dtype=bool) for m in MODES}
+    reasons = {m: [["" for _ in names] for _ in rots] for m in MODES}
     for m in MODES:
         for i, r in enumerate(rots):
-            for j, t in enumerate(trans_mm):
+            for j, name in enumerate(names):
                 T0 = _rot_z(r)
-                T0[0, 3] = t / 1000.0
+                T0[:3, 3] = np.array(offsets[name], dtype=float) / 1000.0
                 tr = servo_lines(T0, lines, lines, m, gain, max_iter, CH2_PLANE_M, CH2_PLANE_M,
                                  stop=1e-5)
                 t_err, r_err = pose_offset(np.eye(4), tr.poses[-1])
                 grid[m][i, j] = bool(tr.converged and t_err < 1e-4 and r_err < 0.1)
                 reasons[m][i][j] = tr.stop_reason if tr.stop_reason != "converged" or grid[m][
                     i, j] else "wrong_pose"
-    fig, axs = plt.subplots(1, 3, figsize=(10, 3.2))
+    fig, axs = plt.subplots(1, 3, figsize=(11, 3.4))
     for ax, m in zip(axs, MODES, strict=True):
         ax.imshow(grid[m], cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
-        ax.set_xticks(range(len(trans_mm)), [str(t) for t in trans_mm])
+        ax.set_xticks(range(len(names)), names, rotation=60, fontsize=7)
         ax.set_yticks(range(len(rots)), [str(r) for r in rots])
-        ax.set_xlabel("initial x translation [mm]")
+        ax.set_xlabel("initial translation [mm]")
         ax.set_ylabel("initial rotation about z [deg]")
         ax.set_title(f"L = {m} (green: converged)", fontsize=9)
     fig.tight_layout()
     fig_path = savefig(fig, out / "basin.png")
-    return {"rotations_deg": rots, "translations_mm": trans_mm, "gain": gain, "max_iter": max_iter,
+
+    def largest(m, prefix):
+        ok = [abs(float(np.linalg.norm(offsets[n]))) for j, n in enumerate(names)
+              if (n == "0" or n.startswith(prefix)) and grid[m][:, j].all()]
+        return max(ok, default=None)
+
+    return {"rotations_deg": rots, "offsets_mm": offsets, "gain": gain, "max_iter": max_iter,
             "converged": {m: grid[m].tolist() for m in MODES},
             "stop_reasons": reasons,
             "max_converging_rotation_deg_at_zero_translation":
                 {m: max([r for i, r in enumerate(rots) if grid[m][i, 0]], default=None)
                  for m in MODES},
-            "max_converging_translation_mm_at_5deg":
-                {m: max([t for j, t in enumerate(trans_mm) if grid[m][0, j]], default=None)
-                 for m in MODES},
+            "largest_x_offset_mm_converging_at_all_rotations": {m: largest(m, "x") for m in MODES},
+            "largest_backward_offset_mm_converging_at_all_rotations":
+                {m: largest(m, "-z") for m in MODES},
             "figures": {"basin": fig_path}}
 
 
