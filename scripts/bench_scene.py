@@ -31,13 +31,14 @@ from lapservo.config import BreathingSection, LiverSection, RetractionSection, S
 from lapservo.scene import build_scene  # noqa: E402
 
 
-def bench_physics(n_vertices: int, sim_s: float) -> dict:
+def bench_physics(n_vertices: int, sim_s: float, retraction: bool) -> dict:
+    """Breathing (+ the probe in contact for the middle of the run when ``retraction``)."""
     cfg = SceneConfig(
         name=f"bench_{n_vertices}",
         liver=LiverSection(target_vertices=n_vertices),
         breathing=BreathingSection(enabled=True),
-        retraction=RetractionSection(enabled=True, start_s=0.2, ramp_s=0.5, hold_s=0.5,
-                                     release_s=0.5),
+        retraction=RetractionSection(enabled=retraction, start_s=0.05, ramp_s=0.3,
+                                     hold_s=max(sim_s - 0.8, 0.1), release_s=0.3),
     )
     t0 = time.perf_counter()
     sc = build_scene(cfg)
@@ -52,6 +53,7 @@ def bench_physics(n_vertices: int, sim_s: float) -> dict:
     ok = bool(np.isfinite(sc.data.qpos).all())
     return {
         "liver_vertices": n_vertices,
+        "drivers": "breathing + probe contact" if retraction else "breathing",
         "nv": int(sc.model.nv),
         "build_s": build_s,
         "steps": n,
@@ -143,11 +145,12 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--renders", type=Path, help="write the example images here and exit")
     args = ap.parse_args()
+    load0 = os.getloadavg()[0]
     if args.renders is not None:
         save_renders(args.renders)
         return
 
-    phys = [bench_physics(n, args.sim_s) for n in (600, 12226)]
+    phys = [bench_physics(n, args.sim_s, ret) for n in (600, 3000, 12226) for ret in (False, True)]
     sc = build_scene(dataclasses.replace(SceneConfig(), liver=LiverSection(target_vertices=600)))
     rend = [bench_render(sc, w, h, args.frames) for w, h in ((320, 240), (640, 480))]
     info = {
@@ -157,14 +160,16 @@ def main() -> None:
         "mujoco": mujoco.__version__,
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
         "timestep_s": float(sc.model.opt.timestep),
+        "load_average_at_start": load0,
     }
-    print(f"# scene benchmark ({info['cpus']} CPUs, MuJoCo {info['mujoco']}, "
-          f"MUJOCO_GL={info['mujoco_gl']}, dt = {info['timestep_s'] * 1e3:.1f} ms)\n")
-    print("| liver vertices | dofs | build (s) | step (ms) | steps/s | real-time factor |")
-    print("|---:|---:|---:|---:|---:|---:|")
+    print(f"# scene benchmark ({info['cpus']} CPUs, load {info['load_average_at_start']:.1f}, "
+          f"MuJoCo {info['mujoco']}, MUJOCO_GL={info['mujoco_gl']}, "
+          f"dt = {info['timestep_s'] * 1e3:.1f} ms)\n")
+    print("| liver vertices | drivers | dofs | build (s) | step (ms) | steps/s | real-time factor |")
+    print("|---:|---|---:|---:|---:|---:|---:|")
     for p in phys:
-        print(f"| {p['liver_vertices']} | {p['nv']} | {p['build_s']:.2f} | {p['step_ms']:.3f} | "
-              f"{p['steps_per_s']:.0f} | {p['real_time_factor']:.2f} |")
+        print(f"| {p['liver_vertices']} | {p['drivers']} | {p['nv']} | {p['build_s']:.2f} | "
+              f"{p['step_ms']:.3f} | {p['steps_per_s']:.0f} | {p['real_time_factor']:.2f} |")
     print("\n| resolution | RGB (ms) | depth (ms) | segmentation (ms) | Frame, all three (ms) |")
     print("|---|---:|---:|---:|---:|")
     for r in rend:

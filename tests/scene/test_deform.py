@@ -109,3 +109,24 @@ def test_breathing_waveform_is_cos4():
     assert b.phase(0.0) == 0.0 and b.phase(2.0) == pytest.approx(1.0)
     assert b.phase(1.0) == pytest.approx(1 - np.cos(np.pi * 0.25) ** 4)
     assert BreathingSection().amplitude_m == 0.010
+
+
+def test_reset_restores_rest_and_runs_are_deterministic():
+    cfg = load_scene_config(SCENES / "retraction.toml")
+    cfg = replace(cfg, arm=ArmSection(kind="free"))
+    sc = build_scene(cfg)
+    probe = next(d for d in sc.drivers if isinstance(d, Probe))
+    t_hold = probe.start_s + probe.ramp_s + 0.5
+
+    def run():
+        _run(sc, t_hold, every_s=0.1, fn=lambda s: 0)
+        return sc.liver_surface_vertices_world(), sc.data.mocap_pos[sc.probe_mocap].copy()
+
+    V1, p1 = run()
+    sc.reset()
+    assert sc.time_s == 0.0
+    np.testing.assert_allclose(sc.liver_surface_vertices_world(), sc.liver.vertices, atol=1e-9)
+    np.testing.assert_allclose(sc.data.mocap_pos[sc.probe_mocap], probe.park_world)
+    V2, p2 = run()
+    np.testing.assert_array_equal(V1, V2)
+    np.testing.assert_array_equal(p1, p2)

@@ -279,7 +279,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     wall = root.find("body", "abdominal_wall")
     wall.pos = trocar.tolist()
     root.find("geom", "trocar").quat = _quat_from_R(_rot_z_to(np.asarray(home["shaft_axis_world"])))
-    if zmin > trocar[2] - 0.02:
+    if mesh_w.vertices[:, 2].max() > trocar[2] - 0.01:
         raise ValueError(
             f"liver top ({mesh_w.vertices[:, 2].max():.3f} m) is not below the abdominal wall at "
             f"the trocar ({trocar[2]:.3f} m): check placement.working_distance_m / arm tilt"
@@ -362,7 +362,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         isinstance(d, deform.Probe) for d in drivers) else None
     if probe is not None:
         d_w = T_wl[:3, :3] @ probe.dir_liver
-        data.mocap_quat[probe_mocap] = _quat_from_R(_rot_z_to(-d_w))
+        probe.quat_world = _quat_from_R(_rot_z_to(-d_w))
     scene = Scene(
         model=model, data=data, cfg=cfg, camera_name=camera_name, cam_site_name=cam_site_name,
         liver=mesh_w, liver_local=mesh_l, T_world_liver=T_wl,

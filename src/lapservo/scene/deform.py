@@ -100,6 +100,8 @@ class Probe:
                  paddle_radius_m=0.015, park_world=(0.0, 0.0, -1.0)) -> None:
         self.h = handles
         self.park_world = np.asarray(park_world, dtype=float)
+        #: world orientation of the probe body (paddle normal = -z body = push direction)
+        self.quat_world: np.ndarray | None = None
         self.probe_mocap = int(probe_mocap)
         d = np.asarray(direction_liver, dtype=float)
         self.dir_liver = d / np.linalg.norm(d)
@@ -166,6 +168,8 @@ class Probe:
             return
         base = data.mocap_pos[self.h.base_mocap]
         data.mocap_pos[self.probe_mocap] = base + self.h.R_world_liver @ self.tip_center_liver(t_s)
+        if self.quat_world is not None:
+            data.mocap_quat[self.probe_mocap] = self.quat_world
 
 
 def region_centre_vertex(vertices: np.ndarray, region_ids: np.ndarray) -> int:
