@@ -13,7 +13,7 @@
     <body name="liver_base" mocap="true">
       <flexcomp name="liver" type="mesh" file="assets/liver_coarse.obj" dim="3" dof="trilinear"
                 cellcount="3 3 2"
-                origin="-0.000029 0.005504 0.000449" radius="0.001"
+                origin="-0.000029 0.006161 0.000449" radius="0.001"
                 mass="1.3000" material="liver_material">
         <contact contype="1" conaffinity="3" selfcollide="none" solref="0.004 1"/>
         <elasticity young="5000.0" poisson="0.4" damping="0.05"/>

@@ -129,6 +129,9 @@ def _liver_map(S: np.ndarray) -> np.ndarray:
     # The left lobe rides high (cranial), the right lobe hangs lower.
     cy = 0.25 * _smoothstep(0.3, 1.0, s)
     y = cy + hy * b
+    # Umbilical notch (ligamentum teres) in the inferior border, between the lobes; dy/db stays
+    # positive (0.18 / 2 < hy), so the map stays injective.
+    y = y + 0.18 * np.exp(-(((a - 0.2) / 0.1) ** 2)) * (1.0 - b) / 2.0
     # Antero-posterior half-thickness: thick right lobe, thin left lobe.
     hz = 1.0 - 0.8 * _smoothstep(0.25, 0.95, s)
     # Sharp inferior border: thickness falls towards the caudal edge (b -> -1).
