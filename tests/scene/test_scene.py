@@ -137,3 +137,19 @@ def test_free_and_zero_degree_scopes_build(scope, tmp_path):
         f = r.render(sc.data)
     assert f.seg_liver[60, 80]
     assert 0.08 <= f.depth_m[60, 80] <= 0.12
+
+
+def test_arm_holds_home_through_the_trocar_while_the_liver_breathes(breathing_scene):
+    sc = breathing_scene
+    sc.reset()
+    d = sc.data
+    c = sc.trocar_world
+    worst = 0.0
+    while sc.time_s < 1.0:
+        sc.step(sc.home_q, np.zeros(6))
+        a = d.site_xpos[sc.arm.shaft_base_site_id]
+        b = d.site_xpos[sc.arm.tip_site_id]
+        u = (b - a) / np.linalg.norm(b - a)
+        worst = max(worst, float(np.linalg.norm((c - a) - ((c - a) @ u) * u)))
+    assert worst < 1e-3
+    assert np.abs(sc.arm.q(d) - sc.home_q).max() < 1e-3
