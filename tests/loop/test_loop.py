@@ -131,3 +131,49 @@ def test_scene_files_in_repo_load_with_run_sections():
     for p in sorted(Path(__file__).resolve().parents[2].glob("scenes/*.toml")):
         load_scene_config(p)
         load_run_config(p)
+
+
+def test_cli_compare_writes_comparison_table(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text(
+        'name = "cmp"\n[breathing]\nenabled = true\n[plan]\nkind = "hold"\n[run]\nrecord = false\n'
+    )
+    from lapservo.cli import main
+
+    rc = main(
+        [
+            "compare",
+            str(scene),
+            "--controllers",
+            "open_loop,thesis",
+            "--seconds",
+            "0.4",
+            "--out",
+            str(tmp_path / "out"),
+            "--quiet",
+            "--no-record",
+        ]
+    )
+    assert rc == 0
+    doc = json.loads((tmp_path / "out" / "comparison.json").read_text())
+    assert set(doc["controllers"]) == {"open_loop", "thesis"}
+    for m in doc["controllers"].values():
+        for k in REQUIRED:
+            assert set(m[k]) >= {"mean", "p95", "max"}
+    assert "| thesis |" in (tmp_path / "out" / "comparison.md").read_text()
+    assert main(["compare", str(scene), "--controllers", "nope"]) == 2
+
+
+def test_latency_noise_and_depth_image_options_run():
+    from lapservo.run_config import ControllerSection
+
+    rc = dataclasses.replace(
+        cfg(0.5, record=False),
+        controller=ControllerSection(
+            latency_s=0.1, pixel_noise_px=1.0, depth="image", interaction="mean"
+        ),
+    )
+    res = run_closed_loop(BREATHING, rc, None)
+    assert res.completed and res.metrics["rcm_error_mm"]["max"] < 1.0
+    # 1 px of injected noise shows in the tracker error against ground truth.
+    assert res.metrics["tracker_error_px"]["mean"] > 0.5
