@@ -86,10 +86,19 @@ def test_combined_30_s_no_nan_no_warnings():
     cfg = load_scene_config(SCENES / "combined.toml")
     assert cfg.breathing.enabled and cfg.retraction.enabled and cfg.forces
     vmax = 0.0
+    probe = next(d for d in sc.drivers if isinstance(d, Probe))
+    r = cfg.retraction
+    rest = sc.liver_surface_vertices_base()[probe.target_vertex]
+    pushes = []
     while sc.time_s < 30.0:
         sc.step(sc.home_q)
         if int(round(sc.time_s * 1000)) % 100 == 0:
             vmax = max(vmax, float(np.abs(sc.data.qvel).max()))
+            if r.start_s + r.ramp_s + 0.3 < sc.time_s < r.start_s + r.ramp_s + r.hold_s:
+                v = sc.liver_surface_vertices_base()[probe.target_vertex]
+                pushes.append((v - rest) @ probe.dir_liver)
+    # the push rides on the breathing liver: measured in the moving base frame
+    assert np.mean(pushes) == pytest.approx(r.depth_m, rel=0.15)
     assert np.isfinite(sc.data.qpos).all() and np.isfinite(sc.data.qvel).all()
     assert all(w.number == 0 for w in sc.data.warning), [w.number for w in sc.data.warning]
     assert vmax < 1.0  # m/s or rad/s: no blow-up
