@@ -41,6 +41,12 @@ def T_world_cam_from_mujoco(cam_xpos: np.ndarray, cam_xmat: np.ndarray) -> np.nd
 class PinholeCamera:
     """Ideal pinhole camera with square pixels and the principal point at the image centre.
 
+    Pixel convention (OpenCV's): integer coordinates are pixel *centres*, so the image spans
+    [-0.5, W - 0.5] and the centre is ``cx = (W - 1) / 2``, ``cy = (H - 1) / 2``. MuJoCo renders
+    pixel column i over [i, i + 1) of its own continuous coordinates; with this principal point a
+    projected point falls in the pixel that ``round(u)`` names, which is also where OpenCV's
+    trackers sample it (tested against real renders, < 0.25 px).
+
     Args:
         width, height: image size in pixels.
         fovy_deg: vertical field of view in degrees (MuJoCo's ``fovy``).
@@ -78,11 +84,11 @@ class PinholeCamera:
 
     @property
     def cx(self) -> float:
-        return self.width / 2.0
+        return (self.width - 1) / 2.0
 
     @property
     def cy(self) -> float:
-        return self.height / 2.0
+        return (self.height - 1) / 2.0
 
     @property
     def K(self) -> np.ndarray:
@@ -100,7 +106,8 @@ class PinholeCamera:
         return np.stack([(uv[..., 0] - self.cx) / self.fx, (uv[..., 1] - self.cy) / self.fy], -1)
 
     def in_image(self, uv: np.ndarray, margin_px: float = 0.0) -> np.ndarray:
-        """(..., 2) pixels -> (...,) bool, True inside the image shrunk by ``margin_px``."""
+        """(..., 2) pixels -> (...,) bool, True inside the image (pixel centres 0..W-1, 0..H-1)
+        shrunk by ``margin_px``."""
         uv = np.asarray(uv, dtype=float)
         return (
             (uv[..., 0] >= margin_px)

@@ -27,20 +27,20 @@ from lapservo.geometry import (
 def test_intrinsics_from_fovy():
     cam = PinholeCamera(320, 240, 45.0)
     assert cam.fy == pytest.approx(120.0 / np.tan(np.radians(22.5)))
-    assert cam.fx == cam.fy and cam.cx == 160 and cam.cy == 120
-    np.testing.assert_allclose(cam.K[:2, 2], [160, 120])
+    assert cam.fx == cam.fy and cam.cx == 159.5 and cam.cy == 119.5  # OpenCV pixel centres
+    np.testing.assert_allclose(cam.K[:2, 2], [159.5, 119.5])
     cam2 = PinholeCamera.from_focal(640, 480, 1500.0)
     assert cam2.fy == pytest.approx(1500.0)
 
 
 def test_pixel_normalized_roundtrip_and_projection():
     cam = PinholeCamera(640, 480, 60.0)
-    uv = np.array([[0.0, 0.0], [320.0, 240.0], [639.0, 10.5]])
+    uv = np.array([[0.0, 0.0], [319.5, 239.5], [639.0, 10.5]])
     np.testing.assert_allclose(cam.normalized_to_pixel(cam.pixel_to_normalized(uv)), uv)
     P = np.array([[0.0, 0.0, 1.0], [0.1, -0.05, 0.5]])
     uvp = cam.project(P)
-    np.testing.assert_allclose(uvp[0], [320, 240])
-    np.testing.assert_allclose(uvp[1], [320 + cam.fx * 0.2, 240 - cam.fy * 0.1])
+    np.testing.assert_allclose(uvp[0], [319.5, 239.5])
+    np.testing.assert_allclose(uvp[1], [319.5 + cam.fx * 0.2, 239.5 - cam.fy * 0.1])
     assert cam.in_image(uvp).all()
 
 
@@ -68,8 +68,8 @@ def test_mujoco_axes_conversion():
     p_front = pos + R_mj @ np.array([0, 0, -1.0])
     p_up = pos + R_mj @ np.array([0, 0.1, -1.0])
     uv = cam.project(world_to_camera(T, np.vstack([p_front, p_up])))
-    np.testing.assert_allclose(uv[0], [160, 120], atol=1e-9)
-    assert uv[1, 1] < 120 and abs(uv[1, 0] - 160) < 1e-9
+    np.testing.assert_allclose(uv[0], [159.5, 119.5], atol=1e-9)
+    assert uv[1, 1] < 119.5 and abs(uv[1, 0] - 159.5) < 1e-9
     np.testing.assert_allclose(R_world_cv_from_mj(R_world_cv_from_mj(R_mj)), R_mj)
 
 

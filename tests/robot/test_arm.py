@@ -231,6 +231,6 @@ def test_rendered_marker_lands_where_the_camera_model_projects_it(scope_type):
     mask = seg[:, :, 0] == model.geom("marker").id
     assert mask.sum() > 10
     vs, us = np.nonzero(mask)
-    # pixel centres: column u covers [u, u+1), its centre is u + 0.5 in continuous coordinates
-    centroid = np.array([us.mean() + 0.5, vs.mean() + 0.5])
+    # OpenCV pixel convention (lapservo.camera): integer coordinates are pixel centres
+    centroid = np.array([us.mean(), vs.mean()])
     assert np.linalg.norm(centroid - uv) < 1.0, (centroid, uv)

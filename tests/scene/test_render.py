@@ -63,10 +63,9 @@ def test_known_points_project_where_rendered(size):
         mask = (f.seg[..., 0] == gid) & (f.seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM))
         assert mask.sum() > 3
         vv, uu = np.nonzero(mask)
-        # PinholeCamera puts the principal point at (W/2, H/2): continuous coordinates in
-        # which pixel (row v, column u) covers [u, u+1) x [v, v+1), i.e. its centre is at
-        # u + 0.5. Measured this way the rendered markers sit within 0.25 px (issue 3 asks 1 px).
-        centroid = np.array([uu.mean() + 0.5, vv.mean() + 0.5])
+        # PinholeCamera uses OpenCV's convention (integer coordinates are pixel centres,
+        # cx = (W-1)/2): the rendered markers' pixel centroids sit within 0.25 px (issue 3: 1 px).
+        centroid = np.array([uu.mean(), vv.mean()])
         assert np.linalg.norm(centroid - uv[i]) < 0.25, (i, centroid, uv[i])
 
 

@@ -72,9 +72,9 @@ def test_ground_truth_agrees_with_segmentation_outline(breathing_scene):
                                surface_offset_m=sc.liver_surface_offset_m,
                                normals_world=sc.liver_vertex_normals_world())
     assert vis.sum() > 50
-    # every visible vertex lands on liver pixels (pixel (u,v) centre at u+0.5)
-    iu = np.clip(np.floor(uv[vis, 0]).astype(int), 0, 319)
-    iv = np.clip(np.floor(uv[vis, 1]).astype(int), 0, 239)
+    # every visible vertex lands on liver pixels (OpenCV convention: pixel centres at integers)
+    iu = np.clip(np.rint(uv[vis, 0]).astype(int), 0, 319)
+    iv = np.clip(np.rint(uv[vis, 1]).astype(int), 0, 239)
     seg_grown = cv2.dilate(f.seg_liver.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     assert seg_grown[iv, iu].mean() > 0.99
     # the projected mesh silhouette matches the segmentation outline (flex radius ~ 3 px)
@@ -83,7 +83,7 @@ def test_ground_truth_agrees_with_segmentation_outline(breathing_scene):
     uv_all = np.where(front[:, None], f.camera.project(np.where(front[:, None], Pc, 1.0)), 0)
     sil = np.zeros((240, 320), np.uint8)
     tris = sc.liver.faces[front[sc.liver.faces].all(axis=1)]
-    pts = np.round((uv_all[tris] - 0.5) * 16).astype(np.int32)
+    pts = np.round(uv_all[tris] * 16).astype(np.int32)
     for tri in pts:  # one call per triangle: fillPoly on many polygons is even-odd
         cv2.fillConvexPoly(sil, tri, 1, lineType=cv2.LINE_8, shift=4)
     sil = sil > 0
