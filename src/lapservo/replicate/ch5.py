@@ -358,8 +358,10 @@ def run(out_dir: Path, quick: bool = False) -> dict:
                                                      label="liver 22 mm, straight")
     results["liver_nonlinear_circle"] = experiment(out / "liver_nonlinear_circle", non, cp, ws,
                                                    label="liver 22 mm, circle")
+    # Noisy samples never meet the 0.01 px stop and run all 100 iterations: every other sample
+    # of the circle (theta step 0.1) keeps the whole run within its time budget.
     results["liver_nonlinear_circle_noise"] = experiment(
-        out / "liver_nonlinear_circle_noise", non, cp, ws, sigma_px=NOISE_PX,
+        out / "liver_nonlinear_circle_noise", non, cp[::2], ws, sigma_px=NOISE_PX,
         label=f"liver 22 mm, circle, {NOISE_PX:g} px noise")
     results["liver_rigid_translation"] = exp_rigid_translation(non, lp)
     for name, r in results.items():
