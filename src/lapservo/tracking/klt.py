@@ -73,7 +73,11 @@ class KLTConfig:
             below this is treated as turned away (foreshortened) and invalid.
         border_px: vertices closer than this to the image border are invalid.
         reacquire_frames: consecutive good frames needed before a lost vertex is valid again.
-        reacquire_max_px: maximum distance of a re-acquired measurement from its prediction.
+        reacquire_max_px: largest correction the reference refinement may apply to a
+            frame-to-frame track (homography mode: also the largest distance of a
+            re-acquired measurement from its prediction).
+        search_px: affine mode: lost vertices are searched for (NCC template matching) this
+            far around their prediction before the LK refinement.
         max_neighbours: neighbours per vertex in the coherence check.
         ransac_px: homography RANSAC reprojection threshold.
     """
@@ -99,6 +103,7 @@ class KLTConfig:
     border_px: float = 4.0
     reacquire_frames: int = 2
     reacquire_max_px: float = 3.0
+    search_px: int = 8
     max_neighbours: int = 8
     ransac_px: float = 3.0
 
@@ -120,6 +125,8 @@ class KLTConfig:
             raise bad("reference", "'affine' or 'homography'")
         if self.lk_iters_ref < 1:
             raise bad("lk_iters_ref", "integer >= 1")
+        if self.search_px < 0:
+            raise bad("search_px", "integer >= 0")
         if self.max_coast_frames < 0:
             raise bad("max_coast_frames", "integer >= 0")
         if self.reacquire_frames < 1:
@@ -282,6 +289,30 @@ def affine_templates(
     return T, gx, gy
 
 
+def search_templates(
+    img: np.ndarray, T: np.ndarray, uv_px: np.ndarray, radius_px: int
+) -> np.ndarray:
+    """Best NCC position (integer pixels) of each template T (N, p, p) within ``radius_px``.
+
+    Used to re-acquire lost vertices whose prediction may be off by more than the
+    single-level LK basin. ``img`` float32; returns (N, 2) positions (the input where the
+    search window leaves the image).
+    """
+    h, w = img.shape
+    half = T.shape[1] // 2
+    out = np.array(uv_px, dtype=float)
+    for k in range(T.shape[0]):
+        cu, cv = int(round(out[k, 0])), int(round(out[k, 1]))
+        u0, v0 = cu - radius_px - half, cv - radius_px - half
+        u1, v1 = cu + radius_px + half + 1, cv + radius_px + half + 1
+        if u0 < 0 or v0 < 0 or u1 > w or v1 > h:
+            continue
+        res = cv2.matchTemplate(img[v0:v1, u0:u1], T[k], cv2.TM_CCOEFF_NORMED)
+        _, _, _, (bu, bv) = cv2.minMaxLoc(res)
+        out[k] = (u0 + bu + half, v0 + bv + half)
+    return out
+
+
 def refine_translation(
     img: np.ndarray,
     T: np.ndarray,
@@ -426,11 +457,7 @@ class KLTTracker:
         # Lost vertices: guess from tracked neighbours (local affine), else from the homography.
         lost_in = ~have
         if lost_in.any():
-            pred_nb, _, _ = local_affine(uv0, np.where(have[:, None], p_ff, 0.0), self._nbrs, have)
-            g = pred_nb[lost_in]
-            bad = ~np.isfinite(g).all(axis=1)
-            g[bad] = apply_homography(H, uv0[lost_in][bad])
-            guess[lost_in] = g
+            guess[lost_in] = self._predict(np.where(have[:, None], p_ff, 0.0), have, H)[0][lost_in]
         guess = np.clip(guess, -1e4, 1e4)
 
         # 2. Drift control: re-track every vertex against its reference appearance.
@@ -443,7 +470,16 @@ class KLTTracker:
         #    frame-to-frame track: "anchored" measurements.
         jump = np.linalg.norm(r - guess, axis=1)
         anchored = lk_ok & (fb <= cfg.fb_max_px) & (ncc_ref >= cfg.ncc_min)
-        anchored &= ~have | (jump <= cfg.reacquire_max_px)
+        # Tracked vertices: the refinement corrects the frame-to-frame track by a little.
+        # Lost ones: within the search window (affine) or near the prediction (homography).
+        limit = np.where(
+            have,
+            cfg.reacquire_max_px,
+            cfg.search_px + cfg.reacquire_max_px
+            if cfg.reference == "affine"
+            else cfg.reacquire_max_px,
+        )
+        anchored &= jump <= limit
         # Coasting: a valid vertex whose reference match fails (strong view change, specular
         # highlight) keeps its frame-to-frame track while that track looks like the previous
         # frame, for at most max_coast_frames (drift accumulates only meanwhile).
@@ -497,11 +533,7 @@ class KLTTracker:
         out = pos.copy()
         lost = ~valid
         if lost.any():
-            p_nb, _, _ = local_affine(uv0, pos, self._nbrs, valid)
-            p_lost = p_nb[lost]
-            bad = ~np.isfinite(p_lost).all(axis=1)
-            p_lost[bad] = apply_homography(H, uv0[lost][bad])
-            out[lost] = p_lost
+            out[lost] = self._predict(pos, valid, H)[0][lost]
         score = np.where(anchored, ncc_ref, ncc_coast)
         conf = np.clip((score - cfg.ncc_min) / (1.0 - cfg.ncc_min), 0.0, 1.0)
         conf *= np.where(anchored, np.exp(-((fb / cfg.fb_max_px) ** 2)), 0.5)
@@ -527,6 +559,9 @@ class KLTTracker:
             "area_ratio": det / area_ref,
             "neighbours_used": cnt,
             "inside": inside,
+            "jump_px": jump,
+            "streak": self._streak.copy(),
+            "lone": lone,
         }
         return TrackResult(out.copy(), valid.copy(), conf, self._ids.copy(), _index(frame))
 
@@ -564,6 +599,34 @@ class KLTTracker:
         )
         score[iv[good]] = s
         return p, ok, score
+
+    def _predict(
+        self, uv: np.ndarray, use: np.ndarray, H: np.ndarray, k_nearest: int = 6
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted positions (N, 2) and local affine maps (N, 2, 2) of every vertex.
+
+        From the mesh neighbours in ``use`` (local affine, leave-one-out); for vertices with
+        fewer than 3 such neighbours (e.g. inside a lost cluster), from the ``k_nearest``
+        vertices in ``use`` nearest in the reference image; failing that, the homography.
+        """
+        uv0 = self._uv0
+        pred, _, _, A = local_affine(uv0, uv, self._nbrs, use, return_A=True)
+        miss = np.flatnonzero(~np.isfinite(pred).all(axis=1))
+        iu = np.flatnonzero(use)
+        if miss.size and iu.size >= 3:
+            k = min(k_nearest, iu.size)
+            d = np.linalg.norm(uv0[miss, None, :] - uv0[None, iu, :], axis=2)
+            d[d == 0] = np.inf  # never a vertex's own measurement
+            near = iu[np.argpartition(d, k - 1, axis=1)[:, :k]]  # (L, k) vertex indices
+            nb = np.full((uv0.shape[0], k), -1, np.int64)
+            nb[miss] = near
+            p2, _, _, A2 = local_affine(uv0, uv, nb, use, return_A=True)
+            pred[miss], A[miss] = p2[miss], A2[miss]
+        still = ~np.isfinite(pred).all(axis=1)
+        if still.any():
+            pred[still] = apply_homography(H, uv0[still])
+            A[still] = homography_jacobian(H, uv0[still])
+        return pred, A
 
     def _refine_homography(
         self, gray: np.ndarray, guess: np.ndarray, H: np.ndarray
@@ -625,15 +688,18 @@ class KLTTracker:
         """
         cfg = self.config
         uv0 = self._uv0
-        _, _, _, A = local_affine(uv0, np.where(have[:, None], guess, 0.0), self._nbrs, have, True)
+        _, A = self._predict(np.where(have[:, None], guess, 0.0), have, H)
         J = homography_jacobian(H, uv0)
-        dets = np.linalg.det(np.where(np.isfinite(A), A, 0.0))
-        bad = ~np.isfinite(A).all(axis=(1, 2)) | (dets <= 1e-3 * np.abs(np.linalg.det(J)))
+        dets = np.linalg.det(A)
+        bad = dets <= 1e-3 * np.abs(np.linalg.det(J))
         A[bad] = J[bad]
         T, gx, gy = affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2)
-        r, step, scores = refine_translation(
-            gray.astype(np.float32), T, gx, gy, guess, iters=cfg.lk_iters_ref
-        )
+        gray_f = gray.astype(np.float32)
+        guess = guess.copy()
+        lost = np.flatnonzero(~have & self._in_image(guess))
+        if lost.size and cfg.search_px > 0:
+            guess[lost] = search_templates(gray_f, T[lost], guess[lost], cfg.search_px)
+        r, step, scores = refine_translation(gray_f, T, gx, gy, guess, iters=cfg.lk_iters_ref)
         finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
         r[~finite] = guess[~finite]
         ok = finite & (step <= cfg.converge_px)
