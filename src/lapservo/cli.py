@@ -11,9 +11,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import runpy
 import sys
 from pathlib import Path
+
+# lapservo's matrices are small (6 x 2N normal equations, 6x6 solves): multi-threaded BLAS only adds
+# overhead there (measured 5x slower on 2 threads), and the second core is better left to rendering.
+# Must be set before numpy is imported; a user's explicit setting wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 _SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 

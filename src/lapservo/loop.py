@@ -199,9 +199,16 @@ def run_closed_loop(
     out_dir: Path | None,
     progress: bool = False,
     scene=None,
+    on_frame=None,
 ) -> RunResult:
     """Run one closed-loop experiment; writes ``metrics.json``, ``recording.rrd``, ``summary.png``
-    into ``out_dir`` (None: nothing written, metrics returned only)."""
+    into ``out_dir`` (None: nothing written, metrics returned only).
+
+    ``on_frame(d)``, if given, is called after every frame with a dict: ``frame`` (render.Frame),
+    ``track`` (TrackResult used by the controller), ``uv_ref`` (reference pixels of the tracked
+    vertices), ``uv_truth`` (their ground truth), ``faces``, ``servo`` (ServoOutput), ``twist``
+    (6,), ``ik`` (IKResult) and ``metrics`` (this frame's values).
+    """
     from lapservo.ik import HalfSpace, ScopeIK
     from lapservo.scene import build_scene
     from lapservo.scene.compose import _arm_config
@@ -488,6 +495,20 @@ def run_closed_loop(
                         **{f"joints/q{i + 1}": float(q[i]) for i in range(6)},
                         **{f"timing_ms/{s}": tm[s] * 1e3 for s in tm},
                     },
+                )
+            if on_frame is not None:
+                on_frame(
+                    {
+                        "frame": frame,
+                        "track": tr_used,
+                        "uv_ref": uv_ref,
+                        "uv_truth": uv_gt_ids,
+                        "faces": faces,
+                        "servo": out,
+                        "twist": v,
+                        "ik": res,
+                        "metrics": {key: val[-1] for key, val in log.series.items()},
+                    }
                 )
             tm["logging"] = time.perf_counter() - c6
             log.add(**{f"t_{s}_ms": tm.get(s, 0.0) * 1e3 for s in STAGES})

@@ -24,12 +24,13 @@ SUMMARY_KEYS = (
 def demo_configs() -> tuple[SceneConfig, RunConfig]:
     """The default demo, embedded (no file needed): breathing plus the thesis's 22 mm retraction
     of the superior medial region, a circular survey, the thesis controller, KLT tracking."""
-    from lapservo.config import BreathingSection, LiverSection, RetractionSection
+    from lapservo.config import BreathingSection, LiverSection, PhysicsSection, RetractionSection
     from lapservo.run_config import PlanSection, RunSection
 
     scene = SceneConfig(
         name="demo",
-        liver=LiverSection(target_vertices=3000),
+        liver=LiverSection(target_vertices=1500),
+        physics=PhysicsSection(timestep_s=0.002),
         breathing=BreathingSection(enabled=True),
         retraction=RetractionSection(
             enabled=True, start_s=2.0, ramp_s=1.5, hold_s=2.0, release_s=1.5

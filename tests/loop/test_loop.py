@@ -14,13 +14,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lapservo.config import BreathingSection, ConfigError, SceneConfig, load_scene_config
+from lapservo.config import (
+    BreathingSection,
+    ConfigError,
+    LiverSection,
+    PhysicsSection,
+    SceneConfig,
+    load_scene_config,
+)
 from lapservo.loop import PlanError, run_closed_loop, with_overrides
 from lapservo.metrics import REQUIRED
 from lapservo.recording import read_entities
 from lapservo.run_config import PlanSection, RunConfig, RunSection, load_run_config
 
-BREATHING = SceneConfig(name="t_breathing", breathing=BreathingSection(enabled=True))
+# The closed-loop defaults of scenes/*.toml: 1500-vertex liver, 2 ms physics step.
+BREATHING = SceneConfig(
+    name="t_breathing",
+    liver=LiverSection(target_vertices=1500),
+    physics=PhysicsSection(timestep_s=0.002),
+    breathing=BreathingSection(enabled=True),
+)
 
 
 def cfg(seconds, **kw):

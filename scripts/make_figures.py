@@ -1,0 +1,109 @@
+"""Figures for the README and docs: the scope's view without and with servoing.
+
+    MUJOCO_GL=egl python scripts/make_figures.py --out docs/img [--seconds 7] [--at 4.5]
+
+Runs the embedded demo (breathing + retraction) with ``open_loop`` and with ``thesis``, grabs the
+scope image at ``--at`` seconds with tracked (green: valid, red: invalid), reference (cyan) and
+ground-truth (white) points and the controller's triangles, and plots the ROI view error over time.
+Writes ``readme.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from lapservo.loop import run_closed_loop
+from lapservo.loop_cli import demo_configs
+
+
+def overlay(d: dict, scale: int = 2) -> np.ndarray:
+    """Scope image (RGB) upscaled with the points and triangles drawn on it."""
+    img = cv2.resize(d["frame"].rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+    img = np.ascontiguousarray(img)
+    tr, out = d["track"], d["servo"]
+    uv = tr.uv_px * scale
+    if out.used.any():
+        w = out.weights[out.used]
+        top = max(float(np.percentile(w, 95)), 1e-9)
+        for f, wi in zip(d["faces"][out.used], w, strict=True):
+            u = np.clip(wi / top, 0, 1)
+            col = (int(255 * u), int(200 * u + 40), int(255 * (1 - u)))
+            cv2.polylines(img, [np.round(uv[f]).astype(np.int32)], True, col, 1, cv2.LINE_AA)
+    for p, q in zip(d["uv_ref"] * scale, uv, strict=True):
+        cv2.line(
+            img,
+            tuple(np.round(p).astype(int)),
+            tuple(np.round(q).astype(int)),
+            (0, 200, 255),
+            1,
+            cv2.LINE_AA,
+        )
+    for p in d["uv_ref"] * scale:
+        cv2.circle(img, tuple(np.round(p).astype(int)), 3, (0, 200, 255), 1, cv2.LINE_AA)
+    for p, ok in zip(uv, tr.valid, strict=True):
+        cv2.circle(
+            img,
+            tuple(np.round(p).astype(int)),
+            3,
+            (40, 220, 40) if ok else (230, 40, 40),
+            -1,
+            cv2.LINE_AA,
+        )
+    return img
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("docs/img"))
+    ap.add_argument("--seconds", type=float, default=7.0)
+    ap.add_argument("--at", type=float, default=4.5, help="snapshot time (s)")
+    args = ap.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scene, run = demo_configs()
+    run = dataclasses.replace(
+        run, run=dataclasses.replace(run.run, seconds=args.seconds, record=False)
+    )
+    shots, series = {}, {}
+    for name in ("open_loop", "thesis"):
+        rc = dataclasses.replace(run, controller=dataclasses.replace(run.controller, name=name))
+
+        def grab(d, name=name):
+            if name not in shots and d["frame"].t_s >= args.at:
+                shots[name] = overlay(d)
+
+        res = run_closed_loop(scene, rc, None, on_frame=grab)
+        series[name] = (np.array(res.series["t_s"]), np.array(res.series["roi_view_error_px"]))
+    fig = plt.figure(figsize=(12, 6.6), constrained_layout=True)
+    gs = fig.add_gridspec(2, 2, height_ratios=[3, 1.4])
+    for j, name in enumerate(("open_loop", "thesis")):
+        ax = fig.add_subplot(gs[0, j])
+        ax.imshow(shots[name])
+        ax.set_title(f"{name}: scope view at t = {args.at:.1f} s (retractor pushing)")
+        ax.axis("off")
+    ax = fig.add_subplot(gs[1, :])
+    for name, (t, e) in series.items():
+        ax.plot(t, e, label=name)
+    ax.axvspan(2.0, 7.0, color="0.9", zorder=-1, label="retraction")
+    ax.set(xlabel="t [s]", ylabel="ROI view error [px]")
+    ax.legend(loc="upper left")
+    fig.suptitle(
+        "breathing liver + 22 mm retraction; green/red: KLT-tracked vertices, "
+        "cyan: reference view, triangles coloured by weight"
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out / "readme.png", dpi=72)
+    print(f"wrote {args.out / 'readme.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
