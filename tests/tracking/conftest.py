@@ -1,3 +1,8 @@
+import os
+
+# Headless rendering for the scene tests (the CI has no display).
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 import sys
 from pathlib import Path
 

@@ -71,7 +71,8 @@ class KLTConfig:
             prediction.
         min_area_ratio: a vertex whose local affine area ratio, divided by the global one, falls
             below this is treated as turned away (foreshortened) and invalid.
-        border_px: vertices closer than this to the image border are invalid.
+        border_px: vertices closer than this to the image border are invalid (the affine
+            refinement uses the part of a patch inside the image, at least half of it).
         reacquire_frames: consecutive good frames needed before a lost vertex is valid again.
         reacquire_max_px: largest correction the reference refinement may apply to a
             frame-to-frame track (homography mode: also the largest distance of a
@@ -93,14 +94,14 @@ class KLTConfig:
     converge_px: float = 0.1
     coast_ncc_min: float = 0.5
     coast_ncc_drop: float = 0.08
-    lk_iters: int = 20
-    lk_eps: float = 0.01
+    lk_iters: int = 10
+    lk_eps: float = 0.03
     fb_max_px: float = 0.8
     patch_px: int = 11
     ncc_min: float = 0.9
     coherence_max_px: float = 2.0
     min_area_ratio: float = 0.25
-    border_px: float = 4.0
+    border_px: float = 0.0
     reacquire_frames: int = 2
     reacquire_max_px: float = 3.0
     search_px: int = 8
@@ -202,7 +203,12 @@ def homography_area_ratio(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
 
 
 def local_affine(
-    uv0: np.ndarray, uv: np.ndarray, nbrs: np.ndarray, use: np.ndarray, return_A: bool = False
+    uv0: np.ndarray,
+    uv: np.ndarray,
+    nbrs: np.ndarray,
+    use: np.ndarray,
+    return_A: bool = False,
+    rows: np.ndarray | None = None,
 ) -> tuple[np.ndarray, ...]:
     """Per-vertex affine map from reference to current positions, fitted on its neighbours.
 
@@ -216,12 +222,14 @@ def local_affine(
         itself is excluded from its own fit), det (N,) the map's area ratio, count (N,) the
         number of neighbours used. pred/det are NaN where fewer than 3 neighbours are usable.
         With ``return_A`` also A (N, 2, 2), the linear part (current = A @ reference + b),
-        NaN where unavailable.
+        NaN where unavailable. With ``rows`` (L,), only those vertices are fitted: ``nbrs`` is
+        then (L, K) and the outputs have L rows.
     """
+    centre = uv0 if rows is None else uv0[rows]
     have = nbrs >= 0
     j = np.where(have, nbrs, 0)
     m = have & use[j]
-    X = uv0[j] - uv0[:, None, :]  # (N, K, 2), centred on the vertex
+    X = uv0[j] - centre[:, None, :]  # (N, K, 2), centred on the vertex
     Y = uv[j]  # (N, K, 2)
     D = np.concatenate([X, np.ones(X.shape[:2] + (1,))], axis=2)  # (N, K, 3)
     Dw = D * m[..., None]
@@ -235,15 +243,16 @@ def local_affine(
     M[:, 1, 1] += ridge
     rhs = DwT @ Y  # (N, 3, 2)
     count = m.sum(axis=1)
-    pred = np.full((uv.shape[0], 2), np.nan)
-    det = np.full(uv.shape[0], np.nan)
+    n_out = centre.shape[0]
+    pred = np.full((n_out, 2), np.nan)
+    det = np.full(n_out, np.nan)
     ok = count >= 3
     if ok.any():
         params = np.linalg.solve(M[ok], rhs[ok])  # (n_ok, 3, 2): rows A^T (2) then b
         pred[ok] = params[:, 2, :]
         det[ok] = np.linalg.det(params[:, :2, :])
     if return_A:
-        A = np.full((uv.shape[0], 2, 2), np.nan)
+        A = np.full((n_out, 2, 2), np.nan)
         if ok.any():
             A[ok] = params[:, :2, :].transpose(0, 2, 1)
         return pred, det, count, A
@@ -321,48 +330,104 @@ def refine_translation(
     uv_init: np.ndarray,
     iters: int = 4,
     step_eps_px: float = 0.02,
+    min_inside: float = 0.5,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Inverse-compositional Lucas-Kanade (translation) of templates T (N, p, p) in ``img``.
 
     Brightness gain and offset between template and image are removed per patch (zero mean,
-    matched standard deviation), so smooth lighting changes do not bias the estimate.
+    matched standard deviation), so smooth lighting changes do not bias the estimate. Patches
+    that cross the image border use only their pixels inside the image (at least
+    ``min_inside`` of them, else the vertex fails: step = inf, NCC = -1).
 
     Returns the refined (N, 2) positions, the last step length (N,) in pixels and the NCC (N,)
     of template and image patch at the result.
     """
     half = T.shape[1] // 2
-    n = T.shape[0]
-    Tz = T - T.mean(axis=(1, 2), keepdims=True)
-    t_std = np.sqrt((Tz * Tz).mean(axis=(1, 2))) + 1e-6
-    Tn = Tz / t_std[:, None, None]
-    gxn = gx / t_std[:, None, None]
-    gyn = gy / t_std[:, None, None]
-    hxx = (gxn * gxn).sum(axis=(1, 2))
-    hxy = (gxn * gyn).sum(axis=(1, 2))
-    hyy = (gyn * gyn).sum(axis=(1, 2))
-    det = hxx * hyy - hxy * hxy
-    ok = det > 1e-9
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    h, w = img.shape[:2]
     uv = np.array(uv_init, dtype=float)
+    lo, hi_u, hi_v = half + 2.0, w - 1 - half - 2.0, h - 1 - half - 2.0
+    edge = (uv[:, 0] < lo) | (uv[:, 0] > hi_u) | (uv[:, 1] < lo) | (uv[:, 1] > hi_v)
+    step = np.full(uv.shape[0], np.inf)
+    score = np.full(uv.shape[0], -1.0)
+    for sel, masked in ((np.flatnonzero(~edge), False), (np.flatnonzero(edge), True)):
+        if sel.size:
+            uv[sel], step[sel], score[sel] = _ic_lk(
+                img, T[sel], gx[sel], gy[sel], uv[sel], iters, step_eps_px, masked, min_inside
+            )
+    return uv, step, score
+
+
+def _ic_lk(
+    img: np.ndarray,
+    T: np.ndarray,
+    gx: np.ndarray,
+    gy: np.ndarray,
+    uv: np.ndarray,
+    iters: int,
+    step_eps_px: float,
+    masked: bool,
+    min_inside: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Core of :func:`refine_translation`; ``masked`` weights out pixels outside the image."""
+    half = T.shape[1] // 2
+    n = T.shape[0]
+    h, w = img.shape[:2]
+    o = np.arange(-half, half + 1, dtype=np.float64)
+
+    def weights(c: np.ndarray) -> np.ndarray:
+        if not masked:
+            return np.ones((c.shape[0], 1, 1), np.float32)
+        mu = (c[:, 0, None] + o >= 0) & (c[:, 0, None] + o <= w - 1)
+        mv = (c[:, 1, None] + o >= 0) & (c[:, 1, None] + o <= h - 1)
+        return (mv[:, :, None] & mu[:, None, :]).astype(np.float32)
+
+    def normalise(P: np.ndarray, m: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mean = (P * m).sum(axis=(1, 2)) / cnt
+        Z = (P - mean[:, None, None]) * m
+        std = np.sqrt((Z * Z).sum(axis=(1, 2)) / cnt) + 1e-6
+        return Z / std[:, None, None], std
+
+    uv = np.array(uv, dtype=float)
     step = np.full(n, np.inf)
+    dead = np.zeros(n, bool)
     act = np.arange(n)  # vertices still moving by more than step_eps_px
+    full = float(T.shape[1] * T.shape[2])
     for _ in range(iters):
         if act.size == 0:
             break
-        I = sample_patches(img, uv[act], half)
-        Iz = I - I.mean(axis=(1, 2), keepdims=True)
-        i_std = np.sqrt((Iz * Iz).mean(axis=(1, 2))) + 1e-6
-        e = Iz / i_std[:, None, None] - Tn[act]
-        bx = (gxn[act] * e).sum(axis=(1, 2))
-        by = (gyn[act] * e).sum(axis=(1, 2))
-        du = inv[act] * (hyy[act] * bx - hxy[act] * by)
-        dv = inv[act] * (hxx[act] * by - hxy[act] * bx)
+        m = weights(uv[act])
+        cnt = np.broadcast_to(m, T[act].shape).sum(axis=(1, 2))
+        few = cnt < min_inside * full
+        dead[act[few]] = True
+        cnt = np.maximum(cnt, 1.0)
+        Tn, t_std = normalise(T[act], m, cnt)
+        In, _ = normalise(sample_patches(img, uv[act], half), m, cnt)
+        gxn = gx[act] * m / t_std[:, None, None]
+        gyn = gy[act] * m / t_std[:, None, None]
+        hxx = (gxn * gxn).sum(axis=(1, 2))
+        hxy = (gxn * gyn).sum(axis=(1, 2))
+        hyy = (gyn * gyn).sum(axis=(1, 2))
+        det = hxx * hyy - hxy * hxy
+        inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
+        e = In - Tn
+        bx = (gxn * e).sum(axis=(1, 2))
+        by = (gyn * e).sum(axis=(1, 2))
+        du = inv * (hyy * bx - hxy * by)
+        dv = inv * (hxx * by - hxy * bx)
+        du[few] = 0.0
+        dv[few] = 0.0
         uv[act, 0] -= du
         uv[act, 1] -= dv
         step[act] = np.hypot(du, dv)
-        act = act[~(step[act] < step_eps_px)]
-    I = sample_patches(img, uv, half)
-    return uv, step, ncc(T, I)
+        act = act[~(step[act] < step_eps_px) & ~few]
+    m = weights(uv)
+    cnt = np.maximum(np.broadcast_to(m, T.shape).sum(axis=(1, 2)), 1.0)
+    Tn, _ = normalise(T, m, cnt)
+    In, _ = normalise(sample_patches(img, uv, half), m, cnt)
+    score = (Tn * In).sum(axis=(1, 2)) / cnt
+    step[dead] = np.inf
+    score[dead] = -1.0
+    return uv, step, score
 
 
 class KLTTracker:
@@ -454,15 +519,16 @@ class KLTTracker:
                 self._H = H_ff / H_ff[2, 2]
         H = self._H
         guess = np.where(have[:, None], p_ff, self._uv)
-        # Lost vertices: guess from tracked neighbours (local affine), else from the homography.
+        # Lost vertices: guess from tracked neighbours (local affine), else from the nearest
+        # tracked vertices or the homography. A: local affine maps for the templates.
+        pred_in, A_in = self._predict(np.where(have[:, None], p_ff, 0.0), have, H)
         lost_in = ~have
-        if lost_in.any():
-            guess[lost_in] = self._predict(np.where(have[:, None], p_ff, 0.0), have, H)[0][lost_in]
+        guess[lost_in] = pred_in[lost_in]
         guess = np.clip(guess, -1e4, 1e4)
 
         # 2. Drift control: re-track every vertex against its reference appearance.
         if cfg.reference == "affine":
-            r, fb, ncc_ref, lk_ok, T_ref = self._refine_affine(gray, guess, have, H)
+            r, fb, ncc_ref, lk_ok, T_ref = self._refine_affine(gray, guess, have, H, A_in)
         else:
             r, fb, ncc_ref, lk_ok, T_ref = self._refine_homography(gray, guess, H)
 
@@ -539,8 +605,9 @@ class KLTTracker:
         conf *= np.where(anchored, np.exp(-((fb / cfg.fb_max_px) ** 2)), 0.5)
         conf = np.where(valid, conf, 0.0)
 
-        # 7. Homography for the next frame, on the accepted measurements (outliers are gone).
-        if valid.sum() >= 8:
+        # 7. Without the frame-to-frame step, the homography for the next frame is fitted on
+        #    the accepted measurements (outliers are gone).
+        if not cfg.frame_to_frame and valid.sum() >= 8:
             H_new, _ = cv2.findHomography(uv0[valid], out[valid], 0)
             if H_new is not None and np.isfinite(H_new).all() and abs(H_new[2, 2]) > 1e-12:
                 self._H = H_new / H_new[2, 2]
@@ -618,10 +685,8 @@ class KLTTracker:
             d = np.linalg.norm(uv0[miss, None, :] - uv0[None, iu, :], axis=2)
             d[d == 0] = np.inf  # never a vertex's own measurement
             near = iu[np.argpartition(d, k - 1, axis=1)[:, :k]]  # (L, k) vertex indices
-            nb = np.full((uv0.shape[0], k), -1, np.int64)
-            nb[miss] = near
-            p2, _, _, A2 = local_affine(uv0, uv, nb, use, return_A=True)
-            pred[miss], A[miss] = p2[miss], A2[miss]
+            p2, _, _, A2 = local_affine(uv0, uv, near, use, return_A=True, rows=miss)
+            pred[miss], A[miss] = p2, A2
         still = ~np.isfinite(pred).all(axis=1)
         if still.any():
             pred[still] = apply_homography(H, uv0[still])
@@ -677,7 +742,7 @@ class KLTTracker:
         return r, fb, scores, lk_ok, T_ref
 
     def _refine_affine(
-        self, gray: np.ndarray, guess: np.ndarray, have: np.ndarray, H: np.ndarray
+        self, gray: np.ndarray, guess: np.ndarray, have: np.ndarray, H: np.ndarray, A: np.ndarray
     ) -> tuple[np.ndarray, ...]:
         """Per-vertex affine-warped reference templates, refined by inverse-compositional LK.
 
@@ -688,7 +753,7 @@ class KLTTracker:
         """
         cfg = self.config
         uv0 = self._uv0
-        _, A = self._predict(np.where(have[:, None], guess, 0.0), have, H)
+        A = A.copy()
         J = homography_jacobian(H, uv0)
         dets = np.linalg.det(A)
         bad = dets <= 1e-3 * np.abs(np.linalg.det(J))
