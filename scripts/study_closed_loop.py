@@ -90,9 +90,10 @@ def main(argv=None) -> int:
 
 def write_table(rows: list[dict], path: Path) -> None:
     lines = [
-        "| scene | path | controller | ROI view error mean / p95 [px] | all visible mean [px] "
+        "| scene | path | controller | ROI view error mean / p95 [px] | tracked-ROI mean [px] "
+        "| all visible mean [px] "
         "| pose dev. mean [mm / deg] | RCM max [mm] | tracker mean [px] | fallbacks | ROI vs open loop |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     ref = {
         (r["scene"], r["plan"]): r["roi_view_error_px"]["mean"]
@@ -105,6 +106,7 @@ def write_table(rows: list[dict], path: Path) -> None:
         lines.append(
             f"| {r['scene']} | {r['plan']} | {r['controller']} | "
             f"{r['roi_view_error_px']['mean']:.2f} / {r['roi_view_error_px']['p95']:.2f} | "
+            f"{r['roi_tracked_view_error_px']['mean']:.2f} | "
             f"{r['view_error_px']['mean']:.2f} | {r['pose_deviation_mm']['mean']:.1f} / "
             f"{r['pose_deviation_deg']['mean']:.2f} | {r['rcm_error_mm']['max']:.3f} | "
             f"{r['tracker_error_px']['mean']:.2f} | {r['controller_fallbacks']} | {rel} |"

@@ -131,6 +131,25 @@ def _feedforward(traj: Trajectory, t: float, dt: float, T_cam: np.ndarray) -> np
     return adjoint(se3_inv(T_cam) @ traj.T_world_cam(t)) @ v_ref
 
 
+def _select_tracked(scene, frame0, run_cfg: RunConfig, select_vertices, off: float) -> np.ndarray:
+    """Tracked vertex ids: ``tracker.roi_fraction`` of the budget well spread over the region of
+    interest, the rest well spread over the whole visible liver (duplicates removed)."""
+    n = run_cfg.tracker.n_vertices
+    n_roi = int(round(run_cfg.tracker.roi_fraction * n))
+    V, F = scene.liver.vertices, scene.liver.faces
+    roi = scene.region(run_cfg.plan.roi_region)
+    ids_roi = np.zeros(0, np.int64)
+    if n_roi > 0:
+        ids_roi, _ = select_vertices(
+            V, F, frame0, n_roi, surface_offset_m=off, candidate_ids=roi, silhouette_margin_px=3
+        )
+    rest = np.setdiff1d(np.arange(len(V)), ids_roi)
+    ids_all, _ = select_vertices(
+        V, F, frame0, n - len(ids_roi), surface_offset_m=off, candidate_ids=rest
+    )
+    return np.concatenate([ids_roi, ids_all]).astype(np.int64)
+
+
 def subset_triangles(ids: np.ndarray, uv0: np.ndarray, V_rest: np.ndarray) -> np.ndarray:
     """Triangles (T, 3) over the tracked subset (indices into ``ids``): Delaunay in the reference
     image, without long edges (3-D edge > 2.5x the median), positive area in the image."""
@@ -255,9 +274,7 @@ def run_closed_loop(
     F_mesh = scene.liver.faces
     V_rest = surface_points(scene.liver.vertices, vertex_normals(scene.liver.vertices, F_mesh), off)
     N_rest = vertex_normals(V_rest, F_mesh)
-    ids, _ = select_vertices(
-        scene.liver.vertices, F_mesh, frame0, run_cfg.tracker.n_vertices, surface_offset_m=off
-    )
+    ids = _select_tracked(scene, frame0, run_cfg, select_vertices, off)
     uv0 = camera.project(world_to_camera(frame0.T_world_cam, V_rest[ids]))
     renderer.do_seg = False  # segmentation is only needed to choose the vertices
     if len(ids) < 6:
@@ -270,6 +287,7 @@ def run_closed_loop(
     roi_tri = paint[faces].mean(axis=1)
     roi_mask_all = np.zeros(len(V_rest), bool)
     roi_mask_all[roi_ids] = True
+    roi_tracked = np.isin(ids, roi_ids)
 
     if run_cfg.tracker.kind == "klt":
         tracker = KLTTracker()
@@ -432,6 +450,9 @@ def run_closed_loop(
             )
             uv_r_all, vis_r = project_vertices(V_rest, T_ref, camera, normals_world=N_rest)
             both = vis_gt & vis_r
+            # ROI vertices the tracker follows (the silhouette part of the ROI has no texture
+            # context and is not tracked): what the controller can actually hold still.
+            roi_tr = roi_tracked & both[ids]
             roi_both = both & roi_mask_all
             d_m, d_rad = pose_error(T_cam, T_ref)
             rcm = _rcm_error_m(T_cam, R_sc, trocar)
@@ -446,6 +467,7 @@ def run_closed_loop(
                 t_s=t,
                 view_error_px=_rms(uv_gt[both] - uv_r_all[both]),
                 roi_view_error_px=_rms(uv_gt[roi_both] - uv_r_all[roi_both]),
+                roi_tracked_view_error_px=_rms(uv_gt_ids[roi_tr] - uv_ref[roi_tr]),
                 pose_deviation_mm=d_m * 1e3,
                 pose_deviation_deg=np.degrees(d_rad),
                 rcm_error_mm=rcm * 1e3,

@@ -13,6 +13,7 @@ from lapservo.run_config import RunConfig, load_run_config
 
 SUMMARY_KEYS = (
     "roi_view_error_px",
+    "roi_tracked_view_error_px",
     "view_error_px",
     "pose_deviation_mm",
     "pose_deviation_deg",

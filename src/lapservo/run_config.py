@@ -35,7 +35,7 @@ class ControllerSection:
     """View controller (lapservo.control.servo)."""
 
     name: str = _f("thesis", choices=("open_loop", "stacked", "averaged", "deformation", "thesis"))
-    gain: float = _f(3.0, range=(0.0, 50.0), doc="1/s")
+    gain: float = _f(6.0, range=(0.0, 50.0), doc="1/s (6: best ROI error of 3, 6, 10 on the demo)")
     interaction: str = _f("current", choices=("current", "desired", "mean"))
     depth: str = _f("model", choices=("model", "image"), doc="depth of the tracked vertices")
     thesis_floor_px2: float = _f(2.0, range=(0.0, 1e6))
@@ -60,6 +60,9 @@ class TrackerSection:
 
     kind: str = _f("klt", choices=("klt", "truth"))
     n_vertices: int = _f(120, range=(6, 5000), doc="tracked vertices, well spread over the view")
+    roi_fraction: float = _f(
+        0.4, range=(0.0, 1.0), doc="share of the tracked vertices spread over the ROI itself"
+    )
     dropout: float = _f(0.0, range=(0.0, 0.9), doc="fraction of points dropped per frame")
 
 

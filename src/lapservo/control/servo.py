@@ -46,7 +46,7 @@ class ServoConfig:
     """
 
     name: str = "thesis"
-    gain: float = 3.0
+    gain: float = 6.0
     interaction: str = "current"
     thesis_floor_px2: float = 2.0
     deformation_floor: float = 0.02
