@@ -316,6 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--timing-counts", nargs="*", type=int, default=[100, 300, 1000])
     ap.add_argument("--timing-frames", type=int, default=90)
+    ap.add_argument("--timing-only", action="store_true", help="only the ms/frame table")
     ap.add_argument("--json", default="docs/bench_tracking.json")
     ap.add_argument("--md", default="docs/bench_tracking.md")
     args = ap.parse_args(argv)
@@ -324,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     cv2.setNumThreads(1)
     cfg = KLTConfig()
     results = []
-    for size in args.sizes:
+    for size in [] if args.timing_only else args.sizes:
         w, h = (int(v) for v in size.lower().split("x"))
         for name in args.scenes:
             t0 = time.time()

@@ -382,6 +382,10 @@ def _ic_lk(
         return (mv[:, :, None] & mu[:, None, :]).astype(np.float32)
 
     def normalise(P: np.ndarray, m: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if m.shape[1:] == (1, 1):  # full support: plain zero-mean, unit-std
+            Z = P - P.mean(axis=(1, 2), keepdims=True)
+            std = np.sqrt(np.einsum("nij,nij->n", Z, Z) / cnt) + 1e-6
+            return Z / std[:, None, None], std
         mean = (P * m).sum(axis=(1, 2)) / cnt
         Z = (P - mean[:, None, None]) * m
         std = np.sqrt((Z * Z).sum(axis=(1, 2)) / cnt) + 1e-6
@@ -392,26 +396,45 @@ def _ic_lk(
     dead = np.zeros(n, bool)
     act = np.arange(n)  # vertices still moving by more than step_eps_px
     full = float(T.shape[1] * T.shape[2])
+    if not masked:
+        # Fixed support: the normalised template and its Hessian are computed once.
+        ones = np.ones((n, 1, 1), np.float32)
+        cnt_all = np.full(n, full)
+        Tn_all, t_std_all = normalise(T, ones, cnt_all)
+        gxn_all = gx / t_std_all[:, None, None]
+        gyn_all = gy / t_std_all[:, None, None]
+        hxx_all = (gxn_all * gxn_all).sum(axis=(1, 2))
+        hxy_all = (gxn_all * gyn_all).sum(axis=(1, 2))
+        hyy_all = (gyn_all * gyn_all).sum(axis=(1, 2))
+        det_all = hxx_all * hyy_all - hxy_all * hxy_all
+        inv_all = np.where(det_all > 1e-9, 1.0 / np.where(det_all > 1e-9, det_all, 1.0), 0.0)
     for _ in range(iters):
         if act.size == 0:
             break
-        m = weights(uv[act])
-        cnt = np.broadcast_to(m, T[act].shape).sum(axis=(1, 2))
-        few = cnt < min_inside * full
-        dead[act[few]] = True
-        cnt = np.maximum(cnt, 1.0)
-        Tn, t_std = normalise(T[act], m, cnt)
+        if masked:
+            m = weights(uv[act])
+            cnt = m.sum(axis=(1, 2))
+            few = cnt < min_inside * full
+            dead[act[few]] = True
+            cnt = np.maximum(cnt, 1.0)
+            Tn, t_std = normalise(T[act], m, cnt)
+            gxn = gx[act] * m / t_std[:, None, None]
+            gyn = gy[act] * m / t_std[:, None, None]
+            hxx = (gxn * gxn).sum(axis=(1, 2))
+            hxy = (gxn * gyn).sum(axis=(1, 2))
+            hyy = (gyn * gyn).sum(axis=(1, 2))
+            det = hxx * hyy - hxy * hxy
+            inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
+        else:
+            m = ones[: act.size]
+            cnt = cnt_all[act]
+            few = np.zeros(act.size, bool)
+            Tn, gxn, gyn = Tn_all[act], gxn_all[act], gyn_all[act]
+            hxx, hxy, hyy, inv = hxx_all[act], hxy_all[act], hyy_all[act], inv_all[act]
         In, _ = normalise(sample_patches(img, uv[act], half), m, cnt)
-        gxn = gx[act] * m / t_std[:, None, None]
-        gyn = gy[act] * m / t_std[:, None, None]
-        hxx = (gxn * gxn).sum(axis=(1, 2))
-        hxy = (gxn * gyn).sum(axis=(1, 2))
-        hyy = (gyn * gyn).sum(axis=(1, 2))
-        det = hxx * hyy - hxy * hxy
-        inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
         e = In - Tn
-        bx = (gxn * e).sum(axis=(1, 2))
-        by = (gyn * e).sum(axis=(1, 2))
+        bx = np.einsum("nij,nij->n", gxn, e)
+        by = np.einsum("nij,nij->n", gyn, e)
         du = inv * (hyy * bx - hxy * by)
         dv = inv * (hxx * by - hxy * bx)
         du[few] = 0.0
