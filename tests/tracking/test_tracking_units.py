@@ -150,3 +150,52 @@ def test_delaunay_neighbours_without_faces():
     used = table >= 0
     d = np.linalg.norm(pts[np.where(used, table, 0)] - pts[:, None], axis=2)[used]
     assert d.max() <= 2 * 40 + 1e-6  # no long-range links (border slivers span 2 steps)
+
+
+def test_oracle_visibility_backfacing_and_depth_occlusion():
+    from types import SimpleNamespace
+
+    from lapservo.camera import PinholeCamera
+    from lapservo.geometry import look_at
+    from lapservo.tracking import OracleTracker
+
+    V, F = grid_mesh(11, 0.05)  # 5 cm square in z = 0, faces counter-clockwise from +z
+    cam = PinholeCamera(320, 240, 45.0)
+    T = look_at(np.array([0.0, 0.0, 0.1]), np.zeros(3), up=(0.0, 1.0, 0.0))
+    depth = np.full((240, 320), 0.1, np.float32)
+    frame = SimpleNamespace(T_world_cam=T, camera=cam, depth_m=depth, index=0)
+    ids = np.arange(len(V))
+    oracle = OracleTracker(lambda: V, surface_offset_m=0.001)
+    res = oracle.register(frame, ids, None, F)
+    assert res.valid.all() and (res.confidence == 1.0).all()
+    # The projected point is the surface point 1 mm in front along +z (towards the camera).
+    from lapservo.camera import world_to_camera
+
+    uv_surf = cam.project(world_to_camera(T, V + [0.0, 0.0, 0.001]))
+    np.testing.assert_allclose(res.uv_px, uv_surf, atol=1e-9)
+    # Something 5 cm in front of the left half hides those vertices.
+    depth_occ = depth.copy()
+    depth_occ[:, :160] = 0.05
+    res = oracle.update(SimpleNamespace(T_world_cam=T, camera=cam, depth_m=depth_occ, index=1))
+    left = res.uv_px[:, 0] < 159
+    assert not res.valid[left].any() and res.valid[res.uv_px[:, 0] > 161].all()
+    # Flipped faces: the surface faces away from the camera.
+    flipped = OracleTracker(lambda: V, surface_offset_m=0.001)
+    assert not flipped.register(frame, ids, None, F[:, ::-1]).valid.any()
+
+
+def test_klt_homography_mode_tracks_breathing():
+    from lapservo.tracking import KLTConfig
+
+    tex = S.texture(seed=5)
+    pts, faces = S.grid_points(step=20)
+    tr = KLTTracker(KLTConfig(reference="homography"))
+    tr.register(S.frame(tex), np.arange(len(pts)), pts, faces)
+    errs, vf = [], []
+    for k in range(1, 46):
+        g = S.breathing_map(k / 30.0, amp_px=6.0)
+        res = tr.update(S.frame(S.warp(tex, g), k))
+        errs.append(np.linalg.norm(res.uv_px - S.forward(g, pts), axis=1)[res.valid])
+        vf.append(res.valid.mean())
+    err = np.concatenate(errs)
+    assert np.median(err) < 0.5 and np.percentile(err, 95) < 2.0 and np.mean(vf) > 0.95
