@@ -137,12 +137,21 @@ def triangle_areas_2d(xy: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """
     xy = np.asarray(xy, dtype=float)
     f = np.asarray(triangles)
-    # Gathers on contiguous 1-D coordinate arrays are much faster than xy[f] for big meshes.
+    # Gathers on contiguous 1-D coordinate arrays are much faster than xy[f] for big meshes, and
+    # in-place arithmetic avoids fresh temporaries (each one page-faults at 20k+ triangles).
     x = np.ascontiguousarray(xy[:, 0])
     y = np.ascontiguousarray(xy[:, 1])
     x0, x1, x2 = x[f[:, 0]], x[f[:, 1]], x[f[:, 2]]
     y0, y1, y2 = y[f[:, 0]], y[f[:, 1]], y[f[:, 2]]
-    return 0.5 * ((x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0))
+    x1 -= x0
+    x2 -= x0
+    y1 -= y0
+    y2 -= y0
+    x1 *= y2
+    y1 *= x2
+    x1 -= y1
+    x1 *= 0.5
+    return x1
 
 
 def triangle_areas_3d(P: np.ndarray, triangles: np.ndarray) -> np.ndarray:

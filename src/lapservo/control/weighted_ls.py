@@ -203,22 +203,31 @@ def weighted_ls_correction_mesh(
 
 
 def _point_rows(xy: np.ndarray, Z: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(6, 2N) transposed point interaction matrix with row k scaled by s_k: x-rows then y-rows."""
-    x, y = xy[:, 0], xy[:, 1]
+    """(6, 2N) transposed point interaction matrix with row k scaled by s_k: x-rows then y-rows.
+
+    Written row by row in place (no (N, 2, 6) array, few temporaries).
+    """
+    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     n = x.size
+    A = np.empty((6, 2 * n))
+    ax, ay = A[:, :n], A[:, n:]
     siz = s / Z
-    xs, ys = x * s, y * s
-    A = np.zeros((6, 2 * n))
-    A[0, :n] = -siz
-    A[2, :n] = x * siz
-    A[3, :n] = y * xs
-    A[4, :n] = -(s + x * xs)
-    A[5, :n] = ys
-    A[1, n:] = -siz
-    A[2, n:] = y * siz
-    A[3, n:] = s + y * ys
-    A[4, n:] = -y * xs
-    A[5, n:] = -xs
+    np.negative(siz, out=ax[0])
+    ax[1] = 0.0
+    np.multiply(x, siz, out=ax[2])
+    np.multiply(x, s, out=ax[5])  # x s, reused below
+    np.multiply(y, ax[5], out=ax[3])  # x y s
+    np.multiply(x, ax[5], out=ax[4])
+    ax[4] += s
+    np.negative(ax[4], out=ax[4])  # -(1 + x^2) s
+    np.negative(ax[3], out=ay[4])  # -x y s
+    np.negative(ax[5], out=ay[5])  # -x s
+    np.multiply(y, s, out=ax[5])  # y s
+    ay[0] = 0.0
+    np.negative(siz, out=ay[1])
+    np.multiply(y, siz, out=ay[2])
+    np.multiply(y, ax[5], out=ay[3])
+    ay[3] += s  # (1 + y^2) s
     return A
 
 
@@ -261,22 +270,30 @@ def weighted_ls_correction_points(
         + np.bincount(f[:, 2], weights=w2, minlength=n)
     )
     used = omega > 0
-    s = np.sqrt(omega[used])
-    xy_u = np.asarray(xy, dtype=float)[used]
+    all_used = bool(used.all())
+
+    def sel(a):
+        a = np.asarray(a, dtype=float)
+        return a if all_used else a[used]
+
+    s = np.sqrt(omega if all_used else omega[used])
     if interaction == "current":
-        A = _point_rows(xy_u, np.asarray(Z, dtype=float)[used], s)
+        A = _point_rows(sel(xy), sel(Z), s)
     elif interaction in ("desired", "mean"):
         if xy_ref is None or Z_ref is None:
             raise ValueError(f"interaction {interaction!r} needs xy_ref and Z_ref")
-        A = _point_rows(np.asarray(xy_ref, float)[used], np.asarray(Z_ref, float)[used], s)
+        A = _point_rows(sel(xy_ref), sel(Z_ref), s)
         if interaction == "mean":
-            A = 0.5 * (A + _point_rows(xy_u, np.asarray(Z, dtype=float)[used], s))
+            A += _point_rows(sel(xy), sel(Z), s)
+            A *= 0.5
     else:
         raise ValueError(f"interaction {interaction!r} is not current, desired or mean")
     if not np.isfinite(A).all():
         raise ValueError("non-finite interaction rows (check depths Z > 0 of weighted vertices)")
-    e = np.asarray(err, dtype=float)[used]
-    es = np.concatenate([e[:, 0] * s, e[:, 1] * s])
+    e = sel(err)
+    es = np.empty(2 * len(s))
+    np.multiply(e[:, 0], s, out=es[: len(s)])
+    np.multiply(e[:, 1], s, out=es[len(s) :])
     H = A @ A.T
     g = A @ es
     dc, case, rank, res = _solve_normal(H, g, float(es @ es), n_act * 6, rank_tol, basis)
