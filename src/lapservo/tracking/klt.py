@@ -54,6 +54,9 @@ class KLTConfig:
             by inverse-compositional LK with gain/offset normalisation (robust to view
             changes on the curved liver). ``"homography"``: OpenCV LK from the reference
             image warped by one global homography (cheaper, biased under strong view change).
+        template_tol: a vertex's warped template is recomputed when an entry of its affine
+            map changed by more than this since the template was made.
+        ff_win_px: window of the frame-to-frame LK (its result is only a guess).
         lk_iters_ref, converge_px: most iterations of the affine refinement (a vertex stops
             once its step is below 0.02 px) and the largest last step (px) counted as
             converged.
@@ -91,6 +94,8 @@ class KLTConfig:
     max_coast_frames: int = 90
     reference: str = "affine"
     lk_iters_ref: int = 10
+    template_tol: float = 0.01
+    ff_win_px: int = 11
     converge_px: float = 0.1
     coast_ncc_min: float = 0.5
     coast_ncc_drop: float = 0.08
@@ -114,6 +119,10 @@ class KLTConfig:
 
         if self.win_px < 5 or self.win_px % 2 == 0:
             raise bad("win_px", "odd integer >= 5")
+        if self.ff_win_px < 5 or self.ff_win_px % 2 == 0:
+            raise bad("ff_win_px", "odd integer >= 5")
+        if not self.template_tol >= 0:
+            raise bad("template_tol", ">= 0")
         if self.patch_px < 3 or self.patch_px % 2 == 0:
             raise bad("patch_px", "odd integer >= 3")
         if not 0 <= self.max_level <= 6:
@@ -495,6 +504,8 @@ class KLTTracker:
         self._valid = self._in_image(uv0)
         self._streak = np.zeros(ids.size, dtype=np.int64)
         self._coast = np.zeros(ids.size, dtype=np.int64)
+        self._tpl: list[np.ndarray] | None = None
+        self._tpl_A = np.zeros((ids.size, 2, 2))
         self._ncc_prev = np.ones(ids.size)
         self._H = np.eye(3)
         self._half = cfg.patch_px // 2
@@ -675,7 +686,7 @@ class KLTTracker:
             gray,
             p0.astype(np.float32).reshape(-1, 1, 2),
             None,
-            winSize=self._win,
+            winSize=(cfg.ff_win_px, cfg.ff_win_px),
             maxLevel=cfg.max_level,
             criteria=self._criteria,
         )
@@ -781,7 +792,22 @@ class KLTTracker:
         dets = np.linalg.det(A)
         bad = dets <= 1e-3 * np.abs(np.linalg.det(J))
         A[bad] = J[bad]
-        T, gx, gy = affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2)
+        # Templates are re-warped only where the affine map changed by more than
+        # template_tol (a 0.01 change moves a 15 px window's corner by < 0.1 px).
+        if self._tpl is None:
+            redo = np.arange(uv0.shape[0])
+            self._tpl = [np.zeros(0)] * 3
+        else:
+            redo = np.flatnonzero(np.abs(A - self._tpl_A).max(axis=(1, 2)) > cfg.template_tol)
+        if redo.size == uv0.shape[0]:
+            self._tpl = list(affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2))
+            self._tpl_A = A.copy()
+        elif redo.size:
+            new = affine_templates(self._ref_f32, uv0[redo], A[redo], cfg.win_px // 2)
+            for k in range(3):
+                self._tpl[k][redo] = new[k]
+            self._tpl_A[redo] = A[redo]
+        T, gx, gy = self._tpl
         gray_f = gray.astype(np.float32)
         guess = guess.copy()
         lost = np.flatnonzero(~have & self._in_image(guess))
