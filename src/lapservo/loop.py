@@ -254,6 +254,7 @@ def run_closed_loop(
     n_sub = max(1, int(round(dt_frame / model.opt.timestep)))
     dt_frame = n_sub * model.opt.timestep
     R_sc = R_scope_cv(scene_cfg.arm.scope_type)
+    scope_len = _arm_config(scene_cfg).scope_length_m
     trocar = np.asarray(scene.trocar_world, float)
 
     # --- IK with a keep-out plane between the scope and the liver
@@ -512,11 +513,16 @@ def run_closed_loop(
                         "pose_deviation/mm": d_m * 1e3,
                         "pose_deviation/deg": np.degrees(d_rad),
                         "rcm_error_mm": rcm * 1e3,
+                        "controller/triangles_used": float(out.n_triangles),
+                        "controller/fallback": float(out.case == "fallback"),
+                        "tracker/valid_fraction": float(np.mean(tr_used.valid)),
                         **{f"twist/v{a}_mm_s": v[i] * 1e3 for i, a in enumerate("xyz")},
                         **{f"twist/w{a}_deg_s": np.degrees(v[3 + i]) for i, a in enumerate("xyz")},
                         **{f"joints/q{i + 1}": float(q[i]) for i in range(6)},
                         **{f"timing_ms/{s}": tm[s] * 1e3 for s in tm},
                     },
+                    shaft_world=np.array([T_cam[:3, 3], T_cam[:3, 3] - scope_len * shaft_axis]),
+                    T_world_ref=T_ref,
                 )
             if on_frame is not None:
                 on_frame(

@@ -5,6 +5,8 @@ Entity layout (all 3-D data in world coordinates, metres):
     world/trocar             Points3D, the remote centre of motion
     world/reference_path     LineStrips3D, planned camera positions gamma(t) (static)
     world/camera_path        LineStrips3D, actual camera positions so far
+    world/scope              LineStrips3D, the laparoscope shaft (10 mm thick)
+    world/reference_camera   Points3D, the reference camera position gamma(t)
     world/camera             Transform3D (OpenCV axes) + Pinhole: the scope camera and its frustum
     world/camera/image       the rendered image (JPEG), with child point sets:
         .../tracked          tracked vertices (green valid, red invalid)
@@ -135,8 +137,12 @@ class RunRecorder:
         tri_uv: np.ndarray | None,
         tri_weights: np.ndarray | None,
         scalars: dict[str, float],
+        shaft_world: np.ndarray | None = None,
+        T_world_ref: np.ndarray | None = None,
     ) -> None:
-        """One camera frame. ``scalars`` maps 'group/name' -> value (logged under plots/)."""
+        """One camera frame. ``scalars`` maps 'group/name' -> value (logged under plots/);
+        ``shaft_world`` (2, 3) is the scope shaft (tip, back end); ``T_world_ref`` the reference
+        camera pose gamma(t)."""
         r = self.rec
         r.set_time("frame", sequence=int(index))
         r.set_time("sim_time", duration=float(t_s))
@@ -151,6 +157,16 @@ class RunRecorder:
         T = np.asarray(T_world_cam)
         r.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         self._cam_path.append(T[:3, 3].copy())
+        if shaft_world is not None:
+            r.log(
+                "world/scope",
+                rr.LineStrips3D([np.asarray(shaft_world)], colors=[[170, 170, 180]], radii=0.005),
+            )
+        if T_world_ref is not None:
+            r.log(
+                "world/reference_camera",
+                rr.Points3D([T_world_ref[:3, 3]], colors=[[0, 200, 255]], radii=0.002),
+            )
         if len(self._cam_path) > 1:
             r.log(
                 "world/camera_path",
