@@ -54,6 +54,16 @@ def test_ibvs_on_points_converges_for_all_interaction_choices(mode):
     assert dt < 1e-6 and dr < 1e-6
 
 
+def test_ibvs_step_diagnostics():
+    from lapservo.control import ibvs_step
+
+    L = point_interaction_matrix(np.array([[0.1, 0.0], [0.0, 0.1], [-0.1, -0.1]]), np.ones(3))
+    r = ibvs_step(np.full(6, 0.01), L, 0.5)
+    np.testing.assert_allclose(r.twist, ibvs_twist(np.full(6, 0.01), L, 0.5))
+    assert r.rank == 6 and np.isfinite(r.cond) and r.error_norm == pytest.approx(0.01 * 6**0.5)
+    assert ibvs_step(np.zeros(2), L[:2], 1.0).rank == 2
+
+
 def test_select_interaction_mean_and_errors():
     a, b = np.ones((2, 6)), 3 * np.ones((2, 6))
     np.testing.assert_allclose(select_interaction(a, b, "mean"), 2 * np.ones((2, 6)))

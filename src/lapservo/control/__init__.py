@@ -5,7 +5,13 @@ OpenCV frame; the control law is ``v = -lambda L^+ (s - s*)`` (CONVENTIONS.md).
 """
 
 from lapservo.control.fusion import FusionResult, fuse_averaged, fuse_stacked
-from lapservo.control.ibvs import INTERACTION_MODES, ibvs_twist, select_interaction
+from lapservo.control.ibvs import (
+    INTERACTION_MODES,
+    IBVSResult,
+    ibvs_step,
+    ibvs_twist,
+    select_interaction,
+)
 from lapservo.control.weighted_ls import (
     RANK_CASES,
     LSCorrection,
@@ -27,12 +33,14 @@ __all__ = [
     "INTERACTION_MODES",
     "RANK_CASES",
     "FusionResult",
+    "IBVSResult",
     "LSCorrection",
     "combine_weights",
     "deformation_ratio_weights",
     "floor_weights",
     "fuse_averaged",
     "fuse_stacked",
+    "ibvs_step",
     "ibvs_twist",
     "rcm_twist_basis",
     "roi_weights",

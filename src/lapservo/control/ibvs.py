@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 #: Names of the interaction-matrix choices (ViSP: CURRENT, DESIRED, MEAN).
@@ -48,3 +50,23 @@ def ibvs_twist(error: np.ndarray, L: np.ndarray, gain: float) -> np.ndarray:
     if not (np.isfinite(e).all() and np.isfinite(L).all()):
         raise ValueError("non-finite error or interaction matrix")
     return -float(gain) * (np.linalg.pinv(L) @ e)
+
+
+@dataclass(frozen=True)
+class IBVSResult:
+    """twist (6,); error_norm ||e||; rank of L (relative tolerance 1e-9); cond: condition number
+    of L over its non-zero singular values (inf if rank 0)."""
+
+    twist: np.ndarray
+    error_norm: float
+    rank: int
+    cond: float
+
+
+def ibvs_step(error: np.ndarray, L: np.ndarray, gain: float) -> IBVSResult:
+    """:func:`ibvs_twist` with diagnostics (error norm, rank and conditioning of L)."""
+    twist = ibvs_twist(error, L, gain)
+    s = np.linalg.svd(np.asarray(L, dtype=float), compute_uv=False)
+    rank = int(np.sum(s > 1e-9 * s[0])) if s.size and s[0] > 0 else 0
+    cond = float(s[0] / s[rank - 1]) if rank else float("inf")
+    return IBVSResult(twist, float(np.linalg.norm(error)), rank, cond)
