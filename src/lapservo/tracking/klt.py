@@ -86,7 +86,7 @@ class KLTConfig:
         ransac_px: homography RANSAC reprojection threshold.
     """
 
-    win_px: int = 15
+    win_px: int = 11
     max_level: int = 3
     refine_level: int = 2
     frame_to_frame: bool = True
