@@ -60,7 +60,7 @@ def _print_summary(m: dict) -> None:
     for k in SUMMARY_KEYS:
         v = m.get(k) or {}
         if v.get("mean") is not None:
-            print(f"  {k:<20} mean {v['mean']:8.3f}  p95 {v['p95']:8.3f}  max {v['max']:8.3f}")
+            print(f"  {k:<26} mean {v['mean']:8.3f}  p95 {v['p95']:8.3f}  max {v['max']:8.3f}")
     print(
         f"  controller fallbacks {m.get('controller_fallbacks')}, joint-limit violations "
         f"{m.get('joint_limit_violations')}, min scope-liver clearance "
