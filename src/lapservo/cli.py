@@ -47,7 +47,10 @@ def _bench(argv: list[str]) -> int:
     ns, rest = ap.parse_known_args(argv)
     path = _SCRIPTS / _BENCHES[ns.name]
     if not path.exists():
-        print(f"lapservo bench: {path} not found (benchmarks run from a source checkout)", file=sys.stderr)
+        print(
+            f"lapservo bench: {path} not found (benchmarks run from a source checkout)",
+            file=sys.stderr,
+        )
         return 2
     sys.argv = [str(path), *rest]
     try:
@@ -74,7 +77,9 @@ def main(argv: list[str] | None = None) -> int:
     if cmd == "bench":
         return _bench(rest)
     if cmd not in _MODULE_COMMANDS:
-        print(f"lapservo: unknown command {cmd!r}; choose from {', '.join(commands)}", file=sys.stderr)
+        print(
+            f"lapservo: unknown command {cmd!r}; choose from {', '.join(commands)}", file=sys.stderr
+        )
         return 2
     module = importlib.import_module(_MODULE_COMMANDS[cmd][0])
     if cmd == "replicate":

@@ -36,8 +36,14 @@ class ConfigError(ValueError):
     """A configuration problem; the message names the file, the key and what is allowed."""
 
 
-def _f(default: Any, *, range: tuple | None = None, choices: tuple | None = None,
-       length: int | None = None, doc: str = "") -> Any:
+def _f(
+    default: Any,
+    *,
+    range: tuple | None = None,
+    choices: tuple | None = None,
+    length: int | None = None,
+    doc: str = "",
+) -> Any:
     """A dataclass field with validation metadata (tuple/list defaults are copied)."""
     md = {"range": range, "choices": choices, "length": length, "doc": doc}
     if isinstance(default, (list, dict)):
@@ -56,7 +62,9 @@ class LiverSection:
     target_vertices: int = _f(600, range=(100, 200_000), doc="vertices of the generated mesh")
     seed: int = _f(0, range=(0, 2**31 - 1))
     size_m: tuple[float, float, float] = _f(
-        (0.21, 0.16, 0.11), range=(0.02, 0.5), length=3,
+        (0.21, 0.16, 0.11),
+        range=(0.02, 0.5),
+        length=3,
         doc="transverse, cranio-caudal, antero-posterior size (PARAMETERS.md: 20-22.5, "
         "15-17.5, 10-12.5 cm)",
     )
@@ -68,11 +76,15 @@ class LiverSection:
     poisson: float = _f(0.4, range=(0.0, 0.45), doc="PARAMETERS.md: 0.3-0.45 is stable")
     density_kg_m3: float = _f(1060.0, range=(500.0, 2000.0))
     damping: float = _f(
-        0.05, range=(0.0, 0.5), doc="elasticity damping (s); 0.002 lets a pushed 600-vertex "
-        "liver ring up and diverge within 10 s at dt = 1 ms, 0.05 decays in ~2 s"
+        0.05,
+        range=(0.0, 0.5),
+        doc="elasticity damping (s); 0.002 lets a pushed 600-vertex "
+        "liver ring up and diverge within 10 s at dt = 1 ms, 0.05 decays in ~2 s",
     )
     cellcount: tuple[int, int, int] = _f(
-        (3, 3, 2), range=(1, 12), length=3,
+        (3, 3, 2),
+        range=(1, 12),
+        length=3,
         doc="trilinear cells; (4, 3, 2) leaves near-empty cells at the thin left-lobe tip whose "
         "nodes keep oscillating after a push",
     )
@@ -109,8 +121,10 @@ class RenderSection:
     height: int = _f(240, range=(16, 1440))
     fps_hz: float = _f(30.0, range=(1.0, 120.0), doc="PARAMETERS.md: 25-30 Hz")
     msaa_samples: int = _f(
-        0, range=(0, 16), doc="off-screen multisampling; 4x costs ~4x the RGB time on a CPU "
-        "(llvmpipe) and changes only edge pixels (mean 0.1 grey level at 320x240)"
+        0,
+        range=(0, 16),
+        doc="off-screen multisampling; 4x costs ~4x the RGB time on a CPU "
+        "(llvmpipe) and changes only edge pixels (mean 0.1 grey level at 320x240)",
     )
 
 
@@ -142,11 +156,14 @@ class RetractionSection:
     region: str = _f("superior_medial")
     depth_m: float = _f(0.022, range=(0.0, 0.05), doc="thesis: 22 mm on the superior medial")
     along_normal: bool = _f(
-        True, doc="push along the inward surface normal at the region centre (a push oblique "
-        "to the surface makes the tissue slip sideways under the paddle)"
+        True,
+        doc="push along the inward surface normal at the region centre (a push oblique "
+        "to the surface makes the tissue slip sideways under the paddle)",
     )
     direction_liver: tuple[float, float, float] = _f(
-        (0.0, 0.0, -1.0), range=(-1.0, 1.0), length=3,
+        (0.0, 0.0, -1.0),
+        range=(-1.0, 1.0),
+        length=3,
         doc="push direction, liver frame (when along_normal = false)",
     )
     start_s: float = _f(0.5, range=(0.0, 1e6))
@@ -155,8 +172,10 @@ class RetractionSection:
     release_s: float = _f(1.0, range=(0.05, 100.0))
     standoff_m: float = _f(0.005, range=(0.0, 0.05))
     paddle_radius_m: float = _f(
-        0.015, range=(0.003, 0.04), doc="flat retractor face; a small sphere slips between the "
-        "vertices of a coarse mesh and under-pushes them by ~40%"
+        0.015,
+        range=(0.003, 0.04),
+        doc="flat retractor face; a small sphere slips between the "
+        "vertices of a coarse mesh and under-pushes them by ~40%",
     )
     paddle_thickness_m: float = _f(0.006, range=(0.002, 0.02))
 
@@ -217,8 +236,10 @@ def _convert(value: Any, tp: Any, key: str, src: str, md: dict) -> Any:
             raise ConfigError(f"{src}: key '{key}' must have {n} elements, got {len(value)}")
         if origin is tuple and args and args[-1] is not Ellipsis and len(args) != len(value):
             raise ConfigError(f"{src}: key '{key}' must have {len(args)} elements, got {value!r}")
-        elem_types = args if origin is tuple and args and args[-1] is not Ellipsis else (
-            [args[0]] * len(value)
+        elem_types = (
+            args
+            if origin is tuple and args and args[-1] is not Ellipsis
+            else ([args[0]] * len(value))
         )
         sub_md = {"range": md.get("range"), "choices": None, "length": None}
         out = [
@@ -255,8 +276,9 @@ def _convert(value: Any, tp: Any, key: str, src: str, md: dict) -> Any:
     return out
 
 
-def from_dict(cls: type, data: dict, src: str = "<dict>", prefix: str = "",
-              ignore: frozenset = frozenset()) -> Any:
+def from_dict(
+    cls: type, data: dict, src: str = "<dict>", prefix: str = "", ignore: frozenset = frozenset()
+) -> Any:
     """Build dataclass ``cls`` from a (TOML) dict, validating every key.
 
     Args:
@@ -344,17 +366,23 @@ def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
         if not p.is_absolute():
             p = Path(cfg.base_dir) / p
         if not p.is_file():
-            raise ConfigError(f"{src}: key 'liver.source' = {cfg.liver.source!r}: file not found "
-                              f"(looked at {p})")
+            raise ConfigError(
+                f"{src}: key 'liver.source' = {cfg.liver.source!r}: file not found (looked at {p})"
+            )
         if p.suffix.lower() not in (".obj", ".stl", ".ply"):
-            raise ConfigError(f"{src}: key 'liver.source' must be an .obj, .stl or .ply file, "
-                              f"got {cfg.liver.source!r}")
-    for key, region in [("placement.target_region", cfg.placement.target_region),
-                        ("retraction.region", cfg.retraction.region)] + [
-                            (f"forces[{i}].region", f.region) for i, f in enumerate(cfg.forces)]:
+            raise ConfigError(
+                f"{src}: key 'liver.source' must be an .obj, .stl or .ply file, "
+                f"got {cfg.liver.source!r}"
+            )
+    for key, region in [
+        ("placement.target_region", cfg.placement.target_region),
+        ("retraction.region", cfg.retraction.region),
+    ] + [(f"forces[{i}].region", f.region) for i, f in enumerate(cfg.forces)]:
         if region not in REGION_NAMES:
-            raise ConfigError(f"{src}: key '{key}' = {region!r} is not a liver region; choose "
-                              f"one of {REGION_NAMES}")
+            raise ConfigError(
+                f"{src}: key '{key}' = {region!r} is not a liver region; choose "
+                f"one of {REGION_NAMES}"
+            )
     d = cfg.retraction.direction_liver
     if sum(x * x for x in d) < 1e-6:
         raise ConfigError(f"{src}: key 'retraction.direction_liver' must be a non-zero vector")

@@ -304,7 +304,12 @@ class InsertionDepthLimit(mink.Limit):
     """
 
     def __init__(
-        self, trocar_base, shaft_length_m: float, d_min: float, d_max: float, gain: float,
+        self,
+        trocar_base,
+        shaft_length_m: float,
+        d_min: float,
+        d_max: float,
+        gain: float,
         recover_speed_m_s: float = 0.03,
     ):
         self.trocar = np.asarray(trocar_base, dtype=float).copy()
@@ -519,8 +524,11 @@ class ScopeIK:
         c = self.cfg
         self.rcm_task = RcmTask(self.trocar_base, cost=c.rcm_cost, gain=c.rcm_gain)
         self.cam_task = mink.FrameTask(
-            CAM_SITE_NAME, "site", position_cost=c.cam_position_cost,
-            orientation_cost=c.cam_orientation_cost, gain=1.0,
+            CAM_SITE_NAME,
+            "site",
+            position_cost=c.cam_position_cost,
+            orientation_cost=c.cam_orientation_cost,
+            gain=1.0,
         )
         self.posture_task = mink.PostureTask(self.model, cost=c.posture_cost)
         self.posture_task.set_target(self.q_home)
@@ -535,13 +543,19 @@ class ScopeIK:
             insertion=c.insertion_speed_max_m_s,
         )
         self.depth_limit = InsertionDepthLimit(
-            self.trocar_base, self.arm_cfg.scope_length_m, *c.insertion_range_m, c.limit_gain,
+            self.trocar_base,
+            self.arm_cfg.scope_length_m,
+            *c.insertion_range_m,
+            c.limit_gain,
             recover_speed_m_s=0.8 * c.insertion_speed_max_m_s,
         )
         self.keep_out_world = tuple(keep_out)
         self.keep_out_limit = KeepOutLimit(
             [r.transformed(self.T_base_world) for r in keep_out],
-            keep_out_offsets_m, c.keep_out_margin_m, c.limit_gain, c.keep_out_escape_speed_m_s,
+            keep_out_offsets_m,
+            c.keep_out_margin_m,
+            c.limit_gain,
+            c.keep_out_escape_speed_m_s,
         )
         self.limits = [
             mink.ConfigurationLimit(
@@ -610,8 +624,9 @@ class ScopeIK:
     def feasible_twist(self, q: np.ndarray, w_cam: np.ndarray, insertion_m_s: float = 0.0):
         """:func:`trocar_twist` at joint angles ``q`` (rotation about the trocar + insertion)."""
         g = self.scope_geometry(q)
-        return trocar_twist(g["T_world_cam"], self.trocar_world, g["shaft_axis"], w_cam,
-                            insertion_m_s)
+        return trocar_twist(
+            g["T_world_cam"], self.trocar_world, g["shaft_axis"], w_cam, insertion_m_s
+        )
 
     # ---------------------------------------------------------------------------- the IK step
 
@@ -650,7 +665,11 @@ class ScopeIK:
         self.cam_task.set_target(mink.SE3.from_matrix(T_target_site))
         try:
             v = mink.solve_ik(
-                conf, self.tasks, dt, solver=self.cfg.solver, damping=self.cfg.damping,
+                conf,
+                self.tasks,
+                dt,
+                solver=self.cfg.solver,
+                damping=self.cfg.damping,
                 limits=[*self.limits, self.accel_limit],
             )
         except mink.NoSolutionFound:
@@ -659,13 +678,16 @@ class ScopeIK:
             self.n_accel_fallbacks += 1
             try:
                 v = mink.solve_ik(
-                    conf, self.tasks, dt, solver=self.cfg.solver, damping=self.cfg.damping,
+                    conf,
+                    self.tasks,
+                    dt,
+                    solver=self.cfg.solver,
+                    damping=self.cfg.damping,
                     limits=self.limits,
                 )
             except mink.NoSolutionFound as exc:
                 raise RuntimeError(
-                    "ScopeIK: no joint motion satisfies the limits at this q: "
-                    + self.diagnose(q)
+                    "ScopeIK: no joint motion satisfies the limits at this q: " + self.diagnose(q)
                 ) from exc
         self.accel_limit.v_prev = v.copy()
         rates = self.speed_limit.rates_jacobian(conf) @ v
@@ -682,7 +704,8 @@ class ScopeIK:
         self._carry = self._bounded_carry((xi_pred - xi_real) * dt)
         keep = (
             float(self.keep_out_limit.distances(conf).min())
-            if self.keep_out_limit.regions else math.inf
+            if self.keep_out_limit.regions
+            else math.inf
         )
         return IKResult(
             q_start=q.copy(),
@@ -717,8 +740,10 @@ class ScopeIK:
         if self.keep_out_limit.regions:
             dist = self.keep_out_limit.distances(self.configuration).min()
             if dist < self.cfg.keep_out_margin_m:
-                out.append(f"scope {dist * 1e3:.1f} mm from a keep-out region (margin "
-                           f"{self.cfg.keep_out_margin_m * 1e3:.0f} mm)")
+                out.append(
+                    f"scope {dist * 1e3:.1f} mm from a keep-out region (margin "
+                    f"{self.cfg.keep_out_margin_m * 1e3:.0f} mm)"
+                )
         rcm = float(np.linalg.norm(self.rcm_task.compute_error(self.configuration)))
         out.append(f"RCM error {rcm * 1e3:.2f} mm")
         return "; ".join(out)
@@ -736,8 +761,10 @@ class ScopeIK:
         """Shortfall twist (6,) with its translation clipped to ``carry_max_m`` and its rotation
         to ``carry_max_deg``."""
         xi = np.asarray(xi, dtype=float).copy()
-        for sl, cap in ((slice(0, 3), self.cfg.carry_max_m),
-                        (slice(3, 6), math.radians(self.cfg.carry_max_deg))):
+        for sl, cap in (
+            (slice(0, 3), self.cfg.carry_max_m),
+            (slice(3, 6), math.radians(self.cfg.carry_max_deg)),
+        ):
             n = float(np.linalg.norm(xi[sl]))
             if n > cap:
                 xi[sl] *= cap / n
@@ -763,8 +790,14 @@ class ScopeIK:
             q = np.asarray(q, dtype=float).copy()
             for _ in range(steps):
                 self._update(q)
-                v = mink.solve_ik(self.configuration, self.tasks, dt, solver=self.cfg.solver,
-                                  damping=self.cfg.damping, limits=self.limits)
+                v = mink.solve_ik(
+                    self.configuration,
+                    self.tasks,
+                    dt,
+                    solver=self.cfg.solver,
+                    damping=self.cfg.damping,
+                    limits=self.limits,
+                )
                 q = self.configuration.integrate(v, dt)
         finally:
             self.tasks = saved

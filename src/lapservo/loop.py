@@ -309,7 +309,9 @@ def run_closed_loop(
         thesis_floor_px2=cc.thesis_floor_px2,
         deformation_floor=cc.deformation_floor,
         min_triangles=cc.min_triangles,
+        weight_smoothing=cc.weight_smoothing,
     )
+    servo_state: dict = {}
     lim = PlanLimits()
     speed_caps = (
         np.radians(lim.pan_tilt_speed_deg_s),
@@ -421,7 +423,7 @@ def run_closed_loop(
             )
             shaft_axis = T_cam[:3, :3] @ R_sc.T[:, 2]
             basis = rcm_twist_basis(T_cam, trocar, shaft_axis) if cc.rcm_subspace else None
-            out = servo_step(servo_cfg, meas, camera, basis=basis)
+            out = servo_step(servo_cfg, meas, camera, basis=basis, state=servo_state)
             if out.case == "fallback":
                 fallbacks += 1
                 reason = out.info.get("reason", "?")

@@ -41,6 +41,11 @@ class ControllerSection:
     thesis_floor_px2: float = _f(2.0, range=(0.0, 1e6))
     deformation_floor: float = _f(0.02, range=(0.0, 100.0))
     min_triangles: int = _f(2, range=(1, 100000))
+    weight_smoothing: float = _f(
+        0.9,
+        range=(0.0, 0.99),
+        doc="low-pass alpha per frame on the areas behind the weights (0.9 at 30 Hz: tau 0.3 s)",
+    )
     max_twist_change: tuple[float, float] = _f(
         (0.05, 0.5),
         range=(0.0, 100.0),

@@ -104,3 +104,22 @@ def test_bad_controller_config():
         ServoConfig(name="magic")
     with pytest.raises(ValueError, match="interaction"):
         ServoConfig(interaction="both")
+
+
+def test_area_smoothing_reduces_noise_in_the_thesis_weights():
+    V, F, T_ref = setup(9)
+    rng = np.random.default_rng(0)
+    cfg_raw = ServoConfig(name="thesis")
+    cfg_s = ServoConfig(name="thesis", weight_smoothing=0.9)
+    state: dict = {}
+    w_raw, w_s = [], []
+    for _ in range(60):
+        m = measure(T_ref, T_ref, V, V, F)  # no deformation: ideal weights are the floor
+        m.uv_px = m.uv_px + rng.normal(0.0, 1.0, m.uv_px.shape)
+        w_raw.append(servo_step(cfg_raw, m, CAM).weights)
+        w_s.append(servo_step(cfg_s, m, CAM, state=state).weights)
+    excess_raw = np.mean(w_raw[-20:]) - cfg_raw.thesis_floor_px2
+    excess_s = np.mean(w_s[-20:]) - cfg_s.thesis_floor_px2
+    assert excess_s < 0.5 * excess_raw  # smoothing the areas removes most of the noise bias
+    with pytest.raises(ValueError, match="weight_smoothing"):
+        ServoConfig(weight_smoothing=1.0)

@@ -43,6 +43,11 @@ class ServoConfig:
     min_triangles: below this many usable triangles the controller falls back to no feedback
     (the thesis requires at least two visible triangles).
     min_area_px2: triangles smaller than this in the current view (or flipped) are not used.
+    weight_smoothing: alpha in [0, 1) of a first-order low-pass on the triangle areas that the
+    deformation weights are computed from, ``a <- alpha a_prev + (1 - alpha) a_now`` per frame
+    (needs a ``state`` dict passed to :func:`servo_step`); the thesis asks for weights continuous
+    in s, and area changes measured from noisy pixels are not. alpha = exp(-dt / tau): 0.9 at
+    30 Hz is tau = 0.3 s. 0 = off.
     """
 
     name: str = "thesis"
@@ -52,6 +57,7 @@ class ServoConfig:
     deformation_floor: float = 0.02
     min_triangles: int = 2
     min_area_px2: float = 2.0
+    weight_smoothing: float = 0.0
 
     def __post_init__(self) -> None:
         if self.name not in CONTROLLERS:
@@ -60,6 +66,8 @@ class ServoConfig:
             raise ValueError(f"interaction {self.interaction!r} is not one of {INTERACTION_MODES}")
         if not self.gain >= 0:
             raise ValueError(f"controller gain must be >= 0 (1/s), got {self.gain}")
+        if not 0.0 <= self.weight_smoothing < 1.0:
+            raise ValueError(f"weight_smoothing must be in [0, 1), got {self.weight_smoothing}")
         if self.min_triangles < 1:
             raise ValueError(f"min_triangles must be >= 1, got {self.min_triangles}")
 
@@ -98,6 +106,24 @@ class ServoOutput:
     info: dict = field(default_factory=dict)
 
 
+def _smooth(cfg: ServoConfig, state: dict | None, a_now: np.ndarray, used: np.ndarray):
+    """First-order low-pass of the triangles' current areas across frames (see ServoConfig).
+
+    The areas are smoothed, not the weights: |a - a0| of a noisy area is biased upwards, and
+    averaging before the absolute value removes that bias. A triangle that was not usable in the
+    last frame restarts from its current area.
+    """
+    if cfg.weight_smoothing <= 0.0 or state is None:
+        return a_now
+    prev, prev_used = state.get("area"), state.get("used")
+    out = a_now.copy()
+    if prev is not None and prev.shape == a_now.shape:
+        keep = used & prev_used
+        out[keep] = cfg.weight_smoothing * prev[keep] + (1.0 - cfg.weight_smoothing) * a_now[keep]
+    state["area"], state["used"] = out, used.copy()
+    return out
+
+
 def usable_triangles(m: ServoMeasurement, min_area_px2: float) -> tuple[np.ndarray, np.ndarray]:
     """(used (T,) bool, current areas (T,) px^2): all 3 vertices valid, not flipped or tiny."""
     f = np.asarray(m.faces)
@@ -114,6 +140,7 @@ def servo_step(
     m: ServoMeasurement,
     camera: PinholeCamera,
     basis: np.ndarray | None = None,
+    state: dict | None = None,
 ) -> ServoOutput:
     """Feedback twist for one frame (see the module docstring for the controllers).
 
@@ -121,6 +148,7 @@ def servo_step(
     trocar use :func:`lapservo.control.weighted_ls.rcm_twist_basis` (4 DoF: pan, tilt, roll,
     insertion). Without it the controllers command a free 6-DoF twist, as in the thesis; through a
     trocar the IK would then realize only its RCM-feasible part, which need not reduce the error.
+    ``state``: a dict kept by the caller between frames (weight smoothing).
     """
     T = len(m.faces)
     zeros = np.zeros(T)
@@ -140,9 +168,8 @@ def servo_step(
         if cfg.name == "stacked":
             w = np.where(used, 1.0, 0.0)
         else:
-            w = combine_weights(
-                thesis_weights(a, m.area_ref_px2), cfg.thesis_floor_px2, roi=roi, visible=used
-            )
+            w_def = thesis_weights(_smooth(cfg, state, a, used), m.area_ref_px2) * used
+            w = combine_weights(w_def, cfg.thesis_floor_px2, roi=roi, visible=used)
         res = weighted_ls_correction_points(
             xy, m.Z_m, xy - xy0, f, w, cfg.interaction, xy0, m.Z_ref_m, basis=basis
         )
@@ -167,7 +194,8 @@ def servo_step(
     if cfg.name == "averaged":
         wu = np.ones(n_used)
     else:
-        wu = deformation_ratio_weights(a[used], m.area_ref_px2[used]) + cfg.deformation_floor
+        a_s = _smooth(cfg, state, a, used)
+        wu = deformation_ratio_weights(a_s[used], m.area_ref_px2[used]) + cfg.deformation_floor
         wu = wu * roi[used]
     if basis is not None:
         B = np.asarray(basis, dtype=float)

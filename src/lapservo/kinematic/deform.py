@@ -49,7 +49,9 @@ def rigid_transform(V: np.ndarray, T: np.ndarray) -> np.ndarray:
     return V @ T[:3, :3].T + T[:3, 3]
 
 
-def affine_deformation(V: np.ndarray, M: np.ndarray, origin_m: np.ndarray | None = None) -> np.ndarray:
+def affine_deformation(
+    V: np.ndarray, M: np.ndarray, origin_m: np.ndarray | None = None
+) -> np.ndarray:
     """Non-rigid affine map of thesis appendix A.3: ``P' = o + M (P - o)``.
 
     ``M`` (3, 3) is the thesis's T(t) = [[Sx, tau_x, delta_x], [tau_y, Sy, delta_y],

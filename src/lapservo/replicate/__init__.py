@@ -49,8 +49,9 @@ def run(chapters: list[str], out_dir: Path, quick: bool = False) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     """CLI: ``replicate ch2|ch3|ch4|ch5|all [...] --out DIR [--quick]``; returns an exit code."""
-    p = argparse.ArgumentParser(prog="lapservo replicate",
-                                description="Replicate the thesis's kinematic experiments.")
+    p = argparse.ArgumentParser(
+        prog="lapservo replicate", description="Replicate the thesis's kinematic experiments."
+    )
     p.add_argument("chapters", nargs="+", choices=[*CHAPTERS, "all"])
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--quick", action="store_true", help="small sizes (tests, CI)")

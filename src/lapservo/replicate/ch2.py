@@ -143,8 +143,13 @@ def exp_rigid(out: Path, quick: bool) -> dict:
     lines = ch2_lines_m()
     T0 = _rot_z(5.0)
     max_iter = 3000
-    res: dict = {"initial_rotation_deg": 5.0, "gain": GAIN, "stop_mean_abs_error": STOP,
-                 "max_iter": max_iter, "modes": {}}
+    res: dict = {
+        "initial_rotation_deg": 5.0,
+        "gain": GAIN,
+        "stop_mean_abs_error": STOP,
+        "max_iter": max_iter,
+        "modes": {},
+    }
     curves, figs = {}, {}
     for mode in MODES:
         tr = servo_lines(T0, lines, lines, mode, GAIN, max_iter, CH2_PLANE_M, CH2_PLANE_M)
@@ -162,14 +167,22 @@ def exp_rigid(out: Path, quick: bool) -> dict:
             figs[f"image_{mode}"] = _plot_lines(
                 out / f"image_{mode}.png",
                 f"ch2 rigid, L={mode}: {tr.n_iter} it.",
-                {"desired": (np.eye(4), lines, "g"), "initial": (T0, lines, "r"),
-                 "final": (tr.poses[-1], lines, "b")},
+                {
+                    "desired": (np.eye(4), lines, "g"),
+                    "initial": (T0, lines, "r"),
+                    "final": (tr.poses[-1], lines, "b"),
+                },
             )
             figs[f"velocity_{mode}"] = plot_twists(
                 tr.twists, out / f"velocity_{mode}.png", f"ch2 rigid, L={mode}: camera twist"
             )
-    figs["error"] = plot_curves(curves, out / "error.png", "ch2 rigid: mean |s - s*|",
-                                "mean |s - s*| (rho, theta)", logy=True)
+    figs["error"] = plot_curves(
+        curves,
+        out / "error.png",
+        "ch2 rigid: mean |s - s*|",
+        "mean |s - s*| (rho, theta)",
+        logy=True,
+    )
     res["figures"] = figs
     return res
 
@@ -184,27 +197,42 @@ def exp_rigid_general(out: Path, quick: bool) -> dict:
     lines = ch2_lines_m()
     T0 = make_T(so3_exp(np.radians(5.0) * GENERAL_AXIS), GENERAL_T_MM / 1000.0)
     gain, max_iter = 0.01, 2000
-    res: dict = {"initial_axis": GENERAL_AXIS, "initial_rotation_deg": 5.0,
-                 "initial_translation_mm": GENERAL_T_MM, "gain": gain, "modes": {}}
+    res: dict = {
+        "initial_axis": GENERAL_AXIS,
+        "initial_rotation_deg": 5.0,
+        "initial_translation_mm": GENERAL_T_MM,
+        "gain": gain,
+        "modes": {},
+    }
     curves, paths = {}, {}
     for mode in MODES:
-        tr = servo_lines(T0, lines, lines, mode, gain, max_iter, CH2_PLANE_M, CH2_PLANE_M,
-                         stop=1e-4)
+        tr = servo_lines(
+            T0, lines, lines, mode, gain, max_iter, CH2_PLANE_M, CH2_PLANE_M, stop=1e-4
+        )
         t_err, r_err = pose_offset(np.eye(4), tr.poses[-1])
         pos = tr.poses[:, :3, 3]
         straight = float(np.linalg.norm(pos[-1] - pos[0]))
         length = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
-        res["modes"][mode] = {"converged": tr.converged, "iterations": tr.n_iter,
-                              "stop_reason": tr.stop_reason,
-                              "final_pose_error_mm": 1000.0 * t_err,
-                              "final_pose_error_deg": r_err,
-                              "path_length_mm": 1000.0 * length,
-                              "path_length_over_straight": length / max(straight, 1e-12)}
+        res["modes"][mode] = {
+            "converged": tr.converged,
+            "iterations": tr.n_iter,
+            "stop_reason": tr.stop_reason,
+            "final_pose_error_mm": 1000.0 * t_err,
+            "final_pose_error_deg": r_err,
+            "path_length_mm": 1000.0 * length,
+            "path_length_over_straight": length / max(straight, 1e-12),
+        }
         curves[mode] = tr.mean_abs_error
         paths[mode] = pos * 1000.0
-    figs = {"error": plot_curves(curves, out / "error.png",
-                                 "ch2 rigid, skew start: mean |s - s*|", "mean |s - s*|",
-                                 logy=True)}
+    figs = {
+        "error": plot_curves(
+            curves,
+            out / "error.png",
+            "ch2 rigid, skew start: mean |s - s*|",
+            "mean |s - s*|",
+            logy=True,
+        )
+    }
     fig, ax = plt.subplots(figsize=(4.5, 3.5))
     for mode, P in paths.items():
         ax.plot(P[:, 0], P[:, 1], label=mode)
@@ -229,8 +257,14 @@ def exp_gain_sweep(out: Path, quick: bool) -> dict:
         for g in gains:
             max_iter = 3000 if g < 0.01 else 400
             tr = servo_lines(T0, lines, lines, mode, g, max_iter, CH2_PLANE_M, CH2_PLANE_M)
-            table[mode].append({"gain": g, "converged": tr.converged, "iterations": tr.n_iter,
-                                "stop_reason": tr.stop_reason})
+            table[mode].append(
+                {
+                    "gain": g,
+                    "converged": tr.converged,
+                    "iterations": tr.n_iter,
+                    "stop_reason": tr.stop_reason,
+                }
+            )
     largest = {m: max([r["gain"] for r in table[m] if r["converged"]], default=None) for m in MODES}
     return {"gains": gains, "results": table, "largest_converging_gain": largest}
 
@@ -239,8 +273,15 @@ def exp_gain_sweep(out: Path, quick: bool) -> dict:
 #: centre lies in the object plane X + Y + Z = 20 mm, which then projects to a single line), one
 #: beyond it, and backwards along -z up to 1 m.
 BASIN_OFFSETS_MM = {
-    "0": (0, 0, 0), "x5": (5, 0, 0), "x10": (10, 0, 0), "x15": (15, 0, 0), "x19": (19, 0, 0),
-    "x30": (30, 0, 0), "-z30": (0, 0, -30), "-z100": (0, 0, -100), "-z300": (0, 0, -300),
+    "0": (0, 0, 0),
+    "x5": (5, 0, 0),
+    "x10": (10, 0, 0),
+    "x15": (15, 0, 0),
+    "x19": (19, 0, 0),
+    "x30": (30, 0, 0),
+    "-z30": (0, 0, -30),
+    "-z100": (0, 0, -100),
+    "-z300": (0, 0, -300),
     "-z1000": (0, 0, -1000),
 }
 
@@ -249,8 +290,11 @@ def exp_basin(out: Path, quick: bool) -> dict:
     """Convergence vs initial rotation about the optical axis and initial translation."""
     lines = ch2_lines_m()
     rots = [5, 10, 20, 45, 90, 135, 170] if not quick else [5, 10, 45, 170]
-    offsets = BASIN_OFFSETS_MM if not quick else {
-        k: BASIN_OFFSETS_MM[k] for k in ("0", "x10", "x30", "-z300")}
+    offsets = (
+        BASIN_OFFSETS_MM
+        if not quick
+        else {k: BASIN_OFFSETS_MM[k] for k in ("0", "x10", "x30", "-z300")}
+    )
     gain, max_iter = 0.1, 600  # faster gain than the thesis's 0.001, same flow (see docs)
     names = list(offsets)
     grid = {m: np.zeros((len(rots), len(names)), dtype=bool) for m in MODES}
@@ -260,12 +304,16 @@ def exp_basin(out: Path, quick: bool) -> dict:
             for j, name in enumerate(names):
                 T0 = _rot_z(r)
                 T0[:3, 3] = np.array(offsets[name], dtype=float) / 1000.0
-                tr = servo_lines(T0, lines, lines, m, gain, max_iter, CH2_PLANE_M, CH2_PLANE_M,
-                                 stop=1e-5)
+                tr = servo_lines(
+                    T0, lines, lines, m, gain, max_iter, CH2_PLANE_M, CH2_PLANE_M, stop=1e-5
+                )
                 t_err, r_err = pose_offset(np.eye(4), tr.poses[-1])
                 grid[m][i, j] = bool(tr.converged and t_err < 1e-4 and r_err < 0.1)
-                reasons[m][i][j] = tr.stop_reason if tr.stop_reason != "converged" or grid[m][
-                    i, j] else "wrong_pose"
+                reasons[m][i][j] = (
+                    tr.stop_reason
+                    if tr.stop_reason != "converged" or grid[m][i, j]
+                    else "wrong_pose"
+                )
     fig, axs = plt.subplots(1, 3, figsize=(11, 3.4))
     for ax, m in zip(axs, MODES, strict=True):
         ax.imshow(grid[m], cmap="RdYlGn", vmin=0, vmax=1, aspect="auto")
@@ -278,20 +326,29 @@ def exp_basin(out: Path, quick: bool) -> dict:
     fig_path = savefig(fig, out / "basin.png")
 
     def largest(m, prefix):
-        ok = [abs(float(np.linalg.norm(offsets[n]))) for j, n in enumerate(names)
-              if (n == "0" or n.startswith(prefix)) and grid[m][:, j].all()]
+        ok = [
+            abs(float(np.linalg.norm(offsets[n])))
+            for j, n in enumerate(names)
+            if (n == "0" or n.startswith(prefix)) and grid[m][:, j].all()
+        ]
         return max(ok, default=None)
 
-    return {"rotations_deg": rots, "offsets_mm": offsets, "gain": gain, "max_iter": max_iter,
-            "converged": {m: grid[m].tolist() for m in MODES},
-            "stop_reasons": reasons,
-            "max_converging_rotation_deg_at_zero_translation":
-                {m: max([r for i, r in enumerate(rots) if grid[m][i, 0]], default=None)
-                 for m in MODES},
-            "largest_x_offset_mm_converging_at_all_rotations": {m: largest(m, "x") for m in MODES},
-            "largest_backward_offset_mm_converging_at_all_rotations":
-                {m: largest(m, "-z") for m in MODES},
-            "figures": {"basin": fig_path}}
+    return {
+        "rotations_deg": rots,
+        "offsets_mm": offsets,
+        "gain": gain,
+        "max_iter": max_iter,
+        "converged": {m: grid[m].tolist() for m in MODES},
+        "stop_reasons": reasons,
+        "max_converging_rotation_deg_at_zero_translation": {
+            m: max([r for i, r in enumerate(rots) if grid[m][i, 0]], default=None) for m in MODES
+        },
+        "largest_x_offset_mm_converging_at_all_rotations": {m: largest(m, "x") for m in MODES},
+        "largest_backward_offset_mm_converging_at_all_rotations": {
+            m: largest(m, "-z") for m in MODES
+        },
+        "figures": {"basin": fig_path},
+    }
 
 
 #: Appendix A.3 affine map of the non-rigid polygon (our constants; the thesis does not list
@@ -316,12 +373,18 @@ def exp_nonrigid(out: Path, quick: bool) -> dict:
     lines0, lines1 = _poly_lines(P0), _poly_lines(P1)
     T0 = _rot_z(5.0)
     max_iter = 3000 if not quick else 1500
-    res: dict = {"max_vertex_displacement_mm": float(1000 * np.linalg.norm(P1 - P0, axis=1).max()),
-                 "affine_matrix": NONRIGID_M, "gain": GAIN, "max_iter": max_iter, "modes": {}}
+    res: dict = {
+        "max_vertex_displacement_mm": float(1000 * np.linalg.norm(P1 - P0, axis=1).max()),
+        "affine_matrix": NONRIGID_M,
+        "gain": GAIN,
+        "max_iter": max_iter,
+        "modes": {},
+    }
     curves, figs = {}, {}
     for mode in MODES:
-        tr = servo_lines(T0, lines0, lines1, mode, GAIN, max_iter, None, None,
-                         stop=STOP, stop_change=1e-9)
+        tr = servo_lines(
+            T0, lines0, lines1, mode, GAIN, max_iter, None, None, stop=STOP, stop_change=1e-9
+        )
         xy_f, _ = project_points(tr.poses[-1], P1)
         xy_r, _ = project_points(np.eye(4), P0)
         xy_i, _ = project_points(T0, P1)
@@ -331,19 +394,33 @@ def exp_nonrigid(out: Path, quick: bool) -> dict:
             "initial_mean_abs_error": float(tr.mean_abs_error[0]),
             "final_mean_abs_error": float(tr.mean_abs_error[-1]),
             "initial_corner_error_px": float(
-                THESIS_F_PX * np.linalg.norm(xy_i - xy_r, axis=1).mean()),
-            "final_corner_error_px": float(THESIS_F_PX * np.linalg.norm(xy_f - xy_r, axis=1).mean()),
+                THESIS_F_PX * np.linalg.norm(xy_i - xy_r, axis=1).mean()
+            ),
+            "final_corner_error_px": float(
+                THESIS_F_PX * np.linalg.norm(xy_f - xy_r, axis=1).mean()
+            ),
         }
         curves[mode] = tr.mean_abs_error
         if mode == "current":
             figs["image_current"] = _plot_lines(
-                out / "image_current.png", f"ch2 non-rigid polygon, L=current, {tr.n_iter} it.",
-                {"reference": (np.eye(4), lines0, "g"), "initial (deformed)": (T0, lines1, "r"),
-                 "final": (tr.poses[-1], lines1, "b")})
-            figs["velocity_current"] = plot_twists(tr.twists, out / "velocity_current.png",
-                                                   "ch2 non-rigid polygon, L=current")
-    figs["error"] = plot_curves(curves, out / "error.png", "ch2 non-rigid polygon: mean |s - s*|",
-                                "mean |s - s*|", logy=True)
+                out / "image_current.png",
+                f"ch2 non-rigid polygon, L=current, {tr.n_iter} it.",
+                {
+                    "reference": (np.eye(4), lines0, "g"),
+                    "initial (deformed)": (T0, lines1, "r"),
+                    "final": (tr.poses[-1], lines1, "b"),
+                },
+            )
+            figs["velocity_current"] = plot_twists(
+                tr.twists, out / "velocity_current.png", "ch2 non-rigid polygon, L=current"
+            )
+    figs["error"] = plot_curves(
+        curves,
+        out / "error.png",
+        "ch2 non-rigid polygon: mean |s - s*|",
+        "mean |s - s*|",
+        logy=True,
+    )
     res["figures"] = figs
     return res
 

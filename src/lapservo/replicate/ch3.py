@@ -170,8 +170,10 @@ def servo_triangles(
     if fusion not in ("stacked", "averaged"):
         raise ValueError(f"fusion must be 'stacked' or 'averaged', got {fusion!r}")
     rng = np.random.default_rng(seed)
-    P_cur = [t.P_ref if P is None else np.asarray(P, dtype=float)[t.perm]
-             for t, P in zip(tasks, P_current, strict=True)]
+    P_cur = [
+        t.P_ref if P is None else np.asarray(P, dtype=float)[t.perm]
+        for t, P in zip(tasks, P_current, strict=True)
+    ]
 
     def controller(T, k):
         errs, px = [], []
@@ -184,8 +186,15 @@ def servo_triangles(
         res = (fuse_stacked if fusion == "stacked" else fuse_averaged)(E, Ls, GAIN)
         return res.twist, E.reshape(-1), {"err_px": float(np.mean(px))}
 
-    return run_servo(T0, controller, dt_s=DT_S, max_iter=max_iter, stop_mean_abs_error=stop,
-                     stop_mean_abs_change=stop_change, f_px=THESIS_F_PX)
+    return run_servo(
+        T0,
+        controller,
+        dt_s=DT_S,
+        max_iter=max_iter,
+        stop_mean_abs_error=stop,
+        stop_mean_abs_change=stop_change,
+        f_px=THESIS_F_PX,
+    )
 
 
 def _plot_triangles(path: Path, title: str, views: list[tuple[np.ndarray, list, str, str]]):
@@ -227,25 +236,41 @@ def exp_one_triangle(out: Path, quick: bool) -> dict:
         for sigma in (0.0, 2.0, 3.0):
             # Tight stop (1e-6) to see where each run ends; the thesis's 0.01 stop is read off
             # the trace (iterations_to_thesis_stop). Noisy runs go to max_iter.
-            runs = [servo_triangles([task], [None], T0, sigma_px=sigma, seed=s, max_iter=150,
-                                    stop=1e-6) for s in (seeds if sigma > 0 else [0])]
+            runs = [
+                servo_triangles([task], [None], T0, sigma_px=sigma, seed=s, max_iter=150, stop=1e-6)
+                for s in (seeds if sigma > 0 else [0])
+            ]
             tr = runs[0]
             key = f"{kind}_noise{int(sigma)}px"
             summ = _summary(tr)
             summ["iterations_to_thesis_stop_over_seeds"] = [
-                _summary(r)["iterations_to_thesis_stop"] for r in runs]
+                _summary(r)["iterations_to_thesis_stop"] for r in runs
+            ]
             summ["steady_err_px_over_seeds"] = [_summary(r)["steady_err_px"] for r in runs]
             res["runs"][key] = summ
             curves[key] = tr.metrics["err_px"]
             if sigma == 0.0:
                 figs[f"image_{kind}"] = _plot_triangles(
-                    out / f"image_{kind}.png", f"ch3 one triangle, {kind}: {tr.n_iter} it.",
-                    [(np.eye(4), [task.P_ref], "g", "desired"), (T0, [task.P_ref], "r", "initial"),
-                     (tr.poses[-1], [task.P_ref], "b", "final")])
-                figs[f"velocity_{kind}"] = plot_twists(tr.twists, out / f"velocity_{kind}.png",
-                                                       f"ch3 one triangle, {kind}: camera twist")
-    figs["error"] = plot_curves(curves, out / "error.png", "ch3 one triangle: vertex error",
-                                "mean vertex error [px]", logy=True)
+                    out / f"image_{kind}.png",
+                    f"ch3 one triangle, {kind}: {tr.n_iter} it.",
+                    [
+                        (np.eye(4), [task.P_ref], "g", "desired"),
+                        (T0, [task.P_ref], "r", "initial"),
+                        (tr.poses[-1], [task.P_ref], "b", "final"),
+                    ],
+                )
+                figs[f"velocity_{kind}"] = plot_twists(
+                    tr.twists,
+                    out / f"velocity_{kind}.png",
+                    f"ch3 one triangle, {kind}: camera twist",
+                )
+    figs["error"] = plot_curves(
+        curves,
+        out / "error.png",
+        "ch3 one triangle: vertex error",
+        "mean vertex error [px]",
+        logy=True,
+    )
     res["figures"] = figs
     return res
 
@@ -266,24 +291,33 @@ def _motion(t: np.ndarray, deg: float) -> np.ndarray:
 def exp_multi(out: Path, quick: bool) -> dict:
     T0 = thesis_start()
     tris = [CH3_TRIANGLE_0, CH3_TRIANGLE_1, CH3_TRIANGLE_2]
-    res: dict = {"motions": [{"translation_m": t, "rotation_z_deg": d} for t, d in MOTIONS],
-                 "runs": {}}
+    res: dict = {
+        "motions": [{"translation_m": t, "rotation_z_deg": d} for t, d in MOTIONS],
+        "runs": {},
+    }
     figs, curves = {}, {}
     for n in (2, 3):
         tasks = [TriangleTask(P, "moments") for P in tris[:n]]
         moved = [rigid_transform(P, _motion(*MOTIONS[i])) for i, P in enumerate(tris[:n])]
         for fusion in ("stacked", "averaged"):
-            tr = servo_triangles(tasks, moved, T0, fusion=fusion, max_iter=600, stop=STOP,
-                                 stop_change=1e-6)
+            tr = servo_triangles(
+                tasks, moved, T0, fusion=fusion, max_iter=600, stop=STOP, stop_change=1e-6
+            )
             key = f"{n}_triangles_{fusion}"
             res["runs"][key] = _summary(tr)
             curves[key] = tr.metrics["err_px"]
             figs[f"image_{key}"] = _plot_triangles(
-                out / f"image_{key}.png", f"ch3 {n} triangles, {fusion}: {tr.n_iter} it.",
-                [(np.eye(4), [t.P_ref for t in tasks], "g", "reference"),
-                 (T0, moved, "r", "initial (moved)"), (tr.poses[-1], moved, "b", "final")])
-    figs["error"] = plot_curves(curves, out / "error.png", "ch3 multiple triangles",
-                                "mean vertex error [px]")
+                out / f"image_{key}.png",
+                f"ch3 {n} triangles, {fusion}: {tr.n_iter} it.",
+                [
+                    (np.eye(4), [t.P_ref for t in tasks], "g", "reference"),
+                    (T0, moved, "r", "initial (moved)"),
+                    (tr.poses[-1], moved, "b", "final"),
+                ],
+            )
+    figs["error"] = plot_curves(
+        curves, out / "error.png", "ch3 multiple triangles", "mean vertex error [px]"
+    )
     res["figures"] = figs
     return res
 
@@ -300,11 +334,17 @@ def exp_deformed(out: Path, quick: bool) -> dict:
         res["runs"][kind] = _summary(tr)
         curves[kind] = tr.metrics["err_px"]
         figs[f"image_{kind}"] = _plot_triangles(
-            out / f"image_{kind}.png", f"ch3 deformed triangle, {kind}: {tr.n_iter} it.",
-            [(np.eye(4), [task.P_ref], "g", "reference"), (T0, [P_def], "r", "initial (deformed)"),
-             (tr.poses[-1], [P_def], "b", "final")])
-    figs["error"] = plot_curves(curves, out / "error.png", "ch3 deformed triangle",
-                                "mean vertex error [px]")
+            out / f"image_{kind}.png",
+            f"ch3 deformed triangle, {kind}: {tr.n_iter} it.",
+            [
+                (np.eye(4), [task.P_ref], "g", "reference"),
+                (T0, [P_def], "r", "initial (deformed)"),
+                (tr.poses[-1], [P_def], "b", "final"),
+            ],
+        )
+    figs["error"] = plot_curves(
+        curves, out / "error.png", "ch3 deformed triangle", "mean vertex error [px]"
+    )
     res["figures"] = figs
     return res
 

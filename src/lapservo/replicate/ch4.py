@@ -83,22 +83,35 @@ def servo_mesh(V, V_def, F, T_ref, rule: str, max_iter: int, T0=None, gain: floa
         else:
             res = fuse_stacked(E, L_star, gain)
         d_px = THESIS_F_PX * np.linalg.norm(xy - xy_ref, axis=1)
-        return res.twist, E.reshape(-1), {
-            "err_norm_px": float(THESIS_F_PX * np.linalg.norm(E)),
-            "err_mean_px": float(d_px.mean()),
-            "err_max_px": float(d_px.max()),
-            "err_hill_mean_px": float(d_px[hill_v].mean()),
-        }
+        return (
+            res.twist,
+            E.reshape(-1),
+            {
+                "err_norm_px": float(THESIS_F_PX * np.linalg.norm(E)),
+                "err_mean_px": float(d_px.mean()),
+                "err_max_px": float(d_px.max()),
+                "err_hill_mean_px": float(d_px[hill_v].mean()),
+            },
+        )
 
-    return run_servo(T_ref if T0 is None else T0, controller, dt_s=DT_S, max_iter=max_iter,
-                     diverge_factor=1e4, f_px=THESIS_F_PX)
+    return run_servo(
+        T_ref if T0 is None else T0,
+        controller,
+        dt_s=DT_S,
+        max_iter=max_iter,
+        diverge_factor=1e4,
+        f_px=THESIS_F_PX,
+    )
 
 
 def _plot_mesh_views(path, title, V, V_def, F, T_ref, T_final):
     fig, ax = plt.subplots(figsize=(4.5, 4.2))
     edges = mesh_edges(F)
-    for T, P, c, lab in ((T_ref, V, "r", "reference"), (T_ref, V_def, "0.6", "deformed, start"),
-                         (T_final, V_def, "g", "deformed, final")):
+    for T, P, c, lab in (
+        (T_ref, V, "r", "reference"),
+        (T_ref, V_def, "0.6", "deformed, start"),
+        (T_final, V_def, "g", "deformed, final"),
+    ):
         try:
             xy, _ = project_points(T, P)
         except ValueError:
@@ -112,9 +125,17 @@ def _plot_mesh_views(path, title, V, V_def, F, T_ref, T_final):
 def exp_grid(out: Path, quick: bool) -> dict:
     V, V_def, F, T_ref = grid_scene()
     max_iter = 150 if not quick else 100
-    res: dict = {"n_vertices": V.shape[0], "n_triangles": F.shape[0], "hill_m": HILL_M,
-                 "sigma_m": SIGMA_M, "distance_m": DISTANCE_M, "gain": GAIN, "dt_s": DT_S,
-                 "max_iter": max_iter, "rules": {}}
+    res: dict = {
+        "n_vertices": V.shape[0],
+        "n_triangles": F.shape[0],
+        "hill_m": HILL_M,
+        "sigma_m": SIGMA_M,
+        "distance_m": DISTANCE_M,
+        "gain": GAIN,
+        "dt_s": DT_S,
+        "max_iter": max_iter,
+        "rules": {},
+    }
     curves_norm, curves_mean, curves_hill, figs, paths = {}, {}, {}, {}, {}
     for rule in RULES:
         tr = servo_mesh(V, V_def, F, T_ref, rule, max_iter)
@@ -136,9 +157,12 @@ def exp_grid(out: Path, quick: bool) -> dict:
             "initial_err_hill_mean_px": float(m["err_hill_mean_px"][0]),
             "final_err_hill_mean_px": float(m["err_hill_mean_px"][-1]),
             "settled": bool(np.ptp(tail) < 0.01 * max(float(tail.mean()), 1e-9)),
-            "iterations_to_within_5pct_of_final": int(np.flatnonzero(
-                np.abs(m["err_norm_px"] - m["err_norm_px"][-1])
-                > 0.05 * m["err_norm_px"][-1]).max(initial=-1) + 1),
+            "iterations_to_within_5pct_of_final": int(
+                np.flatnonzero(
+                    np.abs(m["err_norm_px"] - m["err_norm_px"][-1]) > 0.05 * m["err_norm_px"][-1]
+                ).max(initial=-1)
+                + 1
+            ),
             "final_camera_displacement_m": float(d),
             "final_camera_position_m": tr.poses[-1][:3, 3],
         }
@@ -148,20 +172,41 @@ def exp_grid(out: Path, quick: bool) -> dict:
         paths[rule] = tr.poses[:, :3, 3]
         if rule in ("uniform", "weighted") or not quick:
             figs[f"image_{rule}"] = _plot_mesh_views(
-                out / f"image_{rule}.png", f"ch4 grid, {rule}: after {tr.n_iter} it.",
-                V, V_def, F, T_ref, tr.poses[-1])
-            figs[f"velocity_{rule}"] = plot_twists(tr.twists, out / f"velocity_{rule}.png",
-                                                   f"ch4 grid, {rule}: camera twist")
-    figs["error_norm"] = plot_curves(curves_norm, out / "error_norm.png",
-                                     "ch4 grid: ||s - s*|| over all triangles",
-                                     "||e|| [px]", logy=True)
-    figs["error_mean"] = plot_curves(curves_mean, out / "error_mean.png",
-                                     "ch4 grid: mean vertex error", "mean error [px]", logy=True)
+                out / f"image_{rule}.png",
+                f"ch4 grid, {rule}: after {tr.n_iter} it.",
+                V,
+                V_def,
+                F,
+                T_ref,
+                tr.poses[-1],
+            )
+            figs[f"velocity_{rule}"] = plot_twists(
+                tr.twists, out / f"velocity_{rule}.png", f"ch4 grid, {rule}: camera twist"
+            )
+    figs["error_norm"] = plot_curves(
+        curves_norm,
+        out / "error_norm.png",
+        "ch4 grid: ||s - s*|| over all triangles",
+        "||e|| [px]",
+        logy=True,
+    )
+    figs["error_mean"] = plot_curves(
+        curves_mean,
+        out / "error_mean.png",
+        "ch4 grid: mean vertex error",
+        "mean error [px]",
+        logy=True,
+    )
     figs["error_hill"] = plot_curves(
-        curves_hill, out / "error_hill.png",
-        "ch4 grid: mean vertex error on the hill (r < sigma)", "mean error [px]", logy=True)
-    figs["camera_paths"] = plot_camera_paths(paths, out / "camera_paths.png",
-                                             "ch4 grid: camera centre paths", points=V_def)
+        curves_hill,
+        out / "error_hill.png",
+        "ch4 grid: mean vertex error on the hill (r < sigma)",
+        "mean error [px]",
+        logy=True,
+    )
+    figs["camera_paths"] = plot_camera_paths(
+        paths, out / "camera_paths.png", "ch4 grid: camera centre paths", points=V_def
+    )
     res["figures"] = figs
     return res
 
@@ -187,8 +232,10 @@ def exp_sensitivity(out: Path, quick: bool) -> dict:
 def run(out_dir: Path, quick: bool = False) -> dict:
     """Run the ch. 4 experiments; figures and results.json under ``out_dir``/ch4."""
     out = Path(out_dir) / "ch4"
-    results = {"grid": exp_grid(out / "grid", quick),
-               "sensitivity": exp_sensitivity(out / "sensitivity", quick)}
+    results = {
+        "grid": exp_grid(out / "grid", quick),
+        "sensitivity": exp_sensitivity(out / "sensitivity", quick),
+    }
     for name, r in results.items():
         write_json(out / name / "results.json", r)
     write_json(out / "results.json", results)

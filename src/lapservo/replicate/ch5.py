@@ -95,14 +95,16 @@ def liver_scene(kind: str, n_vertices: int = 12226, seed: int = 0) -> Scene5:
     sm = mesh.regions["superior_medial"]
     pinned = mesh.regions["posterior_inferior"]
     if kind == "linear":
-        V_def, factor = region_displacement(V, sm, [0, 0, LINEAR_MM / 1000.0], pinned_ids=pinned,
-                                            profile="uniform", blend_m=0.015)
+        V_def, factor = region_displacement(
+            V, sm, [0, 0, LINEAR_MM / 1000.0], pinned_ids=pinned, profile="uniform", blend_m=0.015
+        )
     elif kind == "nonlinear":
         count = max(10, round(NONLINEAR_VERTICES_OF_12226 * V.shape[0] / 12226))
         ids = nearest_vertices(V, V[sm].mean(axis=0), count)
         ids = np.setdiff1d(ids, pinned)
-        V_def, factor = region_displacement(V, ids, [0, 0, NONLINEAR_MM / 1000.0],
-                                            pinned_ids=pinned, profile="smooth")
+        V_def, factor = region_displacement(
+            V, ids, [0, 0, NONLINEAR_MM / 1000.0], pinned_ids=pinned, profile="smooth"
+        )
     else:
         raise ValueError(f"liver deformation must be 'linear' or 'nonlinear', got {kind!r}")
     d = np.linalg.norm(V_def - V, axis=1)[F].mean(axis=1)
@@ -111,8 +113,14 @@ def liver_scene(kind: str, n_vertices: int = 12226, seed: int = 0) -> Scene5:
 
 def straight_path(x_half_m: float, height_m: float, n: int) -> np.ndarray:
     """(n, 4, 4) poses on x in [-x_half, x_half] at (y = 0, z = height), looking along -z."""
-    return np.array([look_at(np.array([x, 0.0, height_m]), np.array([x, 0.0, 0.0]),
-                             up=np.array([0.0, 1.0, 0.0])) for x in np.linspace(-x_half_m, x_half_m, n)])
+    return np.array(
+        [
+            look_at(
+                np.array([x, 0.0, height_m]), np.array([x, 0.0, 0.0]), up=np.array([0.0, 1.0, 0.0])
+            )
+            for x in np.linspace(-x_half_m, x_half_m, n)
+        ]
+    )
 
 
 def circle_path(R_m: float, height_m: float, n: int) -> np.ndarray:
@@ -155,8 +163,18 @@ def algorithm1(
     V_cur = scene.V_def if V_current is None else V_current
     d = scene.deformation_m
     S = path.shape[0]
-    out = {k: np.zeros(S) for k in ("iterations", "err_before_px", "err_after_px",
-                                    "roi_before_px", "roi_after_px", "corr_mm", "corr_deg")}
+    out = {
+        k: np.zeros(S)
+        for k in (
+            "iterations",
+            "err_before_px",
+            "err_after_px",
+            "roi_before_px",
+            "roi_after_px",
+            "corr_mm",
+            "corr_deg",
+        )
+    }
     out["converged"] = np.zeros(S, dtype=bool)
     out["diverged"] = np.zeros(S, dtype=bool)
     corrected = np.empty_like(path)
@@ -260,9 +278,11 @@ def _plot_view(path: Path, title: str, scene: Scene5, T_ref, T_corr):
     fig, ax = plt.subplots(figsize=(4.5, 4.2))
     vis = front_facing(scene.V, scene.F, T_ref[:3, 3])
     edges = mesh_edges(scene.F[vis & scene.roi])
-    for T, P, c, lab in ((T_ref, scene.V, "r", "reference"),
-                         (T_ref, scene.V_def, "0.6", "deformed, from gamma(s)"),
-                         (T_corr, scene.V_def, "g", "deformed, corrected")):
+    for T, P, c, lab in (
+        (T_ref, scene.V, "r", "reference"),
+        (T_ref, scene.V_def, "0.6", "deformed, from gamma(s)"),
+        (T_corr, scene.V_def, "g", "deformed, corrected"),
+    ):
         xy, _ = project_points(T, P)
         draw_segments(ax, xy * THESIS_F_PX, edges, c, lab, lw=0.5)
     image_axes(ax, title + " (region of interest)")
@@ -270,14 +290,26 @@ def _plot_view(path: Path, title: str, scene: Scene5, T_ref, T_corr):
     return savefig(fig, path)
 
 
-def experiment(out: Path, scene: Scene5, path: np.ndarray, weight_sets: tuple[str, ...],
-               sigma_px: float = 0.0, label: str = "", jacobian: str = "current") -> dict:
-    res: dict = {"object": scene.name, "n_vertices": scene.V.shape[0],
-                 "n_triangles": scene.F.shape[0], "n_roi_triangles": int(scene.roi.sum()),
-                 "max_deformation_mm": float(1000 * np.linalg.norm(scene.V_def - scene.V,
-                                                                   axis=1).max()),
-                 "samples": path.shape[0], "noise_px": sigma_px, "jacobian": jacobian,
-                 "weights": {}}
+def experiment(
+    out: Path,
+    scene: Scene5,
+    path: np.ndarray,
+    weight_sets: tuple[str, ...],
+    sigma_px: float = 0.0,
+    label: str = "",
+    jacobian: str = "current",
+) -> dict:
+    res: dict = {
+        "object": scene.name,
+        "n_vertices": scene.V.shape[0],
+        "n_triangles": scene.F.shape[0],
+        "n_roi_triangles": int(scene.roi.sum()),
+        "max_deformation_mm": float(1000 * np.linalg.norm(scene.V_def - scene.V, axis=1).max()),
+        "samples": path.shape[0],
+        "noise_px": sigma_px,
+        "jacobian": jacobian,
+        "weights": {},
+    }
     runs = {}
     for ws in weight_sets:
         r = algorithm1(scene, path, ws, sigma_px=sigma_px, jacobian=jacobian)
@@ -286,16 +318,21 @@ def experiment(out: Path, scene: Scene5, path: np.ndarray, weight_sets: tuple[st
     figs = {}
     paths3d = {"reference": path[:, :3, 3]}
     paths3d.update({f"corrected ({ws})": r["corrected"][:, :3, 3] for ws, r in runs.items()})
-    figs["camera_paths"] = plot_camera_paths(paths3d, out / "camera_paths.png",
-                                             f"ch5 {label}: camera paths", points=scene.V_def)
+    figs["camera_paths"] = plot_camera_paths(
+        paths3d, out / "camera_paths.png", f"ch5 {label}: camera paths", points=scene.V_def
+    )
     curves = {}
     for ws, r in runs.items():
         curves[f"{ws}: region, after"] = r["roi_after_px"]
     first = next(iter(runs.values()))
     curves["region, at gamma(s)"] = first["roi_before_px"]
-    figs["roi_error"] = plot_curves(curves, out / "roi_error.png",
-                                    f"ch5 {label}: region-of-interest error per sample",
-                                    "mean vertex error [px]", xlabel="trajectory sample")
+    figs["roi_error"] = plot_curves(
+        curves,
+        out / "roi_error.png",
+        f"ch5 {label}: region-of-interest error per sample",
+        "mean vertex error [px]",
+        xlabel="trajectory sample",
+    )
     fig, axs = plt.subplots(1, 2, figsize=(8, 3))
     for ws, r in runs.items():
         dc = r["correction_twists"]
@@ -312,8 +349,13 @@ def experiment(out: Path, scene: Scene5, path: np.ndarray, weight_sets: tuple[st
     figs["corrections"] = savefig(fig, out / "corrections.png")
     mid = path.shape[0] // 2
     last_ws = weight_sets[-1]
-    figs["image_mid"] = _plot_view(out / "image_mid.png", f"ch5 {label}, {last_ws}, sample {mid}",
-                                   scene, path[mid], runs[last_ws]["corrected"][mid])
+    figs["image_mid"] = _plot_view(
+        out / "image_mid.png",
+        f"ch5 {label}, {last_ws}, sample {mid}",
+        scene,
+        path[mid],
+        runs[last_ws]["corrected"][mid],
+    )
     res["figures"] = figs
     return res
 
@@ -325,10 +367,14 @@ def exp_rigid_translation(scene: Scene5, path: np.ndarray) -> dict:
     expected = path[:, :3, 3] + d
     pos_err = np.linalg.norm(r["corrected"][:, :3, 3] - expected, axis=1)
     rot_err = [pose_offset(a, b)[1] for a, b in zip(path, r["corrected"], strict=True)]
-    return {"object": scene.name, "translation_m": d, "max_position_error_m": float(pos_err.max()),
-            "max_rotation_error_deg": float(np.max(rot_err)),
-            "mean_iterations": float(r["iterations"].mean()),
-            "err_after_px": float(r["err_after_px"].max())}
+    return {
+        "object": scene.name,
+        "translation_m": d,
+        "max_position_error_m": float(pos_err.max()),
+        "max_rotation_error_deg": float(np.max(rot_err)),
+        "mean_iterations": float(r["iterations"].mean()),
+        "err_after_px": float(r["err_after_px"].max()),
+    }
 
 
 def run(out_dir: Path, quick: bool = False) -> dict:
@@ -340,11 +386,21 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     bump = bump_scene()
     bump_path = straight_path(0.4, 1.5, n_line)
     results = {
-        "bump_straight": experiment(out / "bump_straight", bump, bump_path,
-                                    ("uniform", "roi4", "a47"), label="bump, straight"),
+        "bump_straight": experiment(
+            out / "bump_straight",
+            bump,
+            bump_path,
+            ("uniform", "roi4", "a47"),
+            label="bump, straight",
+        ),
         "bump_straight_reference_jacobian": experiment(
-            out / "bump_straight_reference_jacobian", bump, bump_path, ("uniform", "roi4"),
-            label="bump, straight, L at gamma(s)", jacobian="reference"),
+            out / "bump_straight_reference_jacobian",
+            bump,
+            bump_path,
+            ("uniform", "roi4"),
+            label="bump, straight, L at gamma(s)",
+            jacobian="reference",
+        ),
         "rigid_translation": exp_rigid_translation(bump, bump_path),
     }
     lin = liver_scene("linear", n_liver)
@@ -352,17 +408,25 @@ def run(out_dir: Path, quick: bool = False) -> dict:
     lp = straight_path(LIVER_STRAIGHT_HALF_M, LIVER_HEIGHT_M, n_line)
     cp = circle_path(LIVER_CIRCLE_R_M, LIVER_HEIGHT_M, n_circle)
     ws = ("uniform", "graded")
-    results["liver_linear_straight"] = experiment(out / "liver_linear_straight", lin, lp, ws,
-                                                  label="liver 6 mm, straight")
-    results["liver_nonlinear_straight"] = experiment(out / "liver_nonlinear_straight", non, lp, ws,
-                                                     label="liver 22 mm, straight")
-    results["liver_nonlinear_circle"] = experiment(out / "liver_nonlinear_circle", non, cp, ws,
-                                                   label="liver 22 mm, circle")
+    results["liver_linear_straight"] = experiment(
+        out / "liver_linear_straight", lin, lp, ws, label="liver 6 mm, straight"
+    )
+    results["liver_nonlinear_straight"] = experiment(
+        out / "liver_nonlinear_straight", non, lp, ws, label="liver 22 mm, straight"
+    )
+    results["liver_nonlinear_circle"] = experiment(
+        out / "liver_nonlinear_circle", non, cp, ws, label="liver 22 mm, circle"
+    )
     # Noisy samples never meet the 0.01 px stop and run all 100 iterations: every other sample
     # of the circle (theta step 0.1) keeps the whole run within its time budget.
     results["liver_nonlinear_circle_noise"] = experiment(
-        out / "liver_nonlinear_circle_noise", non, cp[::2], ws, sigma_px=NOISE_PX,
-        label=f"liver 22 mm, circle, {NOISE_PX:g} px noise")
+        out / "liver_nonlinear_circle_noise",
+        non,
+        cp[::2],
+        ws,
+        sigma_px=NOISE_PX,
+        label=f"liver 22 mm, circle, {NOISE_PX:g} px noise",
+    )
     results["liver_rigid_translation"] = exp_rigid_translation(non, lp)
     for name, r in results.items():
         write_json(out / name / "results.json", r)

@@ -62,7 +62,9 @@ CONTINUOUS_JOINTS = (1, 4, 5, 6)
 def _jaco_xml_path() -> str:
     import dm_control
 
-    return os.path.join(os.path.dirname(dm_control.__file__), "third_party", "kinova", "jaco_arm.xml")
+    return os.path.join(
+        os.path.dirname(dm_control.__file__), "third_party", "kinova", "jaco_arm.xml"
+    )
 
 
 def _vec(value: Any, n: int, key: str) -> tuple[float, ...]:

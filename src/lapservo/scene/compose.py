@@ -183,9 +183,15 @@ def _free_home_pose(cfg: SceneConfig) -> dict:
     T = np.eye(4)
     T[:3, :3] = np.column_stack([x, y, z])
     T[:3, 3] = tip
-    return {"T_world_cam": T, "tip_world": tip, "shaft_axis_world": axis,
-            "trocar_world": trocar, "insertion_depth_m": depth,
-            "optical_axis_world": z.copy(), "qpos": None}
+    return {
+        "T_world_cam": T,
+        "tip_world": tip,
+        "shaft_axis_world": axis,
+        "trocar_world": trocar,
+        "insertion_depth_m": depth,
+        "optical_axis_world": z.copy(),
+        "qpos": None,
+    }
 
 
 def _arm_config(cfg: SceneConfig):
@@ -198,8 +204,9 @@ def _arm_config(cfg: SceneConfig):
     )
 
 
-def liver_pose_for_view(mesh: LiverMesh, T_world_cam: np.ndarray, working_distance_m: float,
-                        target_region: str) -> np.ndarray:
+def liver_pose_for_view(
+    mesh: LiverMesh, T_world_cam: np.ndarray, working_distance_m: float, target_region: str
+) -> np.ndarray:
     """(4, 4) T_world_liver putting the region's anterior centre on the optical axis.
 
     Liver +z = world +z (supine); liver +y = the image's up direction (-y_cv) projected on the
@@ -229,12 +236,16 @@ def load_liver_mesh(cfg: SceneConfig) -> LiverMesh:
     """The liver surface in the liver frame: generated, or the user's organ mesh."""
     src = resolve_liver_source(cfg)
     if src is None:
-        return generate_liver_mesh(cfg.liver.target_vertices, cfg.liver.seed,
-                                   size_m=cfg.liver.size_m)
+        return generate_liver_mesh(
+            cfg.liver.target_vertices, cfg.liver.seed, size_m=cfg.liver.size_m
+        )
     from lapservo.scene.organ_mesh import load_organ_mesh
 
-    return load_organ_mesh(src, unit_m=cfg.liver.mesh_unit_m or None,
-                           decimate_to_faces=cfg.liver.decimate_to_faces or None)
+    return load_organ_mesh(
+        src,
+        unit_m=cfg.liver.mesh_unit_m or None,
+        decimate_to_faces=cfg.liver.decimate_to_faces or None,
+    )
 
 
 def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
@@ -259,8 +270,9 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
 
     # --- liver placement
     mesh_l = load_liver_mesh(cfg)
-    T_wl = liver_pose_for_view(mesh_l, T_world_cam, cfg.placement.working_distance_m,
-                               cfg.placement.target_region)
+    T_wl = liver_pose_for_view(
+        mesh_l, T_world_cam, cfg.placement.working_distance_m, cfg.placement.target_region
+    )
     mesh_w = mesh_l.transformed(T_wl)
 
     # --- MJCF
@@ -286,39 +298,86 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         )
 
     tex = make_liver_texture(cfg.liver.texture_size, cfg.liver.texture_seed)
-    root.asset.add("texture", name="liver_texture", type="2d",
-                   file=mjcf.Asset(texture_png_bytes(tex), ".png"))
-    root.asset.add("material", name="liver_material", texture="liver_texture",
-                   specular=0.5, shininess=0.6, reflectance=0.0)
-    base = root.worldbody.add("body", name=liver_flex.BASE_BODY, mocap=True,
-                              pos=T_wl[:3, 3].tolist(), quat=_quat_from_R(T_wl[:3, :3]))
+    root.asset.add(
+        "texture", name="liver_texture", type="2d", file=mjcf.Asset(texture_png_bytes(tex), ".png")
+    )
+    root.asset.add(
+        "material",
+        name="liver_material",
+        texture="liver_texture",
+        specular=0.5,
+        shininess=0.6,
+        reflectance=0.0,
+    )
+    base = root.worldbody.add(
+        "body",
+        name=liver_flex.BASE_BODY,
+        mocap=True,
+        pos=T_wl[:3, 3].tolist(),
+        quat=_quat_from_R(T_wl[:3, :3]),
+    )
     params = liver_flex.FlexParams(
-        young_pa=cfg.liver.young_pa, poisson=cfg.liver.poisson,
-        density_kg_m3=cfg.liver.density_kg_m3, damping=cfg.liver.damping,
-        cellcount=tuple(cfg.liver.cellcount), radius_m=cfg.liver.radius_m,
+        young_pa=cfg.liver.young_pa,
+        poisson=cfg.liver.poisson,
+        density_kg_m3=cfg.liver.density_kg_m3,
+        damping=cfg.liver.damping,
+        cellcount=tuple(cfg.liver.cellcount),
+        radius_m=cfg.liver.radius_m,
     )
     import trimesh
 
     volume = float(trimesh.Trimesh(mesh_l.vertices, mesh_l.faces, process=False).volume)
     mass = params.density_kg_m3 * abs(volume)
-    liver_flex.add_liver_flex(base, mesh_l, params, "liver_material",
-                              mjcf.Asset(liver_flex.mesh_to_obj_bytes(mesh_l), ".obj"), mass)
+    liver_flex.add_liver_flex(
+        base,
+        mesh_l,
+        params,
+        "liver_material",
+        mjcf.Asset(liver_flex.mesh_to_obj_bytes(mesh_l), ".obj"),
+        mass,
+    )
 
-    root.find("geom", "probe_tip").size = [cfg.retraction.paddle_radius_m,
-                                           cfg.retraction.paddle_thickness_m / 2]
+    root.find("geom", "probe_tip").size = [
+        cfg.retraction.paddle_radius_m,
+        cfg.retraction.paddle_thickness_m / 2,
+    ]
     if cfg.arm.kind == "jaco":
         root.attach(arm_root)
     else:
         R_mj = R_world_mj_from_cv(T_world_cam[:3, :3])
-        scope = root.worldbody.add("body", name="scope", mocap=True,
-                                   pos=T_world_cam[:3, 3].tolist(), quat=_quat_from_R(R_mj))
+        scope = root.worldbody.add(
+            "body",
+            name="scope",
+            mocap=True,
+            pos=T_world_cam[:3, 3].tolist(),
+            quat=_quat_from_R(R_mj),
+        )
         scope.add("camera", name=FREE_CAMERA_NAME, fovy=45.0)
         scope.add("site", name=FREE_CAM_SITE_NAME, size=[0.003], group=3)
-        scope.add("light", name="tip_light", pos=[0, 0, 0], dir=[0, 0, -1], mode="fixed",
-                  directional=False, diffuse=[0.9, 0.85, 0.8], specular=[0.3, 0.3, 0.3],
-                  attenuation=[1.0, 0.0, 0.0], cutoff=60, exponent=2, castshadow=False)
-        scope.add("geom", name="shaft", type="cylinder", fromto=[0, 0, 0.0, 0, 0, 0.33],
-                  size=[0.005], rgba=[0.2, 0.2, 0.22, 1], contype=0, conaffinity=0)
+        scope.add(
+            "light",
+            name="tip_light",
+            pos=[0, 0, 0],
+            dir=[0, 0, -1],
+            mode="fixed",
+            directional=False,
+            diffuse=[0.9, 0.85, 0.8],
+            specular=[0.3, 0.3, 0.3],
+            attenuation=[1.0, 0.0, 0.0],
+            cutoff=60,
+            exponent=2,
+            castshadow=False,
+        )
+        scope.add(
+            "geom",
+            name="shaft",
+            type="cylinder",
+            fromto=[0, 0, 0.0, 0, 0, 0.33],
+            size=[0.005],
+            rgba=[0.2, 0.2, 0.22, 1],
+            contype=0,
+            conaffinity=0,
+        )
 
     xml = root.to_xml_string()
     assets = root.get_assets()
@@ -350,25 +409,45 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     node_ids, W = deform.vertex_node_weights(model, data, flex_id, off, mesh_w.n_vertices)
     handles = deform.LiverHandles(
         base_mocap=int(model.body_mocapid[model.body(liver_flex.BASE_BODY).id]),
-        R_world_liver=T_wl[:3, :3].copy(), p_world_liver=T_wl[:3, 3].copy(),
-        node_body_ids=node_ids, vertex_node_weights=W,
-        rest_vertices_liver=mesh_l.vertices.copy(), flex_radius_m=params.radius_m,
+        R_world_liver=T_wl[:3, :3].copy(),
+        p_world_liver=T_wl[:3, 3].copy(),
+        node_body_ids=node_ids,
+        vertex_node_weights=W,
+        rest_vertices_liver=mesh_l.vertices.copy(),
+        flex_radius_m=params.radius_m,
     )
     probe_mocap = int(model.body_mocapid[model.body("probe").id])
-    drivers = make_drivers(cfg, handles, mesh_l, probe_mocap,
-                           park_world=model.body_pos[model.body("probe").id].copy())
+    drivers = make_drivers(
+        cfg, handles, mesh_l, probe_mocap, park_world=model.body_pos[model.body("probe").id].copy()
+    )
     # Orient the probe so its paddle faces the push direction, the shaft pointing back.
-    probe = next(d for d in drivers if isinstance(d, deform.Probe)) if any(
-        isinstance(d, deform.Probe) for d in drivers) else None
+    probe = (
+        next(d for d in drivers if isinstance(d, deform.Probe))
+        if any(isinstance(d, deform.Probe) for d in drivers)
+        else None
+    )
     if probe is not None:
         d_w = T_wl[:3, :3] @ probe.dir_liver
         probe.quat_world = _quat_from_R(_rot_z_to(-d_w))
     scene = Scene(
-        model=model, data=data, cfg=cfg, camera_name=camera_name, cam_site_name=cam_site_name,
-        liver=mesh_w, liver_local=mesh_l, T_world_liver=T_wl,
-        liver_surface_offset_m=params.radius_m, trocar_world=trocar, home_pose=home,
-        handles=handles, flex_id=flex_id, vert_offset=off, drivers=drivers, arm=arm_h,
-        home_q=home_q, probe_mocap=probe_mocap,
+        model=model,
+        data=data,
+        cfg=cfg,
+        camera_name=camera_name,
+        cam_site_name=cam_site_name,
+        liver=mesh_w,
+        liver_local=mesh_l,
+        T_world_liver=T_wl,
+        liver_surface_offset_m=params.radius_m,
+        trocar_world=trocar,
+        home_pose=home,
+        handles=handles,
+        flex_id=flex_id,
+        vert_offset=off,
+        drivers=drivers,
+        arm=arm_h,
+        home_q=home_q,
+        probe_mocap=probe_mocap,
     )
     for d in drivers:
         d.apply(model, data, 0.0)
@@ -376,14 +455,20 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     return scene
 
 
-def make_drivers(cfg: SceneConfig, h: deform.LiverHandles, mesh_l: LiverMesh,
-                 probe_mocap: int, park_world=(0.0, 0.0, -1.0)) -> list:
+def make_drivers(
+    cfg: SceneConfig,
+    h: deform.LiverHandles,
+    mesh_l: LiverMesh,
+    probe_mocap: int,
+    park_world=(0.0, 0.0, -1.0),
+) -> list:
     """Drivers from the config, in order: breathing, retraction probe, region forces."""
     out: list = []
     b = cfg.breathing
     if b.enabled:
-        out.append(deform.Breathing(h, b.amplitude_m, b.rate_hz, b.lateral_ratio, b.ap_ratio,
-                                    b.start_s))
+        out.append(
+            deform.Breathing(h, b.amplitude_m, b.rate_hz, b.lateral_ratio, b.ap_ratio, b.start_s)
+        )
     else:
         out.append(deform.Breathing(h, 0.0, 0.2))  # keeps liver_base at rest
     r = cfg.retraction
@@ -393,15 +478,24 @@ def make_drivers(cfg: SceneConfig, h: deform.LiverHandles, mesh_l: LiverMesh,
         centre = deform.region_centre_vertex(mesh_l.vertices, ids)
         direction = -mesh_l.vertex_normals()[centre]
     probe = deform.Probe(
-        h, probe_mocap, ids, depth_m=r.depth_m if r.enabled else 0.0,
-        direction_liver=direction, start_s=r.start_s if r.enabled else 1e9,
-        ramp_s=r.ramp_s, hold_s=r.hold_s, release_s=r.release_s, standoff_m=r.standoff_m,
-        tip_half_thickness_m=r.paddle_thickness_m / 2, paddle_radius_m=r.paddle_radius_m,
+        h,
+        probe_mocap,
+        ids,
+        depth_m=r.depth_m if r.enabled else 0.0,
+        direction_liver=direction,
+        start_s=r.start_s if r.enabled else 1e9,
+        ramp_s=r.ramp_s,
+        hold_s=r.hold_s,
+        release_s=r.release_s,
+        standoff_m=r.standoff_m,
+        tip_half_thickness_m=r.paddle_thickness_m / 2,
+        paddle_radius_m=r.paddle_radius_m,
         park_world=park_world,
     )
     if r.enabled:
         out.append(probe)
     for f in cfg.forces:
-        out.append(deform.RegionForce(h, mesh_l.regions[f.region], f.force_n, f.frame,
-                                      f.start_s, f.end_s))
+        out.append(
+            deform.RegionForce(h, mesh_l.regions[f.region], f.force_n, f.frame, f.start_s, f.end_s)
+        )
     return out

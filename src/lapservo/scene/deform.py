@@ -61,8 +61,15 @@ class Breathing:
     Inhalation moves the liver caudally (-y), to the patient's right (-x) and anteriorly (+z).
     """
 
-    def __init__(self, handles: LiverHandles, amplitude_m=0.010, rate_hz=0.2,
-                 lateral_ratio=0.5, ap_ratio=0.4, start_s=0.0) -> None:
+    def __init__(
+        self,
+        handles: LiverHandles,
+        amplitude_m=0.010,
+        rate_hz=0.2,
+        lateral_ratio=0.5,
+        ap_ratio=0.4,
+        start_s=0.0,
+    ) -> None:
         self.h = handles
         self.amplitude_m = float(amplitude_m)
         self.rate_hz = float(rate_hz)
@@ -94,10 +101,22 @@ class Probe:
     probe moves in the liver base frame, so breathing carries it along.
     """
 
-    def __init__(self, handles: LiverHandles, probe_mocap: int, region_ids: np.ndarray,
-                 depth_m=0.022, direction_liver=(0.0, 0.0, -1.0), start_s=0.5, ramp_s=1.0,
-                 hold_s=1.0, release_s=1.0, standoff_m=0.005, tip_half_thickness_m=0.003,
-                 paddle_radius_m=0.015, park_world=(0.0, 0.0, -1.0)) -> None:
+    def __init__(
+        self,
+        handles: LiverHandles,
+        probe_mocap: int,
+        region_ids: np.ndarray,
+        depth_m=0.022,
+        direction_liver=(0.0, 0.0, -1.0),
+        start_s=0.5,
+        ramp_s=1.0,
+        hold_s=1.0,
+        release_s=1.0,
+        standoff_m=0.005,
+        tip_half_thickness_m=0.003,
+        paddle_radius_m=0.015,
+        park_world=(0.0, 0.0, -1.0),
+    ) -> None:
         self.h = handles
         self.park_world = np.asarray(park_world, dtype=float)
         #: world orientation of the probe body (paddle normal = -z body = push direction)
@@ -185,8 +204,15 @@ class RegionForce:
     ``force`` is in the liver frame (``frame="liver"``) or the world frame.
     """
 
-    def __init__(self, handles: LiverHandles, region_ids: np.ndarray, force_n, frame="liver",
-                 start_s=0.0, end_s=1.0) -> None:
+    def __init__(
+        self,
+        handles: LiverHandles,
+        region_ids: np.ndarray,
+        force_n,
+        frame="liver",
+        start_s=0.0,
+        end_s=1.0,
+    ) -> None:
         self.h = handles
         f = np.asarray(force_n, dtype=float)
         self.force_world = handles.R_world_liver @ f if frame == "liver" else f
@@ -199,8 +225,9 @@ class RegionForce:
             data.xfrc_applied[self.h.node_body_ids, :3] += self.node_force_world
 
 
-def vertex_node_weights(model: mujoco.MjModel, data: mujoco.MjData, flex_id: int,
-                        vert_offset: int, n_vertices: int) -> tuple[np.ndarray, np.ndarray]:
+def vertex_node_weights(
+    model: mujoco.MjModel, data: mujoco.MjData, flex_id: int, vert_offset: int, n_vertices: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Trilinear weights of surface vertices on the free node bodies, by finite differences.
 
     The vertex positions are linear in the node positions, so moving one node's x slide by eps

@@ -40,9 +40,7 @@ SCOPE_TYPES: dict[str, float] = {"0deg": 0.0, "30deg": 30.0}
 def oblique_angle_deg(scope_type: str) -> float:
     """Viewing angle off the shaft axis (deg) for ``scope_type`` ("0deg" or "30deg")."""
     if scope_type not in SCOPE_TYPES:
-        raise ValueError(
-            f"scope_type must be one of {sorted(SCOPE_TYPES)}, got {scope_type!r}"
-        )
+        raise ValueError(f"scope_type must be one of {sorted(SCOPE_TYPES)}, got {scope_type!r}")
     return SCOPE_TYPES[scope_type]
 
 

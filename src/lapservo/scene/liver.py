@@ -221,9 +221,7 @@ def liver_regions(V: np.ndarray, S: np.ndarray, size: np.ndarray) -> dict[str, n
     falciform = 0.1
     left = np.flatnonzero(xn > falciform)
     right = np.flatnonzero(xn <= falciform)
-    sup_med = np.flatnonzero(
-        (xn > -0.16) & (xn <= falciform) & (yn > 0.02) & (c > 0.0)
-    )
+    sup_med = np.flatnonzero((xn > -0.16) & (xn <= falciform) & (yn > 0.02) & (c > 0.0))
     post_inf = np.flatnonzero((c < -0.35) & (yn < 0.25))
     anterior = np.flatnonzero(c > 0.0)
     return {

@@ -143,9 +143,13 @@ def surface_vertex_offset(flexvert_xpos: np.ndarray, surface_world: np.ndarray) 
     )
 
 
-def standalone_xml(obj_file: str = "assets/liver_coarse.obj", tex_file: str = "assets/"
-                   "liver_texture.png", origin=(0.0, 0.0, 0.0), params: FlexParams | None = None,
-                   mass_kg: float = 1.3) -> str:
+def standalone_xml(
+    obj_file: str = "assets/liver_coarse.obj",
+    tex_file: str = "assets/liver_texture.png",
+    origin=(0.0, 0.0, 0.0),
+    params: FlexParams | None = None,
+    mass_kg: float = 1.3,
+) -> str:
     """A self-contained MJCF of the liver flex alone (for ``models/liver_flex.xml``)."""
     p = params or FlexParams()
     (r,) = pin_grid_ranges(p.cellcount)

@@ -76,7 +76,9 @@ def _repair(mesh: trimesh.Trimesh, notes: list[str]) -> trimesh.Trimesh:
     mesh.update_faces(mesh.unique_faces())
     mesh.remove_unreferenced_vertices()
     if (len(mesh.vertices), len(mesh.faces)) != (n0v, n0f):
-        notes.append(f"cleaned {n0v}->{len(mesh.vertices)} vertices, {n0f}->{len(mesh.faces)} faces")
+        notes.append(
+            f"cleaned {n0v}->{len(mesh.vertices)} vertices, {n0f}->{len(mesh.faces)} faces"
+        )
     if not mesh.is_watertight:
         before = _edge_manifold(mesh)[1]
         mesh = fill_small_holes(mesh, MAX_HOLE_EDGES)
@@ -132,8 +134,9 @@ def fill_small_holes(mesh: trimesh.Trimesh, max_edges: int) -> trimesh.Trimesh:
     return trimesh.Trimesh(np.vstack(V), np.vstack([F, np.asarray(new_faces)]), process=False)
 
 
-def decimate_edge_collapse(V: np.ndarray, F: np.ndarray, target_faces: int,
-                           max_normal_turn_deg: float = 60.0) -> tuple[np.ndarray, np.ndarray]:
+def decimate_edge_collapse(
+    V: np.ndarray, F: np.ndarray, target_faces: int, max_normal_turn_deg: float = 60.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Shortest-edge-first collapse to the edge midpoint, keeping a closed 2-manifold.
 
     An edge (a, b) is collapsed only if the link condition holds (a and b share exactly the two
@@ -227,8 +230,12 @@ def _decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh | Non
     return out
 
 
-def load_organ_mesh(path: str | Path, unit_m: float | None = None,
-                    decimate_to_faces: int | None = None, notes: list | None = None) -> LiverMesh:
+def load_organ_mesh(
+    path: str | Path,
+    unit_m: float | None = None,
+    decimate_to_faces: int | None = None,
+    notes: list | None = None,
+) -> LiverMesh:
     """Load, check, repair, (decimate), centre and UV-map a user organ surface mesh.
 
     Args:
@@ -253,8 +260,9 @@ def load_organ_mesh(path: str | Path, unit_m: float | None = None,
         raise OrganMeshError(f"{p}: cannot read the mesh ({type(e).__name__}: {e})") from e
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise OrganMeshError(f"{p}: no triangle faces found")
-    mesh = trimesh.Trimesh(np.asarray(loaded.vertices, float), np.asarray(loaded.faces),
-                           process=False)
+    mesh = trimesh.Trimesh(
+        np.asarray(loaded.vertices, float), np.asarray(loaded.faces), process=False
+    )
     if not np.isfinite(mesh.vertices).all():
         raise OrganMeshError(f"{p}: vertex coordinates contain NaN or infinity")
     mesh.merge_vertices()  # STL stores every triangle on its own: connect before splitting
@@ -299,8 +307,10 @@ def load_organ_mesh(path: str | Path, unit_m: float | None = None,
     if decimate_to_faces is not None and decimate_to_faces < len(mesh.faces):
         dec = _decimate(mesh, int(decimate_to_faces))
         if dec is None:
-            notes.append(f"decimation to {decimate_to_faces} faces would break the surface: kept "
-                         f"{len(mesh.faces)} faces")
+            notes.append(
+                f"decimation to {decimate_to_faces} faces would break the surface: kept "
+                f"{len(mesh.faces)} faces"
+            )
         else:
             notes.append(f"decimated {len(mesh.faces)} -> {len(dec.faces)} faces")
             mesh = dec
@@ -316,6 +326,8 @@ def load_organ_mesh(path: str | Path, unit_m: float | None = None,
     regions = liver_regions(V, S_proxy, ext)
     for name, ids in regions.items():
         if ids.size == 0:
-            raise OrganMeshError(f"{p}: liver region {name!r} is empty for this mesh; check the "
-                                 "axes (x left, y cranial, z anterior)")
+            raise OrganMeshError(
+                f"{p}: liver region {name!r} is empty for this mesh; check the "
+                "axes (x left, y cranial, z anterior)"
+            )
     return LiverMesh(V, F, uv, regions, name=p.name)

@@ -610,9 +610,10 @@ class KLTTracker:
         pred, det, cnt = local_affine(uv0, pos, self._nbrs, cand)
         resid = np.linalg.norm(pos - pred, axis=1)
         coherent = ~(resid > cfg.coherence_max_px)  # NaN (too few neighbours) passes here
-        pred, det, cnt = local_affine(uv0, pos, self._nbrs, cand & coherent)
-        resid = np.linalg.norm(pos - pred, axis=1)
-        coherent = ~(resid > cfg.coherence_max_px)
+        if (cand & ~coherent).any():  # refit without the first pass's outliers
+            pred, det, cnt = local_affine(uv0, pos, self._nbrs, cand & coherent)
+            resid = np.linalg.norm(pos - pred, axis=1)
+            coherent = ~(resid > cfg.coherence_max_px)
         # Where too few neighbours are valid to judge, compare with the global homography
         # instead, with twice the tolerance (the homography ignores local deformation).
         lone = cand & ~np.isfinite(resid)
