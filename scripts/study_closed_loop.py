@@ -39,7 +39,12 @@ def main(argv=None) -> int:
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--plans", default=",".join(PLANS))
-    ap.add_argument("--liver-vertices", type=int, default=3000)
+    ap.add_argument("--liver-vertices", type=int, default=1500)
+    ap.add_argument(
+        "--variants",
+        default="none",
+        help="comma list of none | noise:PX | latency:S | depth:image | interaction:mean",
+    )
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -53,10 +58,12 @@ def main(argv=None) -> int:
         base = load_run_config(path)
         for plan_name in args.plans.split(","):
             plan = PlanSection(duration_s=args.seconds, **PLANS[plan_name])
-            for ctrl in args.controllers.split(","):
+            for variant, ctrl in [
+                (v, c) for v in args.variants.split(",") for c in args.controllers.split(",")
+            ]:
                 rc = RunConfig(
                     plan=plan,
-                    controller=dataclasses.replace(base.controller, name=ctrl),
+                    controller=dataclasses.replace(base.controller, name=ctrl, **_variant(variant)),
                     tracker=dataclasses.replace(base.tracker, kind=args.tracker),
                     run=RunSection(seconds=args.seconds, seed=args.seed, record=False),
                 )
@@ -66,6 +73,7 @@ def main(argv=None) -> int:
                     "scene": scene_name,
                     "plan": plan_name,
                     "controller": ctrl,
+                    "variant": variant,
                     "wall_s": time.perf_counter() - t0,
                     **{k: m[k] for k in m if isinstance(m[k], dict) and "mean" in m[k]},
                     "controller_fallbacks": m["controller_fallbacks"],
@@ -75,7 +83,7 @@ def main(argv=None) -> int:
                 }
                 rows.append(row)
                 print(
-                    f"{scene_name:10s} {plan_name:6s} {ctrl:11s} ROI {m['roi_view_error_px']['mean']:6.2f} px"
+                    f"{scene_name:10s} {plan_name:6s} {variant:12s} {ctrl:11s} ROI {m['roi_view_error_px']['mean']:6.2f} px"
                     f" (p95 {m['roi_view_error_px']['p95']:6.2f})  all {m['view_error_px']['mean']:6.2f}"
                     f"  RCM max {m['rcm_error_mm']['max']:.3f} mm  track {m['tracker_error_px']['mean']:.2f} px"
                     f"  RTF {m['real_time_factor']:.2f}",
@@ -88,23 +96,37 @@ def main(argv=None) -> int:
     return 0
 
 
+def _variant(v: str) -> dict:
+    """Controller-section overrides of a named variant."""
+    if v == "none":
+        return {}
+    key, _, val = v.partition(":")
+    if key == "noise":
+        return {"pixel_noise_px": float(val)}
+    if key == "latency":
+        return {"latency_s": float(val)}
+    if key in ("depth", "interaction"):
+        return {key: val}
+    raise SystemExit(f"unknown variant {v!r}")
+
+
 def write_table(rows: list[dict], path: Path) -> None:
     lines = [
-        "| scene | path | controller | ROI view error mean / p95 [px] | tracked-ROI mean [px] "
+        "| scene | path | variant | controller | ROI view error mean / p95 [px] | tracked-ROI mean [px] "
         "| all visible mean [px] "
         "| pose dev. mean [mm / deg] | RCM max [mm] | tracker mean [px] | fallbacks | ROI vs open loop |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     ref = {
         (r["scene"], r["plan"]): r["roi_view_error_px"]["mean"]
         for r in rows
-        if r["controller"] == "open_loop"
+        if r["controller"] == "open_loop" and r.get("variant", "none") == "none"
     }
     for r in rows:
         o = ref.get((r["scene"], r["plan"]))
         rel = f"{r['roi_view_error_px']['mean'] / o:.0%}" if o else "n/a"
         lines.append(
-            f"| {r['scene']} | {r['plan']} | {r['controller']} | "
+            f"| {r['scene']} | {r['plan']} | {r.get('variant', 'none')} | {r['controller']} | "
             f"{r['roi_view_error_px']['mean']:.2f} / {r['roi_view_error_px']['p95']:.2f} | "
             f"{r['roi_tracked_view_error_px']['mean']:.2f} | "
             f"{r['view_error_px']['mean']:.2f} | {r['pose_deviation_mm']['mean']:.1f} / "
@@ -132,7 +154,9 @@ def plot(rows: list[dict], path: Path) -> None:
                 (
                     r["roi_view_error_px"]["mean"]
                     for r in rows
-                    if (r["scene"], r["plan"]) == case and r["controller"] == c
+                    if (r["scene"], r["plan"]) == case
+                    and r["controller"] == c
+                    and r.get("variant", "none") == "none"
                 ),
                 np.nan,
             )
