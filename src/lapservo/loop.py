@@ -267,7 +267,11 @@ def run_closed_loop(
     traj = make_trajectory(scene, run_cfg)
     frame0 = renderer.render(data, index=0)
     camera = frame0.camera
-    check_plan(scene, traj, run_cfg, camera, ik)
+    try:
+        check_plan(scene, traj, run_cfg, camera, ik)
+    except PlanError:
+        renderer.close()
+        raise
 
     # --- tracked subset, triangles, ROI. All image positions are of the rendered surface points
     # (vertex + flex radius along the normal), the points a tracker actually sees.
@@ -279,6 +283,7 @@ def run_closed_loop(
     uv0 = camera.project(world_to_camera(frame0.T_world_cam, V_rest[ids]))
     renderer.do_seg = False  # segmentation is only needed to choose the vertices
     if len(ids) < 6:
+        renderer.close()
         raise PlanError(
             f"only {len(ids)} liver vertices are trackable in the home view (need >= 6)"
         )
