@@ -14,7 +14,6 @@ killed process leaves the metrics up to that point.
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 import time
 from collections import deque
@@ -27,7 +26,7 @@ from lapservo.camera import PinholeCamera, world_to_camera
 from lapservo.config import ConfigError, SceneConfig
 from lapservo.control.servo import ServoConfig, ServoMeasurement, servo_step
 from lapservo.control.weighted_ls import rcm_twist_basis
-from lapservo.geometry import adjoint, pose_error, se3_inv, triangle_areas_2d
+from lapservo.geometry import adjoint, pose_error, se3_inv, se3_log, triangle_areas_2d
 from lapservo.metrics import MetricsLog
 from lapservo.run_config import RunConfig
 from lapservo.trajectory import PlanLimits, RCMFrame, RCMPose, Trajectory
@@ -120,8 +119,6 @@ def check_plan(scene, traj: Trajectory, run_cfg: RunConfig, camera: PinholeCamer
 
 
 def _pose_twist(T_from: np.ndarray, T_to: np.ndarray) -> np.ndarray:
-    from lapservo.geometry import se3_log
-
     return se3_log(se3_inv(T_from) @ T_to)
 
 
@@ -597,7 +594,3 @@ def with_overrides(run_cfg: RunConfig, **kw) -> RunConfig:
         if kw.get(key) is not None:
             r = dataclasses.replace(r, **{key: kw[key]})
     return dataclasses.replace(run_cfg, controller=c, tracker=tr, run=r)
-
-
-def dump_json(path: Path, doc: dict) -> None:
-    Path(path).write_text(json.dumps(doc, indent=1))
