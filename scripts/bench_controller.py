@@ -24,6 +24,7 @@ import numpy as np  # noqa: E402
 
 from lapservo.camera import world_to_camera  # noqa: E402
 from lapservo.control import (  # noqa: E402
+    MeshWeightedLS,
     combine_weights,
     thesis_weights,
     weighted_ls_correction,
@@ -51,9 +52,17 @@ def make_case(n_side: int, seed: int = 0):
 
 
 def solve_mesh(F, xy0, a0, xy, Z):
+    """Functional path: no state kept between frames."""
     a = triangle_areas_2d(xy, F)
     w = combine_weights(thesis_weights(a, a0, area_scale=F_PX**2), floor=1.0)
     return weighted_ls_correction_points(xy, Z, xy - xy0, F, w)
+
+
+def solve_object(solver, xy0, a0, xy, Z):
+    """A control loop's path: the mesh's solver (work arrays) is built once, reused per frame."""
+    a = solver.areas(xy)
+    w = combine_weights(thesis_weights(a, a0, area_scale=F_PX**2), floor=1.0)
+    return solver.solve(xy, Z, xy - xy0, w)
 
 
 def solve_naive(F, xy0, a0, xy, Z):
@@ -86,7 +95,9 @@ def main(argv=None) -> int:
     for label in args.sizes.split(","):
         n_side = sizes[label]
         F, xy0, a0, xy, Z = make_case(n_side)
-        med, p90 = timeit(solve_mesh, (F, xy0, a0, xy, Z), args.repeats)
+        solver = MeshWeightedLS(F, len(xy))
+        med, p90 = timeit(solve_object, (solver, xy0, a0, xy, Z), args.repeats)
+        fmed, _ = timeit(solve_mesh, (F, xy0, a0, xy, Z), args.repeats)
         naive_med, _ = timeit(solve_naive, (F, xy0, a0, xy, Z), max(3, args.repeats // 5))
         # Same answer as the generic stacked solve (sanity, not timed).
         gen = weighted_ls_correction(
@@ -94,7 +105,7 @@ def main(argv=None) -> int:
             (xy - xy0)[F].reshape(-1, 6),
             combine_weights(thesis_weights(triangle_areas_2d(xy, F), a0, F_PX**2), floor=1.0),
         )
-        dc = solve_mesh(F, xy0, a0, xy, Z).dc
+        dc = solve_object(solver, xy0, a0, xy, Z).dc
         rows.append(
             {
                 "label": label,
@@ -103,17 +114,19 @@ def main(argv=None) -> int:
                 "median_ms": med * 1e3,
                 "p90_ms": p90 * 1e3,
                 "solves_per_s": 1.0 / med,
+                "functional_median_ms": fmed * 1e3,
                 "naive_pinv_median_ms": naive_med * 1e3,
                 "speedup_vs_naive": naive_med / med,
                 "max_abs_diff_vs_stacked": float(np.abs(dc - gen.dc).max()),
             }
         )
-    hdr = f"{'mesh':>5} {'triangles':>9} {'vertices':>8} {'median ms':>9} {'p90 ms':>7} {'solves/s':>9} {'naive ms':>9} {'speedup':>7}"
+    hdr = f"{'mesh':>5} {'triangles':>9} {'vertices':>8} {'median ms':>9} {'p90 ms':>7} {'solves/s':>9} {'func ms':>8} {'naive ms':>9} {'speedup':>7}"
     print(hdr)
     for r in rows:
         print(
             f"{r['label']:>5} {r['triangles']:>9} {r['vertices']:>8} {r['median_ms']:>9.3f} "
-            f"{r['p90_ms']:>7.3f} {r['solves_per_s']:>9.0f} {r['naive_pinv_median_ms']:>9.2f} "
+            f"{r['p90_ms']:>7.3f} {r['solves_per_s']:>9.0f} {r['functional_median_ms']:>8.3f} "
+            f"{r['naive_pinv_median_ms']:>9.2f} "
             f"{r['speedup_vs_naive']:>7.1f}"
         )
     args.out.parent.mkdir(parents=True, exist_ok=True)

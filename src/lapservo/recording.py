@@ -96,8 +96,15 @@ class RunRecorder:
         f_px: float,
     ) -> None:
         """Topology, trocar, the planned camera path and the intrinsics (once)."""
-        self._faces = np.asarray(liver_faces, dtype=np.uint32)
         r = self.rec
+        r.log(
+            "world/liver",
+            rr.Mesh3D.from_fields(
+                triangle_indices=np.asarray(liver_faces, dtype=np.uint32),
+                albedo_factor=[200, 110, 100],
+            ),
+            static=True,
+        )
         r.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         r.log(
             "world/trocar",
@@ -146,12 +153,11 @@ class RunRecorder:
         r = self.rec
         r.set_time("frame", sequence=int(index))
         r.set_time("sim_time", duration=float(t_s))
+        # Topology and colour are static (log_static); only the positions change per frame.
         r.log(
             "world/liver",
-            rr.Mesh3D(
-                vertex_positions=np.asarray(liver_vertices_world, dtype=np.float32),
-                triangle_indices=self._faces,
-                albedo_factor=[200, 110, 100],
+            rr.Mesh3D.from_fields(
+                vertex_positions=np.asarray(liver_vertices_world, dtype=np.float32)
             ),
         )
         T = np.asarray(T_world_cam)

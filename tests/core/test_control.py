@@ -277,3 +277,25 @@ def test_rcm_basis_keeps_the_shaft_through_the_trocar_and_restricted_ls_is_exact
     np.testing.assert_allclose(r.dc, Bm @ u, rtol=1e-8, atol=1e-13)
     gen = weighted_ls_correction(Lv[F].reshape(-1, 6, 6), (xy - xy0)[F].reshape(-1, 6), w, basis=Bm)
     np.testing.assert_allclose(gen.dc, r.dc, rtol=1e-8, atol=1e-13)
+
+
+def test_mesh_weighted_ls_object_equals_the_functions():
+    from lapservo.control import MeshWeightedLS
+
+    rng = np.random.default_rng(11)
+    V, F, T_ref = _mesh_view(8)
+    xy, Z = observe(T_ref @ se3_exp(rng.normal(0, 0.01, 6)), V + rng.normal(0, 0.002, V.shape))
+    xy0, _ = observe(T_ref, V)
+    solver = MeshWeightedLS(F, len(V))
+    np.testing.assert_allclose(solver.areas(xy), triangle_areas_2d(xy, F), rtol=1e-12)
+    w = rng.uniform(0.0, 2.0, len(F))
+    w[: len(F) // 2] = 0.0  # half the mesh unweighted: its depths must not matter
+    Z_bad = Z.copy()
+    unused = np.setdiff1d(np.arange(len(V)), F[w > 0].ravel())
+    Z_bad[unused] = -1.0
+    ref = weighted_ls_correction_points(xy, Z, xy - xy0, F, w)
+    for _ in range(2):  # buffers are reused between calls
+        got = solver.solve(xy, Z_bad, xy - xy0, w)
+        np.testing.assert_allclose(got.dc, ref.dc, rtol=1e-9, atol=1e-14)
+        assert got.case == ref.case and got.residual == pytest.approx(ref.residual, rel=1e-7)
+    assert solver.solve(xy, Z, xy - xy0, np.zeros(len(F))).case == "none"

@@ -15,6 +15,7 @@ from lapservo.control.ibvs import (
 from lapservo.control.weighted_ls import (
     RANK_CASES,
     LSCorrection,
+    MeshWeightedLS,
     rcm_twist_basis,
     weighted_ls_correction,
     weighted_ls_correction_mesh,
@@ -35,6 +36,7 @@ __all__ = [
     "FusionResult",
     "IBVSResult",
     "LSCorrection",
+    "MeshWeightedLS",
     "combine_weights",
     "deformation_ratio_weights",
     "floor_weights",

@@ -300,3 +300,115 @@ def weighted_ls_correction_points(
     if case is None:
         return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(es @ es)))
     return LSCorrection(dc, case, rank, n_act * 6, res)
+
+
+class MeshWeightedLS:
+    """Per-frame ch. 5 solve on a fixed triangle mesh, with every work array allocated once.
+
+    The same maths as :func:`weighted_ls_correction_points` (L at the given points) and
+    :func:`lapservo.geometry.triangle_areas_2d`, for a control loop that solves every frame on the
+    same topology: face columns are gathered from contiguous index arrays and all intermediate
+    arrays are reused (at 20k+ triangles fresh temporaries cost more in page faults than the
+    arithmetic). Results alias internal buffers until the next call; copy them to keep them.
+
+    Args:
+        faces: (T, 3) vertex indices; n_vertices: N.
+    """
+
+    def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
+        f = np.asarray(faces)
+        if f.ndim != 2 or f.shape[1] != 3 or (f.size and (f.min() < 0 or f.max() >= n_vertices)):
+            raise ValueError(f"faces must be (T, 3) indices in [0, {n_vertices}), got {f.shape}")
+        self.n, self.t = int(n_vertices), int(f.shape[0])
+        self.cols = [np.ascontiguousarray(f[:, k], dtype=np.intp) for k in range(3)]
+        self._g = np.empty((6, self.t))  # gathered x0, x1, x2, y0, y1, y2
+        self._area = np.empty(self.t)
+        self._x = np.empty(self.n)
+        self._y = np.empty(self.n)
+        self._omega = np.empty(self.n)
+        self._s = np.empty(self.n)
+        self._siz = np.empty(self.n)
+        self._A = np.empty((6, 2 * self.n))
+        self._es = np.empty(2 * self.n)
+
+    def areas(self, xy: np.ndarray) -> np.ndarray:
+        """(T,) signed image areas (same convention as ``triangle_areas_2d``)."""
+        self._x[:] = xy[:, 0]
+        self._y[:] = xy[:, 1]
+        g = self._g
+        for k, c in enumerate(self.cols):
+            np.take(self._x, c, out=g[k])
+            np.take(self._y, c, out=g[3 + k])
+        g[1] -= g[0]
+        g[2] -= g[0]
+        g[4] -= g[3]
+        g[5] -= g[3]
+        np.multiply(g[1], g[5], out=self._area)
+        g[4] *= g[2]
+        self._area -= g[4]
+        self._area *= 0.5
+        return self._area
+
+    def solve(
+        self,
+        xy: np.ndarray,
+        Z: np.ndarray,
+        err: np.ndarray,
+        weights: np.ndarray,
+        rank_tol: float = 1e-6,
+        basis: np.ndarray | None = None,
+    ) -> LSCorrection:
+        """Weighted LS correction with L at (xy, Z); vertices no weighted face uses are ignored
+        (their depth may be anything)."""
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (self.t,) or (w < 0).any() or not np.isfinite(w).all():
+            raise ValueError(f"weights must be (T,) = ({self.t},), finite and >= 0")
+        n_act = int(np.count_nonzero(w))
+        if n_act == 0:
+            return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
+        w2 = w * w
+        om = self._omega
+        om[:] = np.bincount(self.cols[0], weights=w2, minlength=self.n)
+        om += np.bincount(self.cols[1], weights=w2, minlength=self.n)
+        om += np.bincount(self.cols[2], weights=w2, minlength=self.n)
+        s = np.sqrt(om, out=self._s)
+        used = s > 0
+        siz = self._siz
+        siz[:] = 0.0
+        np.divide(s, Z, out=siz, where=used)
+        x = self._x
+        y = self._y
+        x[:] = xy[:, 0]
+        y[:] = xy[:, 1]
+        n = self.n
+        A = self._A
+        ax, ay = A[:, :n], A[:, n:]
+        np.negative(siz, out=ax[0])
+        ax[1] = 0.0
+        np.multiply(x, siz, out=ax[2])
+        np.multiply(x, s, out=ax[5])
+        np.multiply(y, ax[5], out=ax[3])
+        np.multiply(x, ax[5], out=ax[4])
+        ax[4] += s
+        np.negative(ax[4], out=ax[4])
+        np.negative(ax[3], out=ay[4])
+        np.negative(ax[5], out=ay[5])
+        np.multiply(y, s, out=ax[5])
+        ay[0] = 0.0
+        np.negative(siz, out=ay[1])
+        np.multiply(y, siz, out=ay[2])
+        np.multiply(y, ax[5], out=ay[3])
+        ay[3] += s
+        if not np.isfinite(A).all():
+            raise ValueError(
+                "non-finite interaction rows (check depths Z > 0 of weighted vertices)"
+            )
+        es = self._es
+        np.multiply(err[:, 0], s, out=es[:n])
+        np.multiply(err[:, 1], s, out=es[n:])
+        H = A @ A.T
+        g = A @ es
+        dc, case, rank, res = _solve_normal(H, g, float(es @ es), n_act * 6, rank_tol, basis)
+        if case is None:
+            return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(es @ es)))
+        return LSCorrection(dc, case, rank, n_act * 6, res)
