@@ -334,6 +334,13 @@ def run_closed_loop(
             [traj.T_world_cam(t)[:3, 3] for t in np.arange(0, traj.duration_s, 0.05)]
         )
         recorder.log_static(F_mesh, trocar, ref_path, camera.width, camera.height, camera.fx)
+        recorder.log_series_names(
+            {
+                "twist": ["vx mm/s", "vy mm/s", "vz mm/s", "wx deg/s", "wy deg/s", "wz deg/s"],
+                "joints": [f"q{i + 1} rad" for i in range(6)],
+                "timing_ms": list(STAGES[:-1]),
+            }
+        )
 
     log = MetricsLog()
     n_frames = int(round(rc.seconds / dt_frame))
@@ -520,10 +527,9 @@ def run_closed_loop(
                         "controller/triangles_used": float(out.n_triangles),
                         "controller/fallback": float(out.case == "fallback"),
                         "tracker/valid_fraction": float(np.mean(tr_used.valid)),
-                        **{f"twist/v{a}_mm_s": v[i] * 1e3 for i, a in enumerate("xyz")},
-                        **{f"twist/w{a}_deg_s": np.degrees(v[3 + i]) for i, a in enumerate("xyz")},
-                        **{f"joints/q{i + 1}": float(q[i]) for i in range(6)},
-                        **{f"timing_ms/{s}": tm[s] * 1e3 for s in tm},
+                        "twist": [*(v[:3] * 1e3), *np.degrees(v[3:])],
+                        "joints": list(q),
+                        "timing_ms": [tm.get(s, 0.0) * 1e3 for s in STAGES[:-1]],
                     },
                     shaft_world=np.array([T_cam[:3, 3], T_cam[:3, 3] - scope_len * shaft_axis]),
                     T_world_ref=T_ref,

@@ -147,7 +147,8 @@ class RunRecorder:
         shaft_world: np.ndarray | None = None,
         T_world_ref: np.ndarray | None = None,
     ) -> None:
-        """One camera frame. ``scalars`` maps 'group/name' -> value (logged under plots/);
+        """One camera frame. ``scalars`` maps 'group/name' -> value, or a group name -> list of
+        values (one entity, several series: one call instead of one per series), under plots/;
         ``shaft_world`` (2, 3) is the scope shaft (tip, back end); ``T_world_ref`` the reference
         camera pose gamma(t)."""
         r = self.rec
@@ -197,8 +198,15 @@ class RunRecorder:
                 rr.LineStrips2D(strips, colors=_weight_colors(tri_weights), radii=0.5),
             )
         for name, value in scalars.items():
-            if value is not None and np.isfinite(value):
+            if np.ndim(value):  # a group of series on one entity (names set by log_series_names)
+                r.log(f"plots/{name}", rr.Scalars(np.asarray(value, dtype=float)))
+            elif value is not None and np.isfinite(value):
                 r.log(f"plots/{name}", rr.Scalars(float(value)))
+
+    def log_series_names(self, groups: dict[str, list[str]]) -> None:
+        """Static legend names of grouped scalar series (``scalars`` entries that are lists)."""
+        for name, labels in groups.items():
+            self.rec.log(f"plots/{name}", rr.SeriesLines(names=list(labels)), static=True)
 
     def close(self) -> None:
         """Flush and finish the file (writes the footer)."""
