@@ -237,33 +237,59 @@ def local_affine(
     centre = uv0 if rows is None else uv0[rows]
     have = nbrs >= 0
     j = np.where(have, nbrs, 0)
-    m = have & use[j]
-    X = uv0[j] - centre[:, None, :]  # (N, K, 2), centred on the vertex
-    Y = uv[j]  # (N, K, 2)
-    D = np.concatenate([X, np.ones(X.shape[:2] + (1,))], axis=2)  # (N, K, 3)
-    Dw = D * m[..., None]
-    DwT = Dw.transpose(0, 2, 1)
-    M = DwT @ D  # (N, 3, 3)
-    scale = (m * (X * X).sum(axis=2)).sum(axis=1) / np.maximum(m.sum(1), 1)
+    m = (have & use[j]).astype(float)  # (N, K) neighbour weights 0/1
+    # Weighted sums of the centred reference coordinates (x, y) and current ones (u, v), written
+    # out instead of batched (N, 3, 3) matmuls and np.linalg.solve: with a few hundred vertices
+    # those spend their time in per-matrix overhead (4x slower here).
+    P0 = uv0[j]  # (N, K, 2), one gather each
+    P1 = uv[j]
+    x = P0[..., 0] - centre[:, None, 0]
+    y = P0[..., 1] - centre[:, None, 1]
+    u = P1[..., 0]
+    v = P1[..., 1]
+    mx, my = m * x, m * y
+    s1 = m.sum(axis=1)
+    sx, sy = mx.sum(axis=1), my.sum(axis=1)
+    sxx, sxy, syy = (mx * x).sum(axis=1), (mx * y).sum(axis=1), (my * y).sum(axis=1)
+    mu, mv = m * u, m * v
+    su, sv = mu.sum(axis=1), mv.sum(axis=1)
+    sxu, sxv = (mx * u).sum(axis=1), (mx * v).sum(axis=1)
+    syu, syv = (my * u).sum(axis=1), (my * v).sum(axis=1)
     # Ridge on the linear part only: collinear neighbours then give the affine map closest
     # to a pure translation instead of a singular system.
-    ridge = 1e-4 * np.maximum(scale, 1e-6)
-    M[:, 0, 0] += ridge
-    M[:, 1, 1] += ridge
-    rhs = DwT @ Y  # (N, 3, 2)
-    count = m.sum(axis=1)
+    ridge = 1e-4 * np.maximum((sxx + syy) / np.maximum(s1, 1), 1e-6)
+    a, b, c = sxx + ridge, sxy, sx  # symmetric M = [[a, b, c], [b, d, e], [c, e, f]]
+    d, e, f = syy + ridge, sy, s1
+    # Inverse by cofactors.
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c11 = a * f - c * c
+    c12 = b * c - a * e
+    c22 = a * d - b * b
+    det_m = a * c00 + b * c01 + c * c02
+    count = s1.astype(int)
     n_out = centre.shape[0]
     pred = np.full((n_out, 2), np.nan)
     det = np.full(n_out, np.nan)
-    ok = count >= 3
-    if ok.any():
-        params = np.linalg.solve(M[ok], rhs[ok])  # (n_ok, 3, 2): rows A^T (2) then b
-        pred[ok] = params[:, 2, :]
-        det[ok] = np.linalg.det(params[:, :2, :])
+    ok = (count >= 3) & (np.abs(det_m) > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det_m
+        # params = M^-1 rhs; rows: A^T (x row, y row), then the translation b (= prediction,
+        # since the fit is centred on the vertex).
+        p_x = np.stack([c00 * sxu + c01 * syu + c02 * su, c00 * sxv + c01 * syv + c02 * sv], 1)
+        p_y = np.stack([c01 * sxu + c11 * syu + c12 * su, c01 * sxv + c11 * syv + c12 * sv], 1)
+        p_b = np.stack([c02 * sxu + c12 * syu + c22 * su, c02 * sxv + c12 * syv + c22 * sv], 1)
+        p_x *= inv[:, None]
+        p_y *= inv[:, None]
+        p_b *= inv[:, None]
+    pred[ok] = p_b[ok]
+    det[ok] = (p_x[:, 0] * p_y[:, 1] - p_x[:, 1] * p_y[:, 0])[ok]
     if return_A:
         A = np.full((n_out, 2, 2), np.nan)
-        if ok.any():
-            A[ok] = params[:, :2, :].transpose(0, 2, 1)
+        # current = A @ reference + b, A = [[du/dx, du/dy], [dv/dx, dv/dy]]
+        A[ok, 0, 0], A[ok, 0, 1] = p_x[ok, 0], p_y[ok, 0]
+        A[ok, 1, 0], A[ok, 1, 1] = p_x[ok, 1], p_y[ok, 1]
         return pred, det, count, A
     return pred, det, count
 
