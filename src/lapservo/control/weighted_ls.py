@@ -185,33 +185,31 @@ def weighted_ls_correction_mesh(
     # Every triangle adds 6 rows, so W has >= 6 rows: only the full-column or the no-correction
     # case can occur here (full_row needs fewer than 6 rows, see weighted_ls_correction).
     w2 = np.where(act, w * w, 0.0)
-    omega = (
-        np.bincount(f[:, 0], weights=w2, minlength=n)
-        + np.bincount(f[:, 1], weights=w2, minlength=n)
-        + np.bincount(f[:, 2], weights=w2, minlength=n)
-    )
-    sq = np.sqrt(omega)
+    sq = np.sqrt(_vertex_weights(f[:, 0], f[:, 1], f[:, 2], w2, n))
     Ls = (L * sq[:, None, None]).reshape(-1, 6)
     es = (e * sq[:, None]).reshape(-1)
-    H = Ls.T @ Ls
-    g = Ls.T @ es
-    EtE = float(es @ es)
-    dc, case, rank, res = _solve_normal(H, g, EtE, n_act * 6, rank_tol)
-    if case is None:
-        return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(EtE)))
-    return LSCorrection(dc, case, rank, n_act * 6, res)
+    return _solve_rows(Ls.T, es, n_act * 6, rank_tol, None)
 
 
-def _point_rows(xy: np.ndarray, Z: np.ndarray, s: np.ndarray) -> np.ndarray:
+def _vertex_weights(f0, f1, f2, w2: np.ndarray, n: int) -> np.ndarray:
+    """(N,) omega_v = sum of w_f^2 over the faces f that use vertex v (face columns f0, f1, f2)."""
+    omega = np.bincount(f0, weights=w2, minlength=n)
+    omega += np.bincount(f1, weights=w2, minlength=n)
+    omega += np.bincount(f2, weights=w2, minlength=n)
+    return omega
+
+
+def _point_rows(
+    x: np.ndarray, y: np.ndarray, s: np.ndarray, siz: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
     """(6, 2N) transposed point interaction matrix with row k scaled by s_k: x-rows then y-rows.
 
-    Written row by row in place (no (N, 2, 6) array, few temporaries).
+    ``x``, ``y``: (N,) normalized coordinates; ``siz``: (N,) s / Z. Written row by row in place
+    into ``out`` (or a new array): no (N, 2, 6) array, few temporaries.
     """
-    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     n = x.size
-    A = np.empty((6, 2 * n))
+    A = np.empty((6, 2 * n)) if out is None else out
     ax, ay = A[:, :n], A[:, n:]
-    siz = s / Z
     np.negative(siz, out=ax[0])
     ax[1] = 0.0
     np.multiply(x, siz, out=ax[2])
@@ -229,6 +227,19 @@ def _point_rows(xy: np.ndarray, Z: np.ndarray, s: np.ndarray) -> np.ndarray:
     np.multiply(y, ax[5], out=ay[3])
     ay[3] += s  # (1 + y^2) s
     return A
+
+
+def _solve_rows(
+    A: np.ndarray, es: np.ndarray, n_rows: int, rank_tol: float, basis: np.ndarray | None
+) -> LSCorrection:
+    """Rank-case solve of min ||A^T dc + es|| from the transposed weighted rows A (6, M)."""
+    if not np.isfinite(A).all():
+        raise ValueError("non-finite interaction rows (check depths Z > 0 of weighted vertices)")
+    EtE = float(es @ es)
+    dc, case, rank, res = _solve_normal(A @ A.T, A @ es, EtE, n_rows, rank_tol, basis)
+    if case is None:
+        return LSCorrection(np.zeros(6), "none", rank, n_rows, float(np.sqrt(EtE)))
+    return LSCorrection(dc, case, rank, n_rows, res)
 
 
 def weighted_ls_correction_points(
@@ -263,12 +274,7 @@ def weighted_ls_correction_points(
     n_act = int(np.count_nonzero(w))
     if n_act == 0:
         return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
-    w2 = w * w
-    omega = (
-        np.bincount(f[:, 0], weights=w2, minlength=n)
-        + np.bincount(f[:, 1], weights=w2, minlength=n)
-        + np.bincount(f[:, 2], weights=w2, minlength=n)
-    )
+    omega = _vertex_weights(f[:, 0], f[:, 1], f[:, 2], w * w, n)
     used = omega > 0
     all_used = bool(used.all())
 
@@ -277,29 +283,29 @@ def weighted_ls_correction_points(
         return a if all_used else a[used]
 
     s = np.sqrt(omega if all_used else omega[used])
+
+    def rows(pts, depth):
+        p = sel(pts)
+        return _point_rows(
+            np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]), s, s / sel(depth)
+        )
+
     if interaction == "current":
-        A = _point_rows(sel(xy), sel(Z), s)
+        A = rows(xy, Z)
     elif interaction in ("desired", "mean"):
         if xy_ref is None or Z_ref is None:
             raise ValueError(f"interaction {interaction!r} needs xy_ref and Z_ref")
-        A = _point_rows(sel(xy_ref), sel(Z_ref), s)
+        A = rows(xy_ref, Z_ref)
         if interaction == "mean":
-            A += _point_rows(sel(xy), sel(Z), s)
+            A += rows(xy, Z)
             A *= 0.5
     else:
         raise ValueError(f"interaction {interaction!r} is not current, desired or mean")
-    if not np.isfinite(A).all():
-        raise ValueError("non-finite interaction rows (check depths Z > 0 of weighted vertices)")
     e = sel(err)
     es = np.empty(2 * len(s))
     np.multiply(e[:, 0], s, out=es[: len(s)])
     np.multiply(e[:, 1], s, out=es[len(s) :])
-    H = A @ A.T
-    g = A @ es
-    dc, case, rank, res = _solve_normal(H, g, float(es @ es), n_act * 6, rank_tol, basis)
-    if case is None:
-        return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(es @ es)))
-    return LSCorrection(dc, case, rank, n_act * 6, res)
+    return _solve_rows(A, es, n_act * 6, rank_tol, basis)
 
 
 class MeshWeightedLS:
@@ -325,7 +331,6 @@ class MeshWeightedLS:
         self._area = np.empty(self.t)
         self._x = np.empty(self.n)
         self._y = np.empty(self.n)
-        self._omega = np.empty(self.n)
         self._s = np.empty(self.n)
         self._siz = np.empty(self.n)
         self._A = np.empty((6, 2 * self.n))
@@ -366,49 +371,15 @@ class MeshWeightedLS:
         n_act = int(np.count_nonzero(w))
         if n_act == 0:
             return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
-        w2 = w * w
-        om = self._omega
-        om[:] = np.bincount(self.cols[0], weights=w2, minlength=self.n)
-        om += np.bincount(self.cols[1], weights=w2, minlength=self.n)
-        om += np.bincount(self.cols[2], weights=w2, minlength=self.n)
-        s = np.sqrt(om, out=self._s)
-        used = s > 0
+        s = np.sqrt(_vertex_weights(*self.cols, w * w, self.n), out=self._s)
         siz = self._siz
         siz[:] = 0.0
-        np.divide(s, Z, out=siz, where=used)
-        x = self._x
-        y = self._y
-        x[:] = xy[:, 0]
-        y[:] = xy[:, 1]
+        np.divide(s, Z, out=siz, where=s > 0)
+        self._x[:] = xy[:, 0]
+        self._y[:] = xy[:, 1]
+        A = _point_rows(self._x, self._y, s, siz, out=self._A)
         n = self.n
-        A = self._A
-        ax, ay = A[:, :n], A[:, n:]
-        np.negative(siz, out=ax[0])
-        ax[1] = 0.0
-        np.multiply(x, siz, out=ax[2])
-        np.multiply(x, s, out=ax[5])
-        np.multiply(y, ax[5], out=ax[3])
-        np.multiply(x, ax[5], out=ax[4])
-        ax[4] += s
-        np.negative(ax[4], out=ax[4])
-        np.negative(ax[3], out=ay[4])
-        np.negative(ax[5], out=ay[5])
-        np.multiply(y, s, out=ax[5])
-        ay[0] = 0.0
-        np.negative(siz, out=ay[1])
-        np.multiply(y, siz, out=ay[2])
-        np.multiply(y, ax[5], out=ay[3])
-        ay[3] += s
-        if not np.isfinite(A).all():
-            raise ValueError(
-                "non-finite interaction rows (check depths Z > 0 of weighted vertices)"
-            )
         es = self._es
         np.multiply(err[:, 0], s, out=es[:n])
         np.multiply(err[:, 1], s, out=es[n:])
-        H = A @ A.T
-        g = A @ es
-        dc, case, rank, res = _solve_normal(H, g, float(es @ es), n_act * 6, rank_tol, basis)
-        if case is None:
-            return LSCorrection(np.zeros(6), "none", rank, n_act * 6, float(np.sqrt(es @ es)))
-        return LSCorrection(dc, case, rank, n_act * 6, res)
+        return _solve_rows(A, es, n_act * 6, rank_tol, basis)
