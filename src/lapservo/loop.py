@@ -187,12 +187,12 @@ def _rate_limit(v: np.ndarray, v_prev: np.ndarray, max_change: tuple[float, floa
     return out
 
 
-def _cap_scope_speed(v, T_cam, trocar, shaft_axis, caps) -> np.ndarray:
+def _cap_scope_speed(v: np.ndarray, B: np.ndarray, caps) -> np.ndarray:
     """Scale a feedback twist down so its pan/tilt, roll and insertion rates respect the scope
-    speed caps (rad/s, rad/s, m/s); the direction is kept."""
-    B = rcm_twist_basis(T_cam, trocar, shaft_axis)
+    speed caps (rad/s, rad/s, m/s); the direction is kept. ``B``: the trocar twist basis
+    (:func:`rcm_twist_basis`), whose last column is the shaft axis in the camera frame."""
     u = np.linalg.lstsq(B, v, rcond=None)[0]  # (w_cam (3,), insertion)
-    a = T_cam[:3, :3].T @ shaft_axis
+    a = B[:3, 3]
     w_roll = float(u[:3] @ a)
     w_pan_tilt = float(np.linalg.norm(u[:3] - w_roll * a))
     ratio = max(w_pan_tilt / caps[0], abs(w_roll) / caps[1], abs(u[3]) / caps[2], 1.0)
@@ -431,13 +431,14 @@ def run_closed_loop(
                 roi=roi_tri,
             )
             shaft_axis = T_cam[:3, :3] @ R_sc.T[:, 2]
-            basis = rcm_twist_basis(T_cam, trocar, shaft_axis) if cc.rcm_subspace else None
+            B_rcm = rcm_twist_basis(T_cam, trocar, shaft_axis)
+            basis = B_rcm if cc.rcm_subspace else None
             out = servo_step(servo_cfg, meas, camera, basis=basis, state=servo_state)
             if out.case == "fallback":
                 fallbacks += 1
                 reason = out.info.get("reason", "?")
                 fallback_reasons[reason] = fallback_reasons.get(reason, 0) + 1
-            v_fb = _cap_scope_speed(out.twist, T_cam, trocar, shaft_axis, speed_caps)
+            v_fb = _cap_scope_speed(out.twist, B_rcm, speed_caps)
             v_fb = _rate_limit(v_fb, v_fb_prev, cc.max_twist_change, dt_frame)
             v_fb_prev = v_fb
             v = _feedforward(traj, t, dt_frame, T_cam) + v_fb
