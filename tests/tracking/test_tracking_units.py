@@ -199,3 +199,52 @@ def test_klt_homography_mode_tracks_breathing():
         vf.append(res.valid.mean())
     err = np.concatenate(errs)
     assert np.median(err) < 0.5 and np.percentile(err, 95) < 2.0 and np.mean(vf) > 0.95
+
+
+def test_inside_fraction_counts_patch_pixels_in_the_image():
+    from lapservo.tracking.klt import inside_fraction
+
+    rng = np.random.default_rng(3)
+    uv = rng.uniform(-12, 60, (200, 2))
+    uv[:3] = [[np.nan, 5.0], [10.0, 10.0], [-6.0, -6.0]]
+    half, w, h = 5, 50, 40
+    o = np.arange(-half, half + 1)
+    for c, f in zip(uv, inside_fraction(uv, half, w, h), strict=True):
+        if not np.isfinite(c).all():
+            assert f == 0.0
+            continue
+        pu, pv = c[0] + o[None, :], c[1] + o[:, None]
+        brute = ((pu >= 0) & (pu <= w - 1) & (pv >= 0) & (pv <= h - 1)).mean()
+        assert f == pytest.approx(brute)
+
+
+@pytest.mark.parametrize("n_points", [150, 700])  # 700 > one 320x240 atlas: two batches
+def test_opencv_template_lk_matches_numpy_lk_under_gain_change(tex, n_points):
+    """lk_from_templates + the numpy polish find a known shift despite gain and offset, as
+    well as the all-numpy inverse-compositional LK does."""
+    import cv2
+
+    from lapservo.tracking.klt import affine_templates, refine_translation, to_gray
+
+    ref = to_gray(tex).astype(np.float32)
+    shift = np.array([1.37, -0.62])  # current(x) = 1.3 * ref(x - shift) - 20
+    M = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+    cur = cv2.warpAffine(ref, M, (320, 240), flags=cv2.INTER_LINEAR) * 1.3 - 20.0
+    cur_u8 = np.clip(np.rint(cur), 0, 255).astype(np.uint8)
+    rng = np.random.default_rng(0)
+    uv0 = rng.uniform(20, [300, 220], (n_points, 2))
+    T, gx, gy, big = affine_templates(ref, uv0, np.tile(np.eye(2), (n_points, 1, 1)), 5)
+    # Guesses as good as the tracker's (frame-to-frame LK, or an integer template search).
+    guess = uv0 + shift + rng.uniform(-0.5, 0.5, uv0.shape)
+    out = {}
+    for use_cv in (True, False):
+        kw = {"big": big, "img_u8": cur_u8} if use_cv else {}
+        uv, step, score = refine_translation(cur_u8.astype(np.float32), T, gx, gy, guess, 10, **kw)
+        err = np.linalg.norm(uv - (uv0 + shift), axis=1)
+        ok = step <= 0.1
+        # The floor (~0.04 px) is warpAffine's 1/32 px interpolation grid, not the tracker.
+        assert ok.mean() > 0.98
+        assert np.median(err[ok]) < 0.06 and np.percentile(err[ok], 95) < 0.2
+        assert np.median(score[ok]) > 0.98
+        out[use_cv] = uv
+    assert np.median(np.linalg.norm(out[True] - out[False], axis=1)) < 0.02

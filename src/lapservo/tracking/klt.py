@@ -29,6 +29,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from lapservo.tracking.base import TrackResult, check_registration, frame_rgb
 from lapservo.tracking.neighbours import tracked_neighbours
@@ -308,8 +309,9 @@ def affine_templates(
     """Reference patches warped into the current view by per-vertex affine maps.
 
     ``T_i(o) = ref(uv0_i + A_i^-1 o)`` for integer offsets ``o`` in [-half, half]^2, so that
-    ``T_i`` looks like the current image around vertex i. Returns T (N, p, p) float32 and its
-    central-difference gradients gx, gy (N, p, p) along u and v.
+    ``T_i`` looks like the current image around vertex i. Returns T (N, p, p) float32, its
+    central-difference gradients gx, gy (N, p, p) along u and v, and the template with a
+    one-pixel ring (N, p+2, p+2) for :func:`lk_from_templates`.
     """
     n = uv0.shape[0]
     p = 2 * half + 1
@@ -330,7 +332,7 @@ def affine_templates(
     T = big[:, 1:-1, 1:-1]
     gx = 0.5 * (big[:, 1:-1, 2:] - big[:, 1:-1, :-2])
     gy = 0.5 * (big[:, 2:, 1:-1] - big[:, :-2, 1:-1])
-    return T, gx, gy
+    return T, gx, gy, big
 
 
 def search_templates(
@@ -357,6 +359,90 @@ def search_templates(
     return out
 
 
+def lk_from_templates(
+    img: np.ndarray,
+    img_f32: np.ndarray,
+    big: np.ndarray,
+    uv_init: np.ndarray,
+    iters: int,
+    eps_px: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Translation LK of per-vertex templates in ``img``, run by OpenCV.
+
+    OpenCV's pyramidal LK tracks a window of a *previous image* into the next one. Here the
+    previous image is an atlas: the templates with their one-pixel ring (N, p+2, p+2) tiled
+    side by side, each vertex's window centred on its tile. Before tiling, each template's
+    gain and offset are matched to the current image patch at ``uv_init`` (OpenCV's LK has no
+    brightness model). Args: ``img`` (H, W) uint8 and the same as float32, ``uv_init`` (N, 2)
+    pixels. Returns the positions (N, 2) and OpenCV's status (N,) bool.
+    """
+    n, q, _ = big.shape
+    p = q - 2
+    half = p // 2
+    T = big[:, 1:-1, 1:-1]
+    cur = sample_patches(img_f32, uv_init, half)
+    mt, st = T.mean(axis=(1, 2)), T.std(axis=(1, 2))
+    mc, sc = cur.mean(axis=(1, 2)), cur.std(axis=(1, 2))
+    gain = np.where(st > 1e-3, sc / np.maximum(st, 1e-3), 1.0)
+    tiles = (big - mt[:, None, None]) * gain[:, None, None] + mc[:, None, None]
+    # OpenCV wants both images the same size: tile into image-sized atlases, in batches.
+    h, w = img.shape
+    rows, cols = h // q, w // q
+    cap = rows * cols
+    if cap == 0:
+        raise ValueError(f"image {w}x{h} smaller than one {q}x{q} template tile")
+    out = np.empty((n, 2), np.float32)
+    status = np.zeros(n, np.uint8)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, iters, eps_px)
+    init = np.asarray(uv_init, np.float32)
+    for s0 in range(0, n, cap):
+        m = min(cap, n - s0)
+        grid = np.zeros((cap, q, q), np.float32)
+        grid[:m] = tiles[s0 : s0 + m]
+        atlas = np.zeros((h, w), np.uint8)
+        atlas[: rows * q, : cols * q] = (
+            np.clip(np.rint(grid), 0, 255)
+            .astype(np.uint8)
+            .reshape(rows, cols, q, q)
+            .transpose(0, 2, 1, 3)
+            .reshape(rows * q, cols * q)
+        )
+        k = np.arange(m)
+        centres = np.stack([(k % cols) * q + 1 + half, (k // cols) * q + 1 + half], axis=1)
+        nxt, st_b, _ = cv2.calcOpticalFlowPyrLK(
+            atlas,
+            img,
+            centres.astype(np.float32).reshape(-1, 1, 2),
+            init[s0 : s0 + m].reshape(-1, 1, 2).copy(),
+            winSize=(p, p),
+            maxLevel=0,
+            criteria=criteria,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+        )
+        out[s0 : s0 + m] = nxt.reshape(-1, 2)
+        status[s0 : s0 + m] = st_b.ravel()
+    out = out.reshape(-1, 2).astype(float)
+    ok = (status.ravel() == 1) & np.isfinite(out).all(axis=1)
+    out[~ok] = np.asarray(uv_init, float)[~ok]
+    return out, ok
+
+
+def inside_fraction(uv_px: np.ndarray, half: int, w: int, h: int) -> np.ndarray:
+    """(N,) share of the pixels of the (2 half + 1)^2 patches at ``uv_px`` inside a w x h image.
+
+    Counts the patch's sample points ``uv + o`` (integer offsets ``o``) in [0, w-1] x [0, h-1];
+    NaN positions count as outside.
+    """
+    uv = np.nan_to_num(np.asarray(uv_px, float), nan=-1e9)
+
+    def count(c: np.ndarray, size: int) -> np.ndarray:
+        lo = np.maximum(np.ceil(-c), -half)
+        hi = np.minimum(np.floor(size - 1 - c), half)
+        return np.maximum(hi - lo + 1, 0)
+
+    return count(uv[:, 0], w) * count(uv[:, 1], h) / float((2 * half + 1) ** 2)
+
+
 def refine_translation(
     img: np.ndarray,
     T: np.ndarray,
@@ -366,16 +452,23 @@ def refine_translation(
     iters: int = 4,
     step_eps_px: float = 0.02,
     min_inside: float = 0.5,
+    big: np.ndarray | None = None,
+    img_u8: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Inverse-compositional Lucas-Kanade (translation) of templates T (N, p, p) in ``img``.
+    """Lucas-Kanade (translation) of templates T (N, p, p) in ``img`` (float32).
 
     Brightness gain and offset between template and image are removed per patch (zero mean,
     matched standard deviation), so smooth lighting changes do not bias the estimate. Patches
     that cross the image border use only their pixels inside the image (at least
     ``min_inside`` of them, else the vertex fails: step = inf, NCC = -1).
 
+    With ``big`` (the templates with their ring, :func:`affine_templates`) and ``img_u8``, the
+    iterations of the patches inside the image run in OpenCV (:func:`lk_from_templates`) and
+    up to three inverse-compositional steps with the full gain/offset model follow; otherwise
+    all iterations are numpy inverse-compositional LK.
+
     Returns the refined (N, 2) positions, the last step length (N,) in pixels and the NCC (N,)
-    of template and image patch at the result.
+    of template and image patch at the last sampled position (one step before the result).
     """
     half = T.shape[1] // 2
     h, w = img.shape[:2]
@@ -384,10 +477,22 @@ def refine_translation(
     edge = (uv[:, 0] < lo) | (uv[:, 0] > hi_u) | (uv[:, 1] < lo) | (uv[:, 1] > hi_v)
     step = np.full(uv.shape[0], np.inf)
     score = np.full(uv.shape[0], -1.0)
-    for sel, masked in ((np.flatnonzero(~edge), False), (np.flatnonzero(edge), True)):
+    inner = np.flatnonzero(~edge)
+    # Border patches with too little of themselves inside the image fail without iterating.
+    border = np.flatnonzero(edge)
+    border = border[inside_fraction(uv[border], half, w, h) >= min_inside]
+    n_in = iters
+    if big is not None and img_u8 is not None and inner.size:
+        # OpenCV iterates, then numpy steps with the gain/offset model polish (one for most
+        # vertices: OpenCV's result is typically 0.01 px from that model's optimum; at most
+        # three). Border patches stay numpy-only: OpenCV reads a reflected image beyond the
+        # border, which pulls some of them into a wrong minimum.
+        uv[inner], _ = lk_from_templates(img_u8, img, big[inner], uv[inner], iters, step_eps_px)
+        n_in = min(iters, 3)
+    for sel, masked, k in ((inner, False, n_in), (border, True, iters)):
         if sel.size:
             uv[sel], step[sel], score[sel] = _ic_lk(
-                img, T[sel], gx[sel], gy[sel], uv[sel], iters, step_eps_px, masked, min_inside
+                img, T[sel], gx[sel], gy[sel], uv[sel], k, step_eps_px, masked, min_inside
             )
     return uv, step, score
 
@@ -428,6 +533,7 @@ def _ic_lk(
 
     uv = np.array(uv, dtype=float)
     step = np.full(n, np.inf)
+    score = np.full(n, -1.0)
     dead = np.zeros(n, bool)
     act = np.arange(n)  # vertices still moving by more than step_eps_px
     full = float(T.shape[1] * T.shape[2])
@@ -467,6 +573,9 @@ def _ic_lk(
             Tn, gxn, gyn = Tn_all[act], gxn_all[act], gyn_all[act]
             hxx, hxy, hyy, inv = hxx_all[act], hxy_all[act], hyy_all[act], inv_all[act]
         In, _ = normalise(sample_patches(img, uv[act], half), m, cnt)
+        # NCC at the last sampled position: within the last step (<= step_eps_px for a
+        # converged vertex) of the result, so no extra sampling pass is needed.
+        score[act] = np.einsum("nij,nij->n", Tn, In) / cnt
         e = In - Tn
         bx = np.einsum("nij,nij->n", gxn, e)
         by = np.einsum("nij,nij->n", gyn, e)
@@ -478,11 +587,6 @@ def _ic_lk(
         uv[act, 1] -= dv
         step[act] = np.hypot(du, dv)
         act = act[~(step[act] < step_eps_px) & ~few]
-    m = weights(uv)
-    cnt = np.maximum(np.broadcast_to(m, T.shape).sum(axis=(1, 2)), 1.0)
-    Tn, _ = normalise(T, m, cnt)
-    In, _ = normalise(sample_patches(img, uv, half), m, cnt)
-    score = (Tn * In).sum(axis=(1, 2)) / cnt
     step[dead] = np.inf
     score[dead] = -1.0
     return uv, step, score
@@ -568,9 +672,9 @@ class KLTTracker:
         # 1. Frame-to-frame LK of the valid vertices (initial guesses, and the fallback while
         #    the reference appearance does not match), then the reference -> current homography.
         if cfg.frame_to_frame:
-            p_ff, ff_ok, ncc_ff = self._frame_to_frame(gray)
+            p_ff, ff_ok = self._frame_to_frame(gray)
         else:
-            p_ff, ff_ok, ncc_ff = self._uv.copy(), np.zeros(n, bool), np.zeros(n)
+            p_ff, ff_ok = self._uv.copy(), np.zeros(n, bool)
             p_ff[~was] = np.nan
         have = ff_ok if cfg.frame_to_frame else was
         if cfg.frame_to_frame and have.sum() >= 8:
@@ -610,13 +714,17 @@ class KLTTracker:
         # highlight) keeps its frame-to-frame track while that track looks like the previous
         # frame, for at most max_coast_frames (drift accumulates only meanwhile).
         coasting = (
-            cfg.frame_to_frame
-            & was
-            & ff_ok
-            & ~anchored
-            & (ncc_ff >= cfg.ncc_min)
-            & (self._coast < cfg.max_coast_frames)
+            cfg.frame_to_frame & was & ff_ok & ~anchored & (self._coast < cfg.max_coast_frames)
         )
+        # NCC of the frame-to-frame track (previous vs current patch), only where it decides.
+        ncc_ff = np.full(n, np.nan)
+        ic = np.flatnonzero(coasting)
+        if ic.size:
+            ncc_ff[ic] = ncc(
+                sample_patches(self._prev_gray, self._uv[ic], self._half),
+                sample_patches(gray, p_ff[ic], self._half),
+            )
+        coasting &= ncc_ff >= cfg.ncc_min
         ncc_coast = np.full(n, -1.0)
         ic = np.flatnonzero(coasting)
         if ic.size:
@@ -696,17 +804,15 @@ class KLTTracker:
     def _frame_to_frame(self, gray: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pyramidal LK previous -> current of the valid vertices.
 
-        Returns positions (N, 2) (NaN where not tracked), ok (N,) and the NCC (N,) of the
-        patch in the previous frame against the patch in the current one.
+        Returns positions (N, 2) (NaN where not tracked) and ok (N,).
         """
         cfg = self.config
         n = self._ids.size
         p = np.full((n, 2), np.nan)
         ok = np.zeros(n, bool)
-        score = np.zeros(n)
         iv = np.flatnonzero(self._valid)
         if iv.size == 0:
-            return p, ok, score
+            return p, ok
         p0 = self._uv[iv]
         p1, st, _ = cv2.calcOpticalFlowPyrLK(
             self._prev_gray,
@@ -721,12 +827,7 @@ class KLTTracker:
         good = (st.ravel() == 1) & np.isfinite(p1).all(axis=1)
         p[iv[good]] = p1[good]
         ok[iv[good]] = True
-        s = ncc(
-            sample_patches(self._prev_gray, p0[good], self._half),
-            sample_patches(gray, p1[good], self._half),
-        )
-        score[iv[good]] = s
-        return p, ok, score
+        return p, ok
 
     def _predict(
         self, uv: np.ndarray, use: np.ndarray, H: np.ndarray, k_nearest: int = 6
@@ -743,9 +844,15 @@ class KLTTracker:
         iu = np.flatnonzero(use)
         if miss.size and iu.size >= 3:
             k = min(k_nearest, iu.size)
-            d = np.linalg.norm(uv0[miss, None, :] - uv0[None, iu, :], axis=2)
-            d[d == 0] = np.inf  # never a vertex's own measurement
-            near = iu[np.argpartition(d, k - 1, axis=1)[:, :k]]  # (L, k) vertex indices
+            kq = min(k + 2, iu.size)
+            dist, idx = cKDTree(uv0[iu]).query(uv0[miss], k=kq)
+            # Never a vertex's own measurement (nor one at the same reference pixel): the
+            # first k at a positive distance, -1 where fewer.
+            pos = dist > 0
+            first = np.argsort(~pos, axis=1, kind="stable")[:, :k]
+            near = np.where(
+                np.take_along_axis(pos, first, 1), iu[np.take_along_axis(idx, first, 1)], -1
+            )  # (L, k) vertex indices
             p2, _, _, A2 = local_affine(uv0, uv, near, use, return_A=True, rows=miss)
             pred[miss], A[miss] = p2, A2
         still = ~np.isfinite(pred).all(axis=1)
@@ -820,27 +927,33 @@ class KLTTracker:
         bad = dets <= 1e-3 * np.abs(np.linalg.det(J))
         A[bad] = J[bad]
         # Templates are re-warped only where the affine map changed by more than
-        # template_tol (a 0.01 change moves a 15 px window's corner by < 0.1 px).
+        # template_tol (a 0.01 change moves a 15 px window's corner by < 0.1 px), and only
+        # for vertices whose search window touches the image (the others are not refined).
         if self._tpl is None:
             redo = np.arange(uv0.shape[0])
-            self._tpl = [np.zeros(0)] * 3
+            self._tpl = [np.zeros(0)] * 4
         else:
-            redo = np.flatnonzero(np.abs(A - self._tpl_A).max(axis=(1, 2)) > cfg.template_tol)
+            h, w = self._hw
+            near = inside_fraction(guess, cfg.win_px // 2 + cfg.search_px, w, h) > 0
+            changed = np.abs(A - self._tpl_A).max(axis=(1, 2)) > cfg.template_tol
+            redo = np.flatnonzero(changed & near)
         if redo.size == uv0.shape[0]:
             self._tpl = list(affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2))
             self._tpl_A = A.copy()
         elif redo.size:
             new = affine_templates(self._ref_f32, uv0[redo], A[redo], cfg.win_px // 2)
-            for k in range(3):
+            for k in range(4):
                 self._tpl[k][redo] = new[k]
             self._tpl_A[redo] = A[redo]
-        T, gx, gy = self._tpl
+        T, gx, gy, big = self._tpl
         gray_f = gray.astype(np.float32)
         guess = guess.copy()
         lost = np.flatnonzero(~have & self._in_image(guess))
         if lost.size and cfg.search_px > 0:
             guess[lost] = search_templates(gray_f, T[lost], guess[lost], cfg.search_px)
-        r, step, scores = refine_translation(gray_f, T, gx, gy, guess, iters=cfg.lk_iters_ref)
+        r, step, scores = refine_translation(
+            gray_f, T, gx, gy, guess, iters=cfg.lk_iters_ref, big=big, img_u8=gray
+        )
         finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
         r[~finite] = guess[~finite]
         ok = finite & (step <= cfg.converge_px)
