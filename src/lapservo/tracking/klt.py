@@ -223,7 +223,8 @@ def local_affine(
     """Per-vertex affine map from reference to current positions, fitted on its neighbours.
 
     Args:
-        uv0: (N, 2) reference pixels; uv: (N, 2) current pixels.
+        uv0: (N, 2) reference pixels; uv: (N, 2) current pixels (entries not in ``use`` are
+            ignored, NaN allowed there).
         nbrs: (N, K) neighbour indices (-1 = none); use: (N,) bool, which vertices may serve
             as neighbours.
 
@@ -236,26 +237,23 @@ def local_affine(
         then (L, K) and the outputs have L rows.
     """
     centre = uv0 if rows is None else uv0[rows]
-    have = nbrs >= 0
-    j = np.where(have, nbrs, 0)
-    m = (have & use[j]).astype(float)  # (N, K) neighbour weights 0/1
-    # Weighted sums of the centred reference coordinates (x, y) and current ones (u, v), written
-    # out instead of batched (N, 3, 3) matmuls and np.linalg.solve: with a few hundred vertices
-    # those spend their time in per-matrix overhead (4x slower here).
-    P0 = uv0[j]  # (N, K, 2), one gather each
-    P1 = uv[j]
-    x = P0[..., 0] - centre[:, None, 0]
-    y = P0[..., 1] - centre[:, None, 1]
-    u = P1[..., 0]
-    v = P1[..., 1]
-    mx, my = m * x, m * y
-    s1 = m.sum(axis=1)
-    sx, sy = mx.sum(axis=1), my.sum(axis=1)
-    sxx, sxy, syy = (mx * x).sum(axis=1), (mx * y).sum(axis=1), (my * y).sum(axis=1)
-    mu, mv = m * u, m * v
-    su, sv = mu.sum(axis=1), mv.sum(axis=1)
-    sxu, sxv = (mx * u).sum(axis=1), (mx * v).sum(axis=1)
-    syu, syv = (my * u).sum(axis=1), (my * v).sum(axis=1)
+    # The least-squares sums over each vertex's usable neighbours are sums of per-vertex
+    # moments (raw coordinates X, Y and u, v), re-centred on the vertex below.
+    m = np.asarray(use, bool)
+    X, Y = uv0[:, 0], uv0[:, 1]
+    cur = np.where(m[:, None], uv, 0.0)
+    u, v = cur[:, 0], cur[:, 1]
+    F = np.stack([np.ones_like(X), X, Y, X * X, X * Y, Y * Y, u, v, X * u, X * v, Y * u, Y * v], 1)
+    Fz = np.concatenate([F * m[:, None], np.zeros((1, 12))])  # row N: "no neighbour"
+    S = Fz[np.where(nbrs >= 0, nbrs, uv0.shape[0])].sum(axis=1)  # (L, 12)
+    s1, sX, sY, sXX, sXY, sYY, su, sv, sXu, sXv, sYu, sYv = S.T
+    cx, cy = centre[:, 0], centre[:, 1]
+    sx, sy = sX - cx * s1, sY - cy * s1
+    sxx = sXX - 2 * cx * sX + cx * cx * s1
+    syy = sYY - 2 * cy * sY + cy * cy * s1
+    sxy = sXY - cx * sY - cy * sX + cx * cy * s1
+    sxu, sxv = sXu - cx * su, sXv - cx * sv
+    syu, syv = sYu - cy * su, sYv - cy * sv
     # Ridge on the linear part only: collinear neighbours then give the affine map closest
     # to a pure translation instead of a singular system.
     ridge = 1e-4 * np.maximum((sxx + syy) / np.maximum(s1, 1), 1e-6)
@@ -269,7 +267,7 @@ def local_affine(
     c12 = b * c - a * e
     c22 = a * d - b * b
     det_m = a * c00 + b * c01 + c * c02
-    count = s1.astype(int)
+    count = np.rint(s1).astype(int)
     n_out = centre.shape[0]
     pred = np.full((n_out, 2), np.nan)
     det = np.full(n_out, np.nan)
@@ -489,7 +487,9 @@ def refine_translation(
         # border, which pulls some of them into a wrong minimum.
         uv[inner], _ = lk_from_templates(img_u8, img, big[inner], uv[inner], iters, step_eps_px)
         n_in = min(iters, 3)
-    for sel, masked, k in ((inner, False, n_in), (border, True, iters)):
+    # Border patches start from the frame-to-frame track: 4 steps changed nothing against
+    # 10 on the benchmark scenes (3 lost 0.2 % of valid points).
+    for sel, masked, k in ((inner, False, n_in), (border, True, min(iters, 4))):
         if sel.size:
             uv[sel], step[sel], score[sel] = _ic_lk(
                 img, T[sel], gx[sel], gy[sel], uv[sel], k, step_eps_px, masked, min_inside
@@ -684,8 +684,16 @@ class KLTTracker:
         H = self._H
         guess = np.where(have[:, None], p_ff, self._uv)
         # Lost vertices: guess from tracked neighbours (local affine), else from the nearest
-        # tracked vertices or the homography. A: local affine maps for the templates.
-        pred_in, A_in = self._predict(np.where(have[:, None], p_ff, 0.0), have, H)
+        # tracked vertices or the homography. A: local affine maps for the templates. Vertices
+        # far outside the image (by the homography) take the homography's: no measurement
+        # can be made there and the local fits would be wasted.
+        h, w = self._hw
+        pred_in = apply_homography(H, uv0)
+        A_in = homography_jacobian(H, uv0)
+        near = inside_fraction(pred_in, cfg.win_px + cfg.search_px, w, h) > 0
+        i_near = np.flatnonzero(near)
+        if i_near.size:
+            pred_in[i_near], A_in[i_near] = self._predict(p_ff, have, H, rows=i_near)
         lost_in = ~have
         guess[lost_in] = pred_in[lost_in]
         guess = np.clip(guess, -1e4, 1e4)
@@ -740,12 +748,19 @@ class KLTTracker:
         inside = self._in_image(pos)
         cand = (anchored | coasting) & inside
 
-        # 4. Mesh coherence: two passes of leave-one-out local-affine fits.
-        pred, det, cnt = local_affine(uv0, pos, self._nbrs, cand)
+        # 4. Mesh coherence: two passes of leave-one-out local-affine fits (of the candidates).
+        i_c = np.flatnonzero(cand)
+        nbrs_c = self._nbrs[i_c]
+        pred = np.full((n, 2), np.nan)
+        det = np.full(n, np.nan)
+        cnt = np.zeros(n, int)
+        pred[i_c], det[i_c], cnt[i_c] = local_affine(uv0, pos, nbrs_c, cand, rows=i_c)
         resid = np.linalg.norm(pos - pred, axis=1)
         coherent = ~(resid > cfg.coherence_max_px)  # NaN (too few neighbours) passes here
         if (cand & ~coherent).any():  # refit without the first pass's outliers
-            pred, det, cnt = local_affine(uv0, pos, self._nbrs, cand & coherent)
+            pred[i_c], det[i_c], cnt[i_c] = local_affine(
+                uv0, pos, nbrs_c, cand & coherent, rows=i_c
+            )
             resid = np.linalg.norm(pos - pred, axis=1)
             coherent = ~(resid > cfg.coherence_max_px)
         # Where too few neighbours are valid to judge, compare with the global homography
@@ -765,10 +780,13 @@ class KLTTracker:
         self._coast = np.where(valid & coasting, self._coast + 1, 0)
 
         # 6. Positions: measurements where valid, neighbour predictions elsewhere.
-        out = pos.copy()
-        lost = ~valid
-        if lost.any():
-            out[lost] = self._predict(pos, valid, H)[0][lost]
+        # Lost vertices in or near the image (by the homography) are re-predicted from the
+        # vertices valid now (the first guess above also trusted frame-to-frame tracks that
+        # may follow an occluder); those far outside keep that guess.
+        out = np.where(valid[:, None], pos, guess)
+        redo = np.flatnonzero(~valid & near)
+        if redo.size:
+            out[redo] = self._predict(pos, valid, H, rows=redo)[0]
         score = np.where(anchored, ncc_ref, ncc_coast)
         conf = np.clip((score - cfg.ncc_min) / (1.0 - cfg.ncc_min), 0.0, 1.0)
         conf *= np.where(anchored, np.exp(-((fb / cfg.fb_max_px) ** 2)), 0.5)
@@ -830,22 +848,32 @@ class KLTTracker:
         return p, ok
 
     def _predict(
-        self, uv: np.ndarray, use: np.ndarray, H: np.ndarray, k_nearest: int = 6
+        self,
+        uv: np.ndarray,
+        use: np.ndarray,
+        H: np.ndarray,
+        rows: np.ndarray | None = None,
+        k_nearest: int = 6,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted positions (N, 2) and local affine maps (N, 2, 2) of every vertex.
+        """Predicted positions (L, 2) and local affine maps (L, 2, 2) of vertices ``rows``.
 
         From the mesh neighbours in ``use`` (local affine, leave-one-out); for vertices with
         fewer than 3 such neighbours (e.g. inside a lost cluster), from the ``k_nearest``
         vertices in ``use`` nearest in the reference image; failing that, the homography.
+        ``rows`` (L,) indices, default every vertex.
         """
         uv0 = self._uv0
-        pred, _, _, A = local_affine(uv0, uv, self._nbrs, use, return_A=True)
+        if rows is None:
+            pred, _, _, A = local_affine(uv0, uv, self._nbrs, use, return_A=True)
+            rows = np.arange(uv0.shape[0])
+        else:
+            pred, _, _, A = local_affine(uv0, uv, self._nbrs[rows], use, return_A=True, rows=rows)
         miss = np.flatnonzero(~np.isfinite(pred).all(axis=1))
         iu = np.flatnonzero(use)
         if miss.size and iu.size >= 3:
             k = min(k_nearest, iu.size)
             kq = min(k + 2, iu.size)
-            dist, idx = cKDTree(uv0[iu]).query(uv0[miss], k=kq)
+            dist, idx = cKDTree(uv0[iu]).query(uv0[rows[miss]], k=kq)
             # Never a vertex's own measurement (nor one at the same reference pixel): the
             # first k at a positive distance, -1 where fewer.
             pos = dist > 0
@@ -853,12 +881,12 @@ class KLTTracker:
             near = np.where(
                 np.take_along_axis(pos, first, 1), iu[np.take_along_axis(idx, first, 1)], -1
             )  # (L, k) vertex indices
-            p2, _, _, A2 = local_affine(uv0, uv, near, use, return_A=True, rows=miss)
+            p2, _, _, A2 = local_affine(uv0, uv, near, use, return_A=True, rows=rows[miss])
             pred[miss], A[miss] = p2, A2
         still = ~np.isfinite(pred).all(axis=1)
         if still.any():
-            pred[still] = apply_homography(H, uv0[still])
-            A[still] = homography_jacobian(H, uv0[still])
+            pred[still] = apply_homography(H, uv0[rows[still]])
+            A[still] = homography_jacobian(H, uv0[rows[still]])
         return pred, A
 
     def _refine_homography(
