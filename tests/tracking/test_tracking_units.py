@@ -233,13 +233,13 @@ def test_opencv_template_lk_matches_numpy_lk_under_gain_change(tex, n_points):
     cur_u8 = np.clip(np.rint(cur), 0, 255).astype(np.uint8)
     rng = np.random.default_rng(0)
     uv0 = rng.uniform(20, [300, 220], (n_points, 2))
-    T, gx, gy, big = affine_templates(ref, uv0, np.tile(np.eye(2), (n_points, 1, 1)), 5)
+    tpl = affine_templates(ref, uv0, np.tile(np.eye(2), (n_points, 1, 1)), 5)
     # Guesses as good as the tracker's (frame-to-frame LK, or an integer template search).
     guess = uv0 + shift + rng.uniform(-0.5, 0.5, uv0.shape)
     out = {}
     for use_cv in (True, False):
-        kw = {"big": big, "img_u8": cur_u8} if use_cv else {}
-        uv, step, score = refine_translation(cur_u8.astype(np.float32), T, gx, gy, guess, 10, **kw)
+        kw = {"img_u8": cur_u8} if use_cv else {}
+        uv, step, score = refine_translation(cur_u8.astype(np.float32), tpl, guess, 10, **kw)
         err = np.linalg.norm(uv - (uv0 + shift), axis=1)
         ok = step <= 0.1
         # The floor (~0.04 px) is warpAffine's 1/32 px interpolation grid, not the tracker.

@@ -301,15 +301,68 @@ def homography_jacobian(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return (H[None, :2, :2] - p[:, :, None] * H[None, 2, None, :2]) / w[:, None, None]
 
 
-def affine_templates(
-    ref: np.ndarray, uv0: np.ndarray, A: np.ndarray, half: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+@dataclass
+class Templates:
+    """Per-vertex templates (N, p, p) float32 and what every LK step reuses.
+
+    ``big`` has a one-pixel ring (N, p+2, p+2) (for :func:`lk_from_templates` and the
+    central-difference gradients); ``T`` is its inside, ``gx``, ``gy`` the gradients along u
+    and v; ``mean``, ``std`` (N,) its statistics; ``Tn`` the zero-mean unit-std template and
+    ``gxn``, ``gyn`` the gradients divided by ``std``; ``hxx``, ``hxy``, ``hyy`` the
+    Gauss-Newton Hessian of those and ``inv`` its inverse determinant (0 where singular).
+    Index with an index array for a subset; assign a subset with ``bank[idx] = other``.
+    """
+
+    big: np.ndarray
+    T: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    Tn: np.ndarray
+    gxn: np.ndarray
+    gyn: np.ndarray
+    hxx: np.ndarray
+    hxy: np.ndarray
+    hyy: np.ndarray
+    inv: np.ndarray
+
+    @classmethod
+    def from_ringed(cls, big: np.ndarray) -> Templates:
+        """Build from ringed templates (N, p+2, p+2) float32."""
+        T = np.ascontiguousarray(big[:, 1:-1, 1:-1])
+        gx = 0.5 * (big[:, 1:-1, 2:] - big[:, 1:-1, :-2])
+        gy = 0.5 * (big[:, 2:, 1:-1] - big[:, :-2, 1:-1])
+        mean = T.mean(axis=(1, 2))
+        Z = T - mean[:, None, None]
+        std = np.sqrt(np.einsum("nij,nij->n", Z, Z) / float(T.shape[1] * T.shape[2])) + 1e-6
+        Tn = Z / std[:, None, None]
+        gxn = gx / std[:, None, None]
+        gyn = gy / std[:, None, None]
+        hxx = np.einsum("nij,nij->n", gxn, gxn)
+        hxy = np.einsum("nij,nij->n", gxn, gyn)
+        hyy = np.einsum("nij,nij->n", gyn, gyn)
+        det = hxx * hyy - hxy * hxy
+        inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
+        return cls(big, T, gx, gy, mean, std, Tn, gxn, gyn, hxx, hxy, hyy, inv)
+
+    def __len__(self) -> int:
+        return self.T.shape[0]
+
+    def __getitem__(self, idx: np.ndarray) -> Templates:
+        return Templates(*(getattr(self, f.name)[idx] for f in fields(self)))
+
+    def __setitem__(self, idx: np.ndarray, other: Templates) -> None:
+        for f in fields(self):
+            getattr(self, f.name)[idx] = getattr(other, f.name)
+
+
+def affine_templates(ref: np.ndarray, uv0: np.ndarray, A: np.ndarray, half: int) -> Templates:
     """Reference patches warped into the current view by per-vertex affine maps.
 
     ``T_i(o) = ref(uv0_i + A_i^-1 o)`` for integer offsets ``o`` in [-half, half]^2, so that
-    ``T_i`` looks like the current image around vertex i. Returns T (N, p, p) float32, its
-    central-difference gradients gx, gy (N, p, p) along u and v, and the template with a
-    one-pixel ring (N, p+2, p+2) for :func:`lk_from_templates`.
+    ``T_i`` looks like the current image around vertex i. ``ref`` (H, W) float32, ``uv0``
+    (N, 2) reference pixels, ``A`` (N, 2, 2) reference -> current linear maps.
     """
     n = uv0.shape[0]
     p = 2 * half + 1
@@ -326,11 +379,7 @@ def affine_templates(
         cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_REPLICATE,
     ).reshape(n, q, q)
-    big = big.astype(np.float32)
-    T = big[:, 1:-1, 1:-1]
-    gx = 0.5 * (big[:, 1:-1, 2:] - big[:, 1:-1, :-2])
-    gy = 0.5 * (big[:, 2:, 1:-1] - big[:, :-2, 1:-1])
-    return T, gx, gy, big
+    return Templates.from_ringed(big.astype(np.float32))
 
 
 def search_templates(
@@ -360,27 +409,31 @@ def search_templates(
 def lk_from_templates(
     img: np.ndarray,
     img_f32: np.ndarray,
-    big: np.ndarray,
+    tpl: Templates,
     uv_init: np.ndarray,
     iters: int,
     eps_px: float,
+    idx: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Translation LK of per-vertex templates in ``img``, run by OpenCV.
 
     OpenCV's pyramidal LK tracks a window of a *previous image* into the next one. Here the
-    previous image is an atlas: the templates with their one-pixel ring (N, p+2, p+2) tiled
+    previous image is an atlas: the templates with their one-pixel ring (``tpl.big``) tiled
     side by side, each vertex's window centred on its tile. Before tiling, each template's
     gain and offset are matched to the current image patch at ``uv_init`` (OpenCV's LK has no
     brightness model). Args: ``img`` (H, W) uint8 and the same as float32, ``uv_init`` (N, 2)
-    pixels. Returns the positions (N, 2) and OpenCV's status (N,) bool.
+    pixels, ``idx`` (N,) which templates (default all). Returns the positions (N, 2) and
+    OpenCV's status (N,) bool.
     """
+    big, mt, st = (
+        (tpl.big, tpl.mean, tpl.std) if idx is None else (tpl.big[idx], tpl.mean[idx], tpl.std[idx])
+    )
     n, q, _ = big.shape
     p = q - 2
     half = p // 2
-    T = big[:, 1:-1, 1:-1]
-    cur = sample_patches(img_f32, uv_init, half)
-    mt, st = T.mean(axis=(1, 2)), T.std(axis=(1, 2))
-    mc, sc = cur.mean(axis=(1, 2)), cur.std(axis=(1, 2))
+    cur = sample_patches(img_f32, uv_init, half).reshape(n, -1)
+    mc = cur.mean(axis=1)
+    sc = np.sqrt(np.maximum(np.einsum("ni,ni->n", cur, cur) / cur.shape[1] - mc * mc, 0.0))
     gain = np.where(st > 1e-3, sc / np.maximum(st, 1e-3), 1.0)
     tiles = (big - mt[:, None, None]) * gain[:, None, None] + mc[:, None, None]
     # OpenCV wants both images the same size: tile into image-sized atlases, in batches.
@@ -443,32 +496,28 @@ def inside_fraction(uv_px: np.ndarray, half: int, w: int, h: int) -> np.ndarray:
 
 def refine_translation(
     img: np.ndarray,
-    T: np.ndarray,
-    gx: np.ndarray,
-    gy: np.ndarray,
+    tpl: Templates,
     uv_init: np.ndarray,
     iters: int = 4,
     step_eps_px: float = 0.02,
     min_inside: float = 0.5,
-    big: np.ndarray | None = None,
     img_u8: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Lucas-Kanade (translation) of templates T (N, p, p) in ``img`` (float32).
+    """Lucas-Kanade (translation) of templates ``tpl`` (N of them) in ``img`` (float32).
 
     Brightness gain and offset between template and image are removed per patch (zero mean,
     matched standard deviation), so smooth lighting changes do not bias the estimate. Patches
     that cross the image border use only their pixels inside the image (at least
     ``min_inside`` of them, else the vertex fails: step = inf, NCC = -1).
 
-    With ``big`` (the templates with their ring, :func:`affine_templates`) and ``img_u8``, the
-    iterations of the patches inside the image run in OpenCV (:func:`lk_from_templates`) and
+    With ``img_u8`` (the image as uint8), the iterations of the patches inside the image run in OpenCV (:func:`lk_from_templates`) and
     up to three inverse-compositional steps with the full gain/offset model follow; otherwise
     all iterations are numpy inverse-compositional LK.
 
     Returns the refined (N, 2) positions, the last step length (N,) in pixels and the NCC (N,)
     of template and image patch at the last sampled position (one step before the result).
     """
-    half = T.shape[1] // 2
+    half = tpl.T.shape[1] // 2
     h, w = img.shape[:2]
     uv = np.array(uv_init, dtype=float)
     lo, hi_u, hi_v = half + 2.0, w - 1 - half - 2.0, h - 1 - half - 2.0
@@ -480,37 +529,38 @@ def refine_translation(
     border = np.flatnonzero(edge)
     border = border[inside_fraction(uv[border], half, w, h) >= min_inside]
     n_in = iters
-    if big is not None and img_u8 is not None and inner.size:
+    if img_u8 is not None and inner.size:
         # OpenCV iterates, then numpy steps with the gain/offset model polish (one for most
         # vertices: OpenCV's result is typically 0.01 px from that model's optimum; at most
         # three). Border patches stay numpy-only: OpenCV reads a reflected image beyond the
         # border, which pulls some of them into a wrong minimum.
-        uv[inner], _ = lk_from_templates(img_u8, img, big[inner], uv[inner], iters, step_eps_px)
+        uv[inner], _ = lk_from_templates(img_u8, img, tpl, uv[inner], iters, step_eps_px, inner)
         n_in = min(iters, 3)
     # Border patches start from the frame-to-frame track: 4 steps changed nothing against
     # 10 on the benchmark scenes (3 lost 0.2 % of valid points).
     for sel, masked, k in ((inner, False, n_in), (border, True, min(iters, 4))):
         if sel.size:
             uv[sel], step[sel], score[sel] = _ic_lk(
-                img, T[sel], gx[sel], gy[sel], uv[sel], k, step_eps_px, masked, min_inside
+                img, tpl, sel, uv[sel], k, step_eps_px, masked, min_inside
             )
     return uv, step, score
 
 
 def _ic_lk(
     img: np.ndarray,
-    T: np.ndarray,
-    gx: np.ndarray,
-    gy: np.ndarray,
+    tpl: Templates,
+    sel: np.ndarray,
     uv: np.ndarray,
     iters: int,
     step_eps_px: float,
     masked: bool,
     min_inside: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Core of :func:`refine_translation`; ``masked`` weights out pixels outside the image."""
+    """Core of :func:`refine_translation` for templates ``sel`` (n,) of ``tpl`` at ``uv``
+    (n, 2); ``masked`` weights out pixels outside the image."""
+    T, gx, gy = tpl.T, tpl.gx, tpl.gy
     half = T.shape[1] // 2
-    n = T.shape[0]
+    n = sel.size
     h, w = img.shape[:2]
     o = np.arange(-half, half + 1, dtype=np.float64)
 
@@ -538,17 +588,8 @@ def _ic_lk(
     act = np.arange(n)  # vertices still moving by more than step_eps_px
     full = float(T.shape[1] * T.shape[2])
     if not masked:
-        # Fixed support: the normalised template and its Hessian are computed once.
         ones = np.ones((n, 1, 1), np.float32)
         cnt_all = np.full(n, full)
-        Tn_all, t_std_all = normalise(T, ones, cnt_all)
-        gxn_all = gx / t_std_all[:, None, None]
-        gyn_all = gy / t_std_all[:, None, None]
-        hxx_all = (gxn_all * gxn_all).sum(axis=(1, 2))
-        hxy_all = (gxn_all * gyn_all).sum(axis=(1, 2))
-        hyy_all = (gyn_all * gyn_all).sum(axis=(1, 2))
-        det_all = hxx_all * hyy_all - hxy_all * hxy_all
-        inv_all = np.where(det_all > 1e-9, 1.0 / np.where(det_all > 1e-9, det_all, 1.0), 0.0)
     for _ in range(iters):
         if act.size == 0:
             break
@@ -558,9 +599,10 @@ def _ic_lk(
             few = cnt < min_inside * full
             dead[act[few]] = True
             cnt = np.maximum(cnt, 1.0)
-            Tn, t_std = normalise(T[act], m, cnt)
-            gxn = gx[act] * m / t_std[:, None, None]
-            gyn = gy[act] * m / t_std[:, None, None]
+            ix = sel[act]
+            Tn, t_std = normalise(T[ix], m, cnt)
+            gxn = gx[ix] * m / t_std[:, None, None]
+            gyn = gy[ix] * m / t_std[:, None, None]
             hxx = (gxn * gxn).sum(axis=(1, 2))
             hxy = (gxn * gyn).sum(axis=(1, 2))
             hyy = (gyn * gyn).sum(axis=(1, 2))
@@ -570,8 +612,9 @@ def _ic_lk(
             m = ones[: act.size]
             cnt = cnt_all[act]
             few = np.zeros(act.size, bool)
-            Tn, gxn, gyn = Tn_all[act], gxn_all[act], gyn_all[act]
-            hxx, hxy, hyy, inv = hxx_all[act], hxy_all[act], hyy_all[act], inv_all[act]
+            ix = sel[act]
+            Tn, gxn, gyn = tpl.Tn[ix], tpl.gxn[ix], tpl.gyn[ix]
+            hxx, hxy, hyy, inv = tpl.hxx[ix], tpl.hxy[ix], tpl.hyy[ix], tpl.inv[ix]
         In, _ = normalise(sample_patches(img, uv[act], half), m, cnt)
         # NCC at the last sampled position: within the last step (<= step_eps_px for a
         # converged vertex) of the result, so no extra sampling pass is needed.
@@ -634,7 +677,7 @@ class KLTTracker:
         self._valid = self._in_image(uv0)
         self._streak = np.zeros(ids.size, dtype=np.int64)
         self._coast = np.zeros(ids.size, dtype=np.int64)
-        self._tpl: list[np.ndarray] | None = None
+        self._tpl: Templates | None = None
         self._tpl_A = np.zeros((ids.size, 2, 2))
         self._ncc_prev = np.ones(ids.size)
         self._H = np.eye(3)
@@ -958,34 +1001,31 @@ class KLTTracker:
         # template_tol (a 0.01 change moves a 15 px window's corner by < 0.1 px), and only
         # for vertices whose search window touches the image (the others are not refined).
         if self._tpl is None:
-            redo = np.arange(uv0.shape[0])
-            self._tpl = [np.zeros(0)] * 4
+            self._tpl = affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2)
+            self._tpl_A = A.copy()
         else:
             h, w = self._hw
             near = inside_fraction(guess, cfg.win_px // 2 + cfg.search_px, w, h) > 0
             changed = np.abs(A - self._tpl_A).max(axis=(1, 2)) > cfg.template_tol
             redo = np.flatnonzero(changed & near)
-        if redo.size == uv0.shape[0]:
-            self._tpl = list(affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2))
-            self._tpl_A = A.copy()
-        elif redo.size:
-            new = affine_templates(self._ref_f32, uv0[redo], A[redo], cfg.win_px // 2)
-            for k in range(4):
-                self._tpl[k][redo] = new[k]
-            self._tpl_A[redo] = A[redo]
-        T, gx, gy, big = self._tpl
+            if redo.size:
+                self._tpl[redo] = affine_templates(
+                    self._ref_f32, uv0[redo], A[redo], cfg.win_px // 2
+                )
+                self._tpl_A[redo] = A[redo]
+        tpl = self._tpl
         gray_f = gray.astype(np.float32)
         guess = guess.copy()
         lost = np.flatnonzero(~have & self._in_image(guess))
         if lost.size and cfg.search_px > 0:
-            guess[lost] = search_templates(gray_f, T[lost], guess[lost], cfg.search_px)
+            guess[lost] = search_templates(gray_f, tpl.T[lost], guess[lost], cfg.search_px)
         r, step, scores = refine_translation(
-            gray_f, T, gx, gy, guess, iters=cfg.lk_iters_ref, big=big, img_u8=gray
+            gray_f, tpl, guess, iters=cfg.lk_iters_ref, img_u8=gray
         )
         finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
         r[~finite] = guess[~finite]
         ok = finite & (step <= cfg.converge_px)
-        return r, np.where(finite, step, np.inf), np.where(finite, scores, -1.0), ok, T
+        return r, np.where(finite, step, np.inf), np.where(finite, scores, -1.0), ok, tpl.T
 
     # --- helpers ----------------------------------------------------------------------------
     def _in_image(self, uv: np.ndarray) -> np.ndarray:
