@@ -239,7 +239,7 @@ def test_opencv_template_lk_matches_numpy_lk_under_gain_change(tex, n_points):
     out = {}
     for use_cv in (True, False):
         kw = {"img_u8": cur_u8} if use_cv else {}
-        uv, step, score = refine_translation(cur_u8.astype(np.float32), tpl, guess, 10, **kw)
+        uv, step, score, _, _ = refine_translation(cur_u8.astype(np.float32), tpl, guess, 10, **kw)
         err = np.linalg.norm(uv - (uv0 + shift), axis=1)
         ok = step <= 0.1
         # The floor (~0.04 px) is warpAffine's 1/32 px interpolation grid, not the tracker.

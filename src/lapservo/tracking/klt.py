@@ -41,7 +41,9 @@ class KLTConfig:
 
     Attributes:
         win_px: LK window side (odd, >= 5).
-        max_level: pyramid levels of the optional frame-to-frame LK (0 = no pyramid).
+        max_level: pyramid levels of the frame-to-frame LK (0 = no pyramid). It starts from
+            a constant-velocity prediction, so one level (two images) covers prediction
+            errors up to about 10 px per frame.
         refine_level: pyramid levels of the reference LK; with the default 15 px window,
             2 levels capture inter-frame motions up to about 20 px.
         frame_to_frame: run a frame-to-frame LK first: initial guesses, the homography, and
@@ -56,7 +58,9 @@ class KLTConfig:
             changes on the curved liver). ``"homography"``: OpenCV LK from the reference
             image warped by one global homography (cheaper, biased under strong view change).
         template_tol: a vertex's warped template is recomputed when an entry of its affine
-            map changed by more than this since the template was made.
+            map changed by more than this since the template was made (0.02: a template
+            corner 5 px from the centre off by at most 0.1 px; 0.01 gave 0.002 px lower
+            median error on the benchmark scenes at 1.5x the warps).
         ff_win_px: window of the frame-to-frame LK (its result is only a guess).
         lk_iters_ref, converge_px: most iterations of the affine refinement (a vertex stops
             once its step is below 0.02 px) and the largest last step (px) counted as
@@ -88,14 +92,14 @@ class KLTConfig:
     """
 
     win_px: int = 11
-    max_level: int = 3
+    max_level: int = 1
     refine_level: int = 2
     frame_to_frame: bool = True
     fb_check: bool = True
     max_coast_frames: int = 90
     reference: str = "affine"
     lk_iters_ref: int = 10
-    template_tol: float = 0.01
+    template_tol: float = 0.02
     ff_win_px: int = 11
     converge_px: float = 0.1
     coast_ncc_min: float = 0.5
@@ -173,16 +177,13 @@ def sample_patches(img: np.ndarray, centres_px: np.ndarray, half: int) -> np.nda
     n = c.shape[0]
     p = 2 * half + 1
     offs = np.arange(-half, half + 1, dtype=np.float32)
-    mx = np.broadcast_to(c[:, 0, None, None] + offs[None, None, :], (n, p, p))
-    my = np.broadcast_to(c[:, 1, None, None] + offs[None, :, None], (n, p, p))
+    m = np.empty((n, p, p, 2), np.float32)  # one two-channel (u, v) map
+    m[..., 0] = c[:, 0, None, None] + offs[None, None, :]
+    m[..., 1] = c[:, 1, None, None] + offs[None, :, None]
     out = cv2.remap(
-        img,
-        np.ascontiguousarray(mx.reshape(n * p, p)),
-        np.ascontiguousarray(my.reshape(n * p, p)),
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_REPLICATE,
+        img, m.reshape(n * p, p, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     )
-    return out.reshape(n, p, p).astype(np.float32)
+    return out.reshape(n, p, p).astype(np.float32, copy=False)
 
 
 def ncc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -307,10 +308,12 @@ class Templates:
 
     ``big`` has a one-pixel ring (N, p+2, p+2) (for :func:`lk_from_templates` and the
     central-difference gradients); ``T`` is its inside, ``gx``, ``gy`` the gradients along u
-    and v; ``mean``, ``std`` (N,) its statistics; ``Tn`` the zero-mean unit-std template and
-    ``gxn``, ``gyn`` the gradients divided by ``std``; ``hxx``, ``hxy``, ``hyy`` the
-    Gauss-Newton Hessian of those and ``inv`` its inverse determinant (0 where singular).
-    Index with an index array for a subset; assign a subset with ``bank[idx] = other``.
+    and v; ``mean``, ``std`` (N,) its statistics. For steps on patches inside the image:
+    ``G`` (N, 3, p*p) stacks the zero-mean unit-std template Tn and the gradients divided by
+    ``std`` (gxn, gyn); ``sg`` (N, 2) the sums of gxn and gyn, ``gT`` (N, 2) those of gxn*Tn
+    and gyn*Tn; ``hxx``, ``hxy``, ``hyy`` the Gauss-Newton Hessian and ``inv`` its inverse
+    determinant (0 where singular). Index with an index array for a subset; assign a subset
+    with ``bank[idx] = other``.
     """
 
     big: np.ndarray
@@ -319,9 +322,9 @@ class Templates:
     gy: np.ndarray
     mean: np.ndarray
     std: np.ndarray
-    Tn: np.ndarray
-    gxn: np.ndarray
-    gyn: np.ndarray
+    G: np.ndarray
+    sg: np.ndarray
+    gT: np.ndarray
     hxx: np.ndarray
     hxy: np.ndarray
     hyy: np.ndarray
@@ -331,20 +334,22 @@ class Templates:
     def from_ringed(cls, big: np.ndarray) -> Templates:
         """Build from ringed templates (N, p+2, p+2) float32."""
         T = np.ascontiguousarray(big[:, 1:-1, 1:-1])
+        n, p = T.shape[0], T.shape[1]
         gx = 0.5 * (big[:, 1:-1, 2:] - big[:, 1:-1, :-2])
         gy = 0.5 * (big[:, 2:, 1:-1] - big[:, :-2, 1:-1])
         mean = T.mean(axis=(1, 2))
         Z = T - mean[:, None, None]
-        std = np.sqrt(np.einsum("nij,nij->n", Z, Z) / float(T.shape[1] * T.shape[2])) + 1e-6
-        Tn = Z / std[:, None, None]
-        gxn = gx / std[:, None, None]
-        gyn = gy / std[:, None, None]
-        hxx = np.einsum("nij,nij->n", gxn, gxn)
-        hxy = np.einsum("nij,nij->n", gxn, gyn)
-        hyy = np.einsum("nij,nij->n", gyn, gyn)
+        std = np.sqrt(np.einsum("nij,nij->n", Z, Z) / float(p * p)) + 1e-6
+        G = np.stack([Z, gx, gy], axis=1).reshape(n, 3, p * p) / std[:, None, None]
+        Tn, gxn, gyn = G[:, 0], G[:, 1], G[:, 2]
+        sg = np.stack([gxn.sum(axis=1), gyn.sum(axis=1)], axis=1)
+        gT = np.stack([np.einsum("ni,ni->n", gxn, Tn), np.einsum("ni,ni->n", gyn, Tn)], axis=1)
+        hxx = np.einsum("ni,ni->n", gxn, gxn)
+        hxy = np.einsum("ni,ni->n", gxn, gyn)
+        hyy = np.einsum("ni,ni->n", gyn, gyn)
         det = hxx * hyy - hxy * hxy
         inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
-        return cls(big, T, gx, gy, mean, std, Tn, gxn, gyn, hxx, hxy, hyy, inv)
+        return cls(big, T, gx, gy, mean, std, G, sg, gT, hxx, hxy, hyy, inv)
 
     def __len__(self) -> int:
         return self.T.shape[0]
@@ -406,6 +411,14 @@ def search_templates(
     return out
 
 
+def patch_stats(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation (N,) of patches (N, p, p) (or (N, p*p))."""
+    P = P.reshape(P.shape[0], -1)
+    m = P.mean(axis=1, dtype=np.float64)
+    q = np.einsum("ni,ni->n", P, P, dtype=np.float64) / P.shape[1]
+    return m, np.sqrt(np.maximum(q - m * m, 0.0))
+
+
 def lk_from_templates(
     img: np.ndarray,
     img_f32: np.ndarray,
@@ -414,6 +427,7 @@ def lk_from_templates(
     iters: int,
     eps_px: float,
     idx: np.ndarray | None = None,
+    cur_stats: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Translation LK of per-vertex templates in ``img``, run by OpenCV.
 
@@ -422,8 +436,9 @@ def lk_from_templates(
     side by side, each vertex's window centred on its tile. Before tiling, each template's
     gain and offset are matched to the current image patch at ``uv_init`` (OpenCV's LK has no
     brightness model). Args: ``img`` (H, W) uint8 and the same as float32, ``uv_init`` (N, 2)
-    pixels, ``idx`` (N,) which templates (default all). Returns the positions (N, 2) and
-    OpenCV's status (N,) bool.
+    pixels, ``idx`` (N,) which templates (default all). ``cur_stats``: mean and std (N,) of
+    the current patches where already known (e.g. from the last frame; NaN where not), so
+    only the others are sampled. Returns the positions (N, 2) and OpenCV's status (N,) bool.
     """
     big, mt, st = (
         (tpl.big, tpl.mean, tpl.std) if idx is None else (tpl.big[idx], tpl.mean[idx], tpl.std[idx])
@@ -431,9 +446,13 @@ def lk_from_templates(
     n, q, _ = big.shape
     p = q - 2
     half = p // 2
-    cur = sample_patches(img_f32, uv_init, half).reshape(n, -1)
-    mc = cur.mean(axis=1)
-    sc = np.sqrt(np.maximum(np.einsum("ni,ni->n", cur, cur) / cur.shape[1] - mc * mc, 0.0))
+    if cur_stats is None:
+        mc, sc = np.full(n, np.nan), np.full(n, np.nan)
+    else:
+        mc, sc = (np.array(x, dtype=float) for x in cur_stats)
+    todo = np.flatnonzero(~(np.isfinite(mc) & np.isfinite(sc)))
+    if todo.size:
+        mc[todo], sc[todo] = patch_stats(sample_patches(img_f32, uv_init[todo], half))
     gain = np.where(st > 1e-3, sc / np.maximum(st, 1e-3), 1.0)
     tiles = (big - mt[:, None, None]) * gain[:, None, None] + mc[:, None, None]
     # OpenCV wants both images the same size: tile into image-sized atlases, in batches.
@@ -502,7 +521,8 @@ def refine_translation(
     step_eps_px: float = 0.02,
     min_inside: float = 0.5,
     img_u8: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    cur_stats: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, ...]:
     """Lucas-Kanade (translation) of templates ``tpl`` (N of them) in ``img`` (float32).
 
     Brightness gain and offset between template and image are removed per patch (zero mean,
@@ -514,8 +534,10 @@ def refine_translation(
     up to three inverse-compositional steps with the full gain/offset model follow; otherwise
     all iterations are numpy inverse-compositional LK.
 
-    Returns the refined (N, 2) positions, the last step length (N,) in pixels and the NCC (N,)
-    of template and image patch at the last sampled position (one step before the result).
+    Returns the refined (N, 2) positions, the last step length (N,) in pixels, the NCC (N,)
+    of template and image patch at the last sampled position (one step before the result),
+    and the mean and std (N,) of that image patch (NaN for border patches); these can be
+    passed back as ``cur_stats`` for the next frame (see :func:`lk_from_templates`).
     """
     half = tpl.T.shape[1] // 2
     h, w = img.shape[:2]
@@ -534,88 +556,129 @@ def refine_translation(
         # vertices: OpenCV's result is typically 0.01 px from that model's optimum; at most
         # three). Border patches stay numpy-only: OpenCV reads a reflected image beyond the
         # border, which pulls some of them into a wrong minimum.
-        uv[inner], _ = lk_from_templates(img_u8, img, tpl, uv[inner], iters, step_eps_px, inner)
+        known = None if cur_stats is None else (cur_stats[0][inner], cur_stats[1][inner])
+        uv[inner], _ = lk_from_templates(
+            img_u8, img, tpl, uv[inner], iters, step_eps_px, inner, known
+        )
         n_in = min(iters, 3)
+    mean = np.full(uv.shape[0], np.nan)
+    std = np.full(uv.shape[0], np.nan)
+    if inner.size:
+        uv[inner], step[inner], score[inner], mean[inner], std[inner] = _ic_lk_full(
+            img, tpl, inner, uv[inner], n_in, step_eps_px
+        )
     # Border patches start from the frame-to-frame track: 4 steps changed nothing against
     # 10 on the benchmark scenes (3 lost 0.2 % of valid points).
-    for sel, masked, k in ((inner, False, n_in), (border, True, min(iters, 4))):
-        if sel.size:
-            uv[sel], step[sel], score[sel] = _ic_lk(
-                img, tpl, sel, uv[sel], k, step_eps_px, masked, min_inside
-            )
-    return uv, step, score
+    if border.size:
+        uv[border], step[border], score[border] = _ic_lk_masked(
+            img, tpl, border, uv[border], min(iters, 4), step_eps_px, min_inside
+        )
+    return uv, step, score, mean, std
 
 
-def _ic_lk(
+def _ic_lk_full(
     img: np.ndarray,
     tpl: Templates,
     sel: np.ndarray,
     uv: np.ndarray,
     iters: int,
     step_eps_px: float,
-    masked: bool,
+) -> tuple[np.ndarray, ...]:
+    """Inverse-compositional LK steps for templates ``sel`` (n,) whose patches at ``uv``
+    (n, 2) lie inside the image; gain and offset removed per patch.
+
+    With the template normalised (Tn zero-mean, unit std) and the image patch I normalised
+    as (I - mean) / std, every sum the step needs is one product of I with the cached stack
+    [Tn, gxn, gyn] plus the patch's mean and std. Returns positions, last step (px), NCC at
+    the last sampled position, and that patch's mean and std (n,).
+    """
+    p2 = tpl.T.shape[1] * tpl.T.shape[2]
+    half = tpl.T.shape[1] // 2
+    uv = np.array(uv, dtype=float)
+    n = sel.size
+    step = np.full(n, np.inf)
+    score = np.full(n, -1.0)
+    mean = np.full(n, np.nan)
+    std = np.full(n, np.nan)
+    act = np.arange(n)  # vertices still moving by more than step_eps_px
+    for _ in range(iters):
+        if act.size == 0:
+            break
+        ix = sel[act]
+        I = sample_patches(img, uv[act], half).reshape(act.size, p2)
+        m, sd = patch_stats(I)
+        sd = sd + 1e-6
+        R = np.einsum("nkp,np->nk", tpl.G[ix], I).astype(np.float64)  # (n, 3)
+        score[act] = R[:, 0] / (sd * p2)  # sum(Tn) = 0
+        bx = (R[:, 1] - m * tpl.sg[ix, 0]) / sd - tpl.gT[ix, 0]
+        by = (R[:, 2] - m * tpl.sg[ix, 1]) / sd - tpl.gT[ix, 1]
+        inv, hxx, hxy, hyy = tpl.inv[ix], tpl.hxx[ix], tpl.hxy[ix], tpl.hyy[ix]
+        du = inv * (hyy * bx - hxy * by)
+        dv = inv * (hxx * by - hxy * bx)
+        uv[act, 0] -= du
+        uv[act, 1] -= dv
+        step[act] = np.hypot(du, dv)
+        mean[act], std[act] = m, sd
+        act = act[~(step[act] < step_eps_px)]
+    return uv, step, score, mean, std
+
+
+def _masked_normalise(
+    P: np.ndarray, m: np.ndarray, cnt: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-mean, unit-std patches (N, p, p) over the pixels of mask ``m`` (``cnt`` of them);
+    returns them (zero outside the mask) and the std (N,)."""
+    mean = (P * m).sum(axis=(1, 2)) / cnt
+    Z = (P - mean[:, None, None]) * m
+    sd = np.sqrt((Z * Z).sum(axis=(1, 2)) / cnt) + 1e-6
+    return Z / sd[:, None, None], sd
+
+
+def _ic_lk_masked(
+    img: np.ndarray,
+    tpl: Templates,
+    sel: np.ndarray,
+    uv: np.ndarray,
+    iters: int,
+    step_eps_px: float,
     min_inside: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Core of :func:`refine_translation` for templates ``sel`` (n,) of ``tpl`` at ``uv``
-    (n, 2); ``masked`` weights out pixels outside the image."""
+    """Inverse-compositional LK steps for templates ``sel`` (n,) at ``uv`` (n, 2) whose patches
+    cross the image border: only the pixels inside count (at least ``min_inside`` of them,
+    else the vertex fails: step = inf, NCC = -1). Returns positions, last step, NCC."""
     T, gx, gy = tpl.T, tpl.gx, tpl.gy
     half = T.shape[1] // 2
     n = sel.size
     h, w = img.shape[:2]
     o = np.arange(-half, half + 1, dtype=np.float64)
-
-    def weights(c: np.ndarray) -> np.ndarray:
-        if not masked:
-            return np.ones((c.shape[0], 1, 1), np.float32)
-        mu = (c[:, 0, None] + o >= 0) & (c[:, 0, None] + o <= w - 1)
-        mv = (c[:, 1, None] + o >= 0) & (c[:, 1, None] + o <= h - 1)
-        return (mv[:, :, None] & mu[:, None, :]).astype(np.float32)
-
-    def normalise(P: np.ndarray, m: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if m.shape[1:] == (1, 1):  # full support: plain zero-mean, unit-std
-            Z = P - P.mean(axis=(1, 2), keepdims=True)
-            std = np.sqrt(np.einsum("nij,nij->n", Z, Z) / cnt) + 1e-6
-            return Z / std[:, None, None], std
-        mean = (P * m).sum(axis=(1, 2)) / cnt
-        Z = (P - mean[:, None, None]) * m
-        std = np.sqrt((Z * Z).sum(axis=(1, 2)) / cnt) + 1e-6
-        return Z / std[:, None, None], std
-
+    full = float(T.shape[1] * T.shape[2])
     uv = np.array(uv, dtype=float)
     step = np.full(n, np.inf)
     score = np.full(n, -1.0)
     dead = np.zeros(n, bool)
     act = np.arange(n)  # vertices still moving by more than step_eps_px
-    full = float(T.shape[1] * T.shape[2])
-    if not masked:
-        ones = np.ones((n, 1, 1), np.float32)
-        cnt_all = np.full(n, full)
     for _ in range(iters):
         if act.size == 0:
             break
-        if masked:
-            m = weights(uv[act])
-            cnt = m.sum(axis=(1, 2))
-            few = cnt < min_inside * full
-            dead[act[few]] = True
-            cnt = np.maximum(cnt, 1.0)
-            ix = sel[act]
-            Tn, t_std = normalise(T[ix], m, cnt)
-            gxn = gx[ix] * m / t_std[:, None, None]
-            gyn = gy[ix] * m / t_std[:, None, None]
-            hxx = (gxn * gxn).sum(axis=(1, 2))
-            hxy = (gxn * gyn).sum(axis=(1, 2))
-            hyy = (gyn * gyn).sum(axis=(1, 2))
-            det = hxx * hyy - hxy * hxy
-            inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
-        else:
-            m = ones[: act.size]
-            cnt = cnt_all[act]
-            few = np.zeros(act.size, bool)
-            ix = sel[act]
-            Tn, gxn, gyn = tpl.Tn[ix], tpl.gxn[ix], tpl.gyn[ix]
-            hxx, hxy, hyy, inv = tpl.hxx[ix], tpl.hxy[ix], tpl.hyy[ix], tpl.inv[ix]
-        In, _ = normalise(sample_patches(img, uv[act], half), m, cnt)
+        c = uv[act]
+        mu = (c[:, 0, None] + o >= 0) & (c[:, 0, None] + o <= w - 1)
+        mv = (c[:, 1, None] + o >= 0) & (c[:, 1, None] + o <= h - 1)
+        m = (mv[:, :, None] & mu[:, None, :]).astype(np.float32)
+        cnt = m.sum(axis=(1, 2))
+        few = cnt < min_inside * full
+        dead[act[few]] = True
+        cnt = np.maximum(cnt, 1.0)
+
+        ix = sel[act]
+        Tn, t_std = _masked_normalise(T[ix], m, cnt)
+        gxn = gx[ix] * m / t_std[:, None, None]
+        gyn = gy[ix] * m / t_std[:, None, None]
+        hxx = (gxn * gxn).sum(axis=(1, 2))
+        hxy = (gxn * gyn).sum(axis=(1, 2))
+        hyy = (gyn * gyn).sum(axis=(1, 2))
+        det = hxx * hyy - hxy * hxy
+        inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
+        In, _ = _masked_normalise(sample_patches(img, c, half), m, cnt)
         # NCC at the last sampled position: within the last step (<= step_eps_px for a
         # converged vertex) of the result, so no extra sampling pass is needed.
         score[act] = np.einsum("nij,nij->n", Tn, In) / cnt
@@ -674,11 +737,16 @@ class KLTTracker:
         self._criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.lk_iters, cfg.lk_eps)
         self._prev_gray = self._ref_gray
         self._uv = uv0.copy()
+        self._vel = np.zeros_like(uv0)  # px/frame, of vertices valid in the last two frames
         self._valid = self._in_image(uv0)
         self._streak = np.zeros(ids.size, dtype=np.int64)
         self._coast = np.zeros(ids.size, dtype=np.int64)
         self._tpl: Templates | None = None
         self._tpl_A = np.zeros((ids.size, 2, 2))
+        self._A_prev = np.full((ids.size, 2, 2), np.nan)
+        self._cur_mean = np.full(ids.size, np.nan)  # image patch statistics last frame
+        self._cur_std = np.full(ids.size, np.nan)
+        self._new_mean = self._new_std = self._cur_mean
         self._ncc_prev = np.ones(ids.size)
         self._H = np.eye(3)
         self._half = cfg.patch_px // 2
@@ -727,16 +795,19 @@ class KLTTracker:
         H = self._H
         guess = np.where(have[:, None], p_ff, self._uv)
         # Lost vertices: guess from tracked neighbours (local affine), else from the nearest
-        # tracked vertices or the homography. A: local affine maps for the templates. Vertices
-        # far outside the image (by the homography) take the homography's: no measurement
-        # can be made there and the local fits would be wasted.
+        # tracked vertices or the homography. A: local affine maps for the templates; a
+        # vertex valid last frame and tracked now keeps the map fitted on its neighbours then
+        # (step 4). Vertices far outside the image (by the homography) take the homography's:
+        # no measurement can be made there and the local fits would be wasted.
         h, w = self._hw
         pred_in = apply_homography(H, uv0)
         A_in = homography_jacobian(H, uv0)
         near = inside_fraction(pred_in, cfg.win_px + cfg.search_px, w, h) > 0
-        i_near = np.flatnonzero(near)
-        if i_near.size:
-            pred_in[i_near], A_in[i_near] = self._predict(p_ff, have, H, rows=i_near)
+        keep_A = have & np.isfinite(self._A_prev).all(axis=(1, 2))
+        A_in[keep_A] = self._A_prev[keep_A]
+        i_pred = np.flatnonzero(near & ~keep_A)
+        if i_pred.size:
+            pred_in[i_pred], A_in[i_pred] = self._predict(p_ff, have, H, rows=i_pred)
         lost_in = ~have
         guess[lost_in] = pred_in[lost_in]
         guess = np.clip(guess, -1e4, 1e4)
@@ -797,12 +868,15 @@ class KLTTracker:
         pred = np.full((n, 2), np.nan)
         det = np.full(n, np.nan)
         cnt = np.zeros(n, int)
-        pred[i_c], det[i_c], cnt[i_c] = local_affine(uv0, pos, nbrs_c, cand, rows=i_c)
+        A_fit = np.full((n, 2, 2), np.nan)
+        pred[i_c], det[i_c], cnt[i_c], A_fit[i_c] = local_affine(
+            uv0, pos, nbrs_c, cand, return_A=True, rows=i_c
+        )
         resid = np.linalg.norm(pos - pred, axis=1)
         coherent = ~(resid > cfg.coherence_max_px)  # NaN (too few neighbours) passes here
         if (cand & ~coherent).any():  # refit without the first pass's outliers
-            pred[i_c], det[i_c], cnt[i_c] = local_affine(
-                uv0, pos, nbrs_c, cand & coherent, rows=i_c
+            pred[i_c], det[i_c], cnt[i_c], A_fit[i_c] = local_affine(
+                uv0, pos, nbrs_c, cand & coherent, return_A=True, rows=i_c
             )
             resid = np.linalg.norm(pos - pred, axis=1)
             coherent = ~(resid > cfg.coherence_max_px)
@@ -821,6 +895,10 @@ class KLTTracker:
         self._streak = np.where(good & anchored, self._streak + 1, 0)
         valid = good & (was | (self._streak >= cfg.reacquire_frames))
         self._coast = np.where(valid & coasting, self._coast + 1, 0)
+        self._A_prev = np.where(valid[:, None, None], A_fit, np.nan)
+        if cfg.reference == "affine":
+            self._cur_mean = np.where(valid & anchored, self._new_mean, np.nan)
+            self._cur_std = np.where(valid & anchored, self._new_std, np.nan)
 
         # 6. Positions: measurements where valid, neighbour predictions elsewhere.
         # Lost vertices in or near the image (by the homography) are re-predicted from the
@@ -841,6 +919,7 @@ class KLTTracker:
             H_new, _ = cv2.findHomography(uv0[valid], out[valid], 0)
             if H_new is not None and np.isfinite(H_new).all() and abs(H_new[2, 2]) > 1e-12:
                 self._H = H_new / H_new[2, 2]
+        self._vel = np.where((valid & was)[:, None], out - self._uv, 0.0)
         self._uv = out
         self._valid = valid
         self._prev_gray = gray
@@ -875,14 +954,17 @@ class KLTTracker:
         if iv.size == 0:
             return p, ok
         p0 = self._uv[iv]
+        # Constant-velocity start: the image motion of the last frame, repeated.
+        p_init = (p0 + self._vel[iv]).astype(np.float32).reshape(-1, 1, 2)
         p1, st, _ = cv2.calcOpticalFlowPyrLK(
             self._prev_gray,
             gray,
             p0.astype(np.float32).reshape(-1, 1, 2),
-            None,
+            p_init,
             winSize=(cfg.ff_win_px, cfg.ff_win_px),
             maxLevel=cfg.max_level,
             criteria=self._criteria,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
         p1 = p1.reshape(-1, 2).astype(float)
         good = (st.ravel() == 1) & np.isfinite(p1).all(axis=1)
@@ -998,8 +1080,8 @@ class KLTTracker:
         bad = dets <= 1e-3 * np.abs(np.linalg.det(J))
         A[bad] = J[bad]
         # Templates are re-warped only where the affine map changed by more than
-        # template_tol (a 0.01 change moves a 15 px window's corner by < 0.1 px), and only
-        # for vertices whose search window touches the image (the others are not refined).
+        # template_tol (see KLTConfig), and only for vertices whose search window touches
+        # the image (the others are not refined).
         if self._tpl is None:
             self._tpl = affine_templates(self._ref_f32, uv0, A, cfg.win_px // 2)
             self._tpl_A = A.copy()
@@ -1019,8 +1101,10 @@ class KLTTracker:
         lost = np.flatnonzero(~have & self._in_image(guess))
         if lost.size and cfg.search_px > 0:
             guess[lost] = search_templates(gray_f, tpl.T[lost], guess[lost], cfg.search_px)
-        r, step, scores = refine_translation(
-            gray_f, tpl, guess, iters=cfg.lk_iters_ref, img_u8=gray
+        # The gain of a tracked vertex's template comes from its image patch last frame.
+        known = (np.where(have, self._cur_mean, np.nan), np.where(have, self._cur_std, np.nan))
+        r, step, scores, self._new_mean, self._new_std = refine_translation(
+            gray_f, tpl, guess, iters=cfg.lk_iters_ref, img_u8=gray, cur_stats=known
         )
         finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
         r[~finite] = guess[~finite]
