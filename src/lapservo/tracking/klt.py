@@ -61,7 +61,8 @@ class KLTConfig:
             map changed by more than this since the template was made (0.02: a template
             corner 5 px from the centre off by at most 0.1 px; 0.01 gave 0.002 px lower
             median error on the benchmark scenes at 1.5x the warps).
-        ff_win_px: window of the frame-to-frame LK (its result is only a guess).
+        ff_win_px: window of the frame-to-frame LK (its result is mostly a guess: 9 instead
+            of 11 changed valid fractions by 0.1-0.2 %).
         lk_iters_ref, converge_px: most iterations of the affine refinement (a vertex stops
             once its step is below 0.02 px) and the largest last step (px) counted as
             converged.
@@ -88,7 +89,7 @@ class KLTConfig:
         search_px: affine mode: lost vertices are searched for (NCC template matching) this
             far around their prediction before the LK refinement.
         max_neighbours: neighbours per vertex in the coherence check.
-        ransac_px: homography RANSAC reprojection threshold.
+        ransac_px: reprojection threshold of the robust (USAC) homography fit.
     """
 
     win_px: int = 11
@@ -100,7 +101,7 @@ class KLTConfig:
     reference: str = "affine"
     lk_iters_ref: int = 10
     template_tol: float = 0.02
-    ff_win_px: int = 11
+    ff_win_px: int = 9
     converge_px: float = 0.1
     coast_ncc_min: float = 0.5
     coast_ncc_drop: float = 0.08
@@ -414,8 +415,9 @@ def search_templates(
 def patch_stats(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean and standard deviation (N,) of patches (N, p, p) (or (N, p*p))."""
     P = P.reshape(P.shape[0], -1)
-    m = P.mean(axis=1, dtype=np.float64)
-    q = np.einsum("ni,ni->n", P, P, dtype=np.float64) / P.shape[1]
+    # float32 sums: with 8-bit data the std is right to ~1e-4 relative, plenty for a gain.
+    m = P.sum(axis=1).astype(np.float64) / P.shape[1]
+    q = np.einsum("ni,ni->n", P, P).astype(np.float64) / P.shape[1]
     return m, np.sqrt(np.maximum(q - m * m, 0.0))
 
 
@@ -453,8 +455,9 @@ def lk_from_templates(
     todo = np.flatnonzero(~(np.isfinite(mc) & np.isfinite(sc)))
     if todo.size:
         mc[todo], sc[todo] = patch_stats(sample_patches(img_f32, uv_init[todo], half))
-    gain = np.where(st > 1e-3, sc / np.maximum(st, 1e-3), 1.0)
-    tiles = (big - mt[:, None, None]) * gain[:, None, None] + mc[:, None, None]
+    gain = np.where(st > 1e-3, sc / np.maximum(st, 1e-3), 1.0).astype(np.float32)
+    shift = (mc - gain * mt).astype(np.float32)
+    tiles = big * gain[:, None, None] + shift[:, None, None]
     # OpenCV wants both images the same size: tile into image-sized atlases, in batches.
     h, w = img.shape
     rows, cols = h // q, w // q
@@ -789,7 +792,7 @@ class KLTTracker:
             p_ff[~was] = np.nan
         have = ff_ok if cfg.frame_to_frame else was
         if cfg.frame_to_frame and have.sum() >= 8:
-            H_ff, _ = cv2.findHomography(uv0[have], p_ff[have], cv2.RANSAC, cfg.ransac_px)
+            H_ff, _ = cv2.findHomography(uv0[have], p_ff[have], cv2.USAC_FAST, cfg.ransac_px)
             if H_ff is not None and np.isfinite(H_ff).all() and abs(H_ff[2, 2]) > 1e-12:
                 self._H = H_ff / H_ff[2, 2]
         H = self._H
