@@ -239,29 +239,27 @@ def local_affine(
         then (L, K) and the outputs have L rows.
     """
     centre = uv0 if rows is None else uv0[rows]
-    # The least-squares sums over each vertex's usable neighbours are sums of per-vertex
-    # moments (raw coordinates X, Y and u, v), re-centred on the vertex below.
-    m = np.asarray(use, bool)
-    X, Y = uv0[:, 0], uv0[:, 1]
-    cur = np.where(m[:, None], uv, 0.0)
-    u, v = cur[:, 0], cur[:, 1]
-    F = np.stack([np.ones_like(X), X, Y, X * X, X * Y, Y * Y, u, v, X * u, X * v, Y * u, Y * v], 1)
-    Fz = np.concatenate([F * m[:, None], np.zeros((1, 12))])  # row N: "no neighbour"
-    S = Fz[np.where(nbrs >= 0, nbrs, uv0.shape[0])].sum(axis=1)  # (L, 12)
-    s1, sX, sY, sXX, sXY, sYY, su, sv, sXu, sXv, sYu, sYv = S.T
-    cx, cy = centre[:, 0], centre[:, 1]
-    sx, sy = sX - cx * s1, sY - cy * s1
-    sxx = sXX - 2 * cx * sX + cx * cx * s1
-    syy = sYY - 2 * cy * sY + cy * cy * s1
-    sxy = sXY - cx * sY - cy * sX + cx * cy * s1
-    sxu, sxv = sXu - cx * su, sXv - cx * sv
-    syu, syv = sYu - cy * su, sYv - cy * sv
+    use = np.asarray(use, bool)
+    have = nbrs >= 0
+    j = np.where(have, nbrs, 0)
+    m = (have & use[j]).astype(float)  # (L, K) neighbour weights 0/1
+    L, K = nbrs.shape
+    # Least squares [x y 1] params = [u v] over the neighbours, coordinates centred on the
+    # vertex; normal equations by batched matmuls (einsum is several times slower here).
+    D = np.empty((L, K, 3))
+    D[..., :2] = uv0[j] - centre[:, None, :]
+    D[..., 2] = 1.0
+    DmT = (D * m[..., None]).transpose(0, 2, 1)
+    M = DmT @ D  # (L, 3, 3)
+    R = DmT @ np.where(use[:, None], uv, 0.0)[j]  # (L, 3, 2)
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    d, e, f = M[:, 1, 1], M[:, 1, 2], M[:, 2, 2]
     # Ridge on the linear part only: collinear neighbours then give the affine map closest
     # to a pure translation instead of a singular system.
-    ridge = 1e-4 * np.maximum((sxx + syy) / np.maximum(s1, 1), 1e-6)
-    a, b, c = sxx + ridge, sxy, sx  # symmetric M = [[a, b, c], [b, d, e], [c, e, f]]
-    d, e, f = syy + ridge, sy, s1
-    # Inverse by cofactors.
+    ridge = 1e-4 * np.maximum((a + d) / np.maximum(f, 1), 1e-6)
+    a = a + ridge
+    d = d + ridge
+    # Inverse of the symmetric M by cofactors.
     c00 = d * f - e * e
     c01 = c * e - b * f
     c02 = b * e - c * d
@@ -269,30 +267,23 @@ def local_affine(
     c12 = b * c - a * e
     c22 = a * d - b * b
     det_m = a * c00 + b * c01 + c * c02
-    count = np.rint(s1).astype(int)
-    n_out = centre.shape[0]
-    pred = np.full((n_out, 2), np.nan)
-    det = np.full(n_out, np.nan)
+    count = np.rint(f).astype(int)
     ok = (count >= 3) & (np.abs(det_m) > 0)
+    cof = np.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22], axis=1).reshape(L, 3, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / det_m
-        # params = M^-1 rhs; rows: A^T (x row, y row), then the translation b (= prediction,
-        # since the fit is centred on the vertex).
-        p_x = np.stack([c00 * sxu + c01 * syu + c02 * su, c00 * sxv + c01 * syv + c02 * sv], 1)
-        p_y = np.stack([c01 * sxu + c11 * syu + c12 * su, c01 * sxv + c11 * syv + c12 * sv], 1)
-        p_b = np.stack([c02 * sxu + c12 * syu + c22 * su, c02 * sxv + c12 * syv + c22 * sv], 1)
-        p_x *= inv[:, None]
-        p_y *= inv[:, None]
-        p_b *= inv[:, None]
-    pred[ok] = p_b[ok]
-    det[ok] = (p_x[:, 0] * p_y[:, 1] - p_x[:, 1] * p_y[:, 0])[ok]
+        P = (cof @ R) / det_m[:, None, None]  # rows: x, y coefficients, then translation
+    P[~ok] = np.nan
+    pred = P[:, 2, :]  # the translation, since the fit is centred on the vertex
+    A = P[:, :2, :].transpose(0, 2, 1)  # current = A @ reference + b
+    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
     if return_A:
-        A = np.full((n_out, 2, 2), np.nan)
-        # current = A @ reference + b, A = [[du/dx, du/dy], [dv/dx, dv/dy]]
-        A[ok, 0, 0], A[ok, 0, 1] = p_x[ok, 0], p_y[ok, 0]
-        A[ok, 1, 0], A[ok, 1, 1] = p_x[ok, 1], p_y[ok, 1]
         return pred, det, count, A
     return pred, det, count
+
+
+def det2(A: np.ndarray) -> np.ndarray:
+    """(N,) determinants of (N, 2, 2) matrices (closed form; np.linalg.det is slower)."""
+    return A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
 
 
 def homography_jacobian(H: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -374,7 +365,8 @@ def affine_templates(ref: np.ndarray, uv0: np.ndarray, A: np.ndarray, half: int)
     p = 2 * half + 1
     o = np.arange(-half - 1, half + 2, dtype=np.float64)  # one extra ring for the gradients
     ou, ov = np.meshgrid(o, o)  # (p+2, p+2): ou varies along columns
-    Ainv = np.linalg.inv(A)  # (N, 2, 2)
+    Ainv = np.stack([A[:, 1, 1], -A[:, 0, 1], -A[:, 1, 0], A[:, 0, 0]], axis=1).reshape(-1, 2, 2)
+    Ainv /= det2(A)[:, None, None]  # (N, 2, 2) inverse
     mx = uv0[:, 0, None, None] + Ainv[:, 0, 0, None, None] * ou + Ainv[:, 0, 1, None, None] * ov
     my = uv0[:, 1, None, None] + Ainv[:, 1, 0, None, None] * ou + Ainv[:, 1, 1, None, None] * ov
     q = p + 2
@@ -1079,8 +1071,7 @@ class KLTTracker:
         uv0 = self._uv0
         A = A.copy()
         J = homography_jacobian(H, uv0)
-        dets = np.linalg.det(A)
-        bad = dets <= 1e-3 * np.abs(np.linalg.det(J))
+        bad = det2(A) <= 1e-3 * np.abs(det2(J))  # degenerate or mirrored fits
         A[bad] = J[bad]
         # Templates are re-warped only where the affine map changed by more than
         # template_tol (see KLTConfig), and only for vertices whose search window touches
