@@ -462,15 +462,12 @@ def lk_from_templates(
     init = np.asarray(uv_init, np.float32)
     for s0 in range(0, n, cap):
         m = min(cap, n - s0)
-        grid = np.zeros((cap, q, q), np.float32)
-        grid[:m] = tiles[s0 : s0 + m]
+        r_used = -(-m // cols)  # tile rows in use
+        grid = np.zeros((r_used * cols, q, q), np.uint8)
+        grid[:m] = np.clip(np.rint(tiles[s0 : s0 + m]), 0, 255)
         atlas = np.zeros((h, w), np.uint8)
-        atlas[: rows * q, : cols * q] = (
-            np.clip(np.rint(grid), 0, 255)
-            .astype(np.uint8)
-            .reshape(rows, cols, q, q)
-            .transpose(0, 2, 1, 3)
-            .reshape(rows * q, cols * q)
+        atlas[: r_used * q, : cols * q] = (
+            grid.reshape(r_used, cols, q, q).transpose(0, 2, 1, 3).reshape(r_used * q, cols * q)
         )
         k = np.arange(m)
         centres = np.stack([(k % cols) * q + 1 + half, (k // cols) * q + 1 + half], axis=1)
@@ -498,12 +495,12 @@ def inside_fraction(uv_px: np.ndarray, half: int, w: int, h: int) -> np.ndarray:
     Counts the patch's sample points ``uv + o`` (integer offsets ``o``) in [0, w-1] x [0, h-1];
     NaN positions count as outside.
     """
-    uv = np.nan_to_num(np.asarray(uv_px, float), nan=-1e9)
+    uv = np.asarray(uv_px, float)
 
     def count(c: np.ndarray, size: int) -> np.ndarray:
         lo = np.maximum(np.ceil(-c), -half)
         hi = np.minimum(np.floor(size - 1 - c), half)
-        return np.maximum(hi - lo + 1, 0)
+        return np.fmax(hi - lo + 1, 0)  # fmax: NaN -> 0
 
     return count(uv[:, 0], w) * count(uv[:, 1], h) / float((2 * half + 1) ** 2)
 
@@ -537,14 +534,12 @@ def refine_translation(
     half = tpl.T.shape[1] // 2
     h, w = img.shape[:2]
     uv = np.array(uv_init, dtype=float)
-    lo, hi_u, hi_v = half + 2.0, w - 1 - half - 2.0, h - 1 - half - 2.0
-    edge = (uv[:, 0] < lo) | (uv[:, 0] > hi_u) | (uv[:, 1] < lo) | (uv[:, 1] > hi_v)
+    frac = inside_fraction(uv, half, w, h)
     step = np.full(uv.shape[0], np.inf)
     score = np.full(uv.shape[0], -1.0)
-    inner = np.flatnonzero(~edge)
-    # Border patches with too little of themselves inside the image fail without iterating.
-    border = np.flatnonzero(edge)
-    border = border[inside_fraction(uv[border], half, w, h) >= min_inside]
+    mean = np.full(uv.shape[0], np.nan)
+    std = np.full(uv.shape[0], np.nan)
+    inner = np.flatnonzero(frac >= 1.0)
     n_in = iters
     if img_u8 is not None and inner.size:
         # OpenCV iterates, then numpy steps with the gain/offset model polish (one for most
@@ -556,14 +551,19 @@ def refine_translation(
             img_u8, img, tpl, uv[inner], iters, step_eps_px, inner, known
         )
         n_in = min(iters, 3)
-    mean = np.full(uv.shape[0], np.nan)
-    std = np.full(uv.shape[0], np.nan)
     if inner.size:
         uv[inner], step[inner], score[inner], mean[inner], std[inner] = _ic_lk_full(
             img, tpl, inner, uv[inner], n_in, step_eps_px
         )
-    # Border patches start from the frame-to-frame track: 4 steps changed nothing against
-    # 10 on the benchmark scenes (3 lost 0.2 % of valid points).
+        # Those that moved across the border are redone with the border model.
+        out = inner[inside_fraction(uv[inner], half, w, h) < 1.0]
+        uv[out] = np.asarray(uv_init, dtype=float)[out]
+        frac[out] = inside_fraction(uv[out], half, w, h)
+        step[out], score[out], mean[out], std[out] = np.inf, -1.0, np.nan, np.nan
+    # Patches crossing the border use their pixels inside (those with too few of them fail
+    # without iterating). They start from the frame-to-frame track: 4 steps changed nothing
+    # against 10 on the benchmark scenes (3 lost 0.2 % of valid points).
+    border = np.flatnonzero((frac < 1.0) & (frac >= min_inside))
     if border.size:
         uv[border], step[border], score[border] = _ic_lk_masked(
             img, tpl, border, uv[border], min(iters, 4), step_eps_px, min_inside
