@@ -362,20 +362,18 @@ def affine_templates(ref: np.ndarray, uv0: np.ndarray, A: np.ndarray, half: int)
     (N, 2) reference pixels, ``A`` (N, 2, 2) reference -> current linear maps.
     """
     n = uv0.shape[0]
-    p = 2 * half + 1
-    o = np.arange(-half - 1, half + 2, dtype=np.float64)  # one extra ring for the gradients
-    ou, ov = np.meshgrid(o, o)  # (p+2, p+2): ou varies along columns
+    q = 2 * half + 3  # one extra ring for the gradients
+    o = np.arange(-half - 1, half + 2, dtype=np.float32)
     Ainv = np.stack([A[:, 1, 1], -A[:, 0, 1], -A[:, 1, 0], A[:, 0, 0]], axis=1).reshape(-1, 2, 2)
-    Ainv /= det2(A)[:, None, None]  # (N, 2, 2) inverse
-    mx = uv0[:, 0, None, None] + Ainv[:, 0, 0, None, None] * ou + Ainv[:, 0, 1, None, None] * ov
-    my = uv0[:, 1, None, None] + Ainv[:, 1, 0, None, None] * ou + Ainv[:, 1, 1, None, None] * ov
-    q = p + 2
+    Ainv = (Ainv / det2(A)[:, None, None]).astype(np.float32)  # (N, 2, 2) inverse
+    c = np.asarray(uv0, np.float32)
+    m = np.empty((n, q, q, 2), np.float32)  # one two-channel (u, v) map; o_u along columns
+    m[..., 0] = c[:, 0, None, None] + Ainv[:, 0, 0, None, None] * o[None, None, :]
+    m[..., 0] += Ainv[:, 0, 1, None, None] * o[None, :, None]
+    m[..., 1] = c[:, 1, None, None] + Ainv[:, 1, 0, None, None] * o[None, None, :]
+    m[..., 1] += Ainv[:, 1, 1, None, None] * o[None, :, None]
     big = cv2.remap(
-        ref,
-        mx.reshape(n * q, q).astype(np.float32),
-        my.reshape(n * q, q).astype(np.float32),
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_REPLICATE,
+        ref, m.reshape(n * q, q, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     ).reshape(n, q, q)
     return Templates.from_ringed(big.astype(np.float32))
 
@@ -728,6 +726,7 @@ class KLTTracker:
         self._ref_gray = to_gray(rgb)
         self._ref_f32 = self._ref_gray.astype(np.float32)
         self._nbrs = tracked_neighbours(ids, uv0, faces, max_neighbours=cfg.max_neighbours)
+        self._near_list = _nearest_lists(uv0, 48)
         self._win = (cfg.win_px, cfg.win_px)
         self._criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, cfg.lk_iters, cfg.lk_eps)
         self._prev_gray = self._ref_gray
@@ -991,16 +990,7 @@ class KLTTracker:
         miss = np.flatnonzero(~np.isfinite(pred).all(axis=1))
         iu = np.flatnonzero(use)
         if miss.size and iu.size >= 3:
-            k = min(k_nearest, iu.size)
-            kq = min(k + 2, iu.size)
-            dist, idx = cKDTree(uv0[iu]).query(uv0[rows[miss]], k=kq)
-            # Never a vertex's own measurement (nor one at the same reference pixel): the
-            # first k at a positive distance, -1 where fewer.
-            pos = dist > 0
-            first = np.argsort(~pos, axis=1, kind="stable")[:, :k]
-            near = np.where(
-                np.take_along_axis(pos, first, 1), iu[np.take_along_axis(idx, first, 1)], -1
-            )  # (L, k) vertex indices
+            near = self._nearest_usable(rows[miss], use, min(k_nearest, iu.size))
             p2, _, _, A2 = local_affine(uv0, uv, near, use, return_A=True, rows=rows[miss])
             pred[miss], A[miss] = p2, A2
         still = ~np.isfinite(pred).all(axis=1)
@@ -1008,6 +998,32 @@ class KLTTracker:
             pred[still] = apply_homography(H, uv0[rows[still]])
             A[still] = homography_jacobian(H, uv0[rows[still]])
         return pred, A
+
+    def _nearest_usable(self, rows: np.ndarray, use: np.ndarray, k: int) -> np.ndarray:
+        """(L, k) the k vertices in ``use`` nearest in the reference image to each of ``rows``
+        (never the vertex itself nor one at the same reference pixel; -1 where fewer).
+
+        From the lists of nearest vertices made at registration; rows whose list holds fewer
+        than k usable ones are searched in a k-d tree of all usable vertices.
+        """
+        cand = self._near_list[rows]  # (L, M)
+        ok = (cand >= 0) & use[np.maximum(cand, 0)]
+        take = ok & (np.cumsum(ok, axis=1) <= k)
+        full = take.sum(axis=1) == k
+        near = np.full((rows.size, k), -1)
+        near[full] = cand[full][take[full]].reshape(-1, k)
+        short = np.flatnonzero(~full)
+        if short.size:
+            iu = np.flatnonzero(use)
+            kq = min(k + 2, iu.size)
+            dist, idx = cKDTree(self._uv0[iu]).query(self._uv0[rows[short]], k=kq)
+            dist, idx = dist.reshape(short.size, kq), idx.reshape(short.size, kq)
+            pos = dist > 0
+            first = np.argsort(~pos, axis=1, kind="stable")[:, :k]
+            near[short] = np.where(
+                np.take_along_axis(pos, first, 1), iu[np.take_along_axis(idx, first, 1)], -1
+            )
+        return near
 
     def _refine_homography(
         self, gray: np.ndarray, guess: np.ndarray, H: np.ndarray
@@ -1120,6 +1136,20 @@ class KLTTracker:
     def _require(self) -> None:
         if not self._registered:
             raise RuntimeError("KLTTracker.update() called before register(frame, ids, uv0_px)")
+
+
+def _nearest_lists(uv0: np.ndarray, m: int) -> np.ndarray:
+    """(N, m) indices of each point's m nearest others (at a positive distance), -1 padded."""
+    n = uv0.shape[0]
+    kq = min(n, m + 4)
+    dist, idx = cKDTree(uv0).query(uv0, k=kq)
+    dist, idx = dist.reshape(n, kq), idx.reshape(n, kq)
+    pos = dist > 0
+    first = np.argsort(~pos, axis=1, kind="stable")[:, :m]
+    out = np.where(np.take_along_axis(pos, first, 1), np.take_along_axis(idx, first, 1), -1)
+    if out.shape[1] < m:
+        out = np.concatenate([out, np.full((n, m - out.shape[1]), -1)], axis=1)
+    return out
 
 
 def _index(frame: Any) -> int:
