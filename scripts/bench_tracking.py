@@ -218,9 +218,22 @@ def run_accuracy(
     }
 
 
-def run_timing(counts: list[int], n_frames: int, liver_vertices: int, cfg: KLTConfig) -> list:
-    """ms per update at 320x240, one OpenCV thread, on pre-rendered breathing frames."""
-    run = FreeCameraRun("breathing", 320, 240, liver_vertices, n_frames / 30.0)
+def run_timing(
+    counts: list[int],
+    n_frames: int,
+    liver_vertices: int,
+    cfg: KLTConfig,
+    passes: int = 3,
+    path_s: float = 20.0,
+) -> list:
+    """ms per update at 320x240, one OpenCV thread, on pre-rendered breathing frames.
+
+    The camera is on the accuracy runs' path (one circle in ``path_s``); the first
+    ``n_frames`` frames are tracked ``passes`` times from registration. Reported: the median
+    and p90 over all frames of all passes, the best pass's median (this machine's timings
+    drift by tens of per cent over minutes), and the mean number of valid vertices.
+    """
+    run = FreeCameraRun("breathing", 320, 240, liver_vertices, max(path_s, n_frames / 30.0))
     sc = run.scene
     f0 = run.render()
     V0 = sc.liver_surface_vertices_world()
@@ -236,20 +249,27 @@ def run_timing(counts: list[int], n_frames: int, liver_vertices: int, cfg: KLTCo
             silhouette_margin_px=4,
             min_texture_quantile=0.0,
         )
-        tr = KLTTracker(cfg)
-        tr.register(f0, ids, uv0, sc.liver.faces)
-        ms = []
-        for f in frames:
-            t0 = time.perf_counter()
-            tr.update(f)
-            ms.append(1e3 * (time.perf_counter() - t0))
-        ms = np.asarray(ms[3:])
+        per_pass, n_valid = [], []
+        for _ in range(passes):
+            tr = KLTTracker(cfg)
+            tr.register(f0, ids, uv0, sc.liver.faces)
+            ms = []
+            for f in frames:
+                t0 = time.perf_counter()
+                res = tr.update(f)
+                ms.append(1e3 * (time.perf_counter() - t0))
+                n_valid.append(int(res.valid.sum()))
+            per_pass.append(np.asarray(ms[3:]))
+        ms = np.concatenate(per_pass)
         out.append(
             {
                 "requested": count,
                 "tracked": int(len(ids)),
+                "valid_mean": float(np.mean(n_valid)),
+                "passes": passes,
                 "ms_median": float(np.median(ms)),
                 "ms_p90": float(np.percentile(ms, 90)),
+                "ms_best_pass_median": float(min(np.median(m) for m in per_pass)),
                 "ms_min": float(ms.min()),
             }
         )
@@ -287,10 +307,15 @@ def markdown(results: list, timing: list, meta: dict) -> str:
             f"{r['update_ms_median']:.2f} |"
         )
     if timing:
-        lines += ["", "| vertices | ms/frame median | p90 | min |", "|---|---|---|---|"]
+        lines += [
+            "",
+            "| vertices tracked | valid (mean) | ms/frame median | p90 | best pass median |",
+            "|---|---|---|---|---|",
+        ]
         for t in timing:
             lines.append(
-                f"| {t['tracked']} | {t['ms_median']:.2f} | {t['ms_p90']:.2f} | {t['ms_min']:.2f} |"
+                f"| {t['tracked']} | {t['valid_mean']:.0f} | {t['ms_median']:.2f} | "
+                f"{t['ms_p90']:.2f} | {t['ms_best_pass_median']:.2f} |"
             )
     lines += [
         "",
@@ -343,7 +368,8 @@ def main(argv: list[str] | None = None) -> int:
     timing = run_timing(args.timing_counts, args.timing_frames, args.liver_vertices, cfg)
     for t in timing:
         print(
-            f"timing {t['tracked']:5d} vertices: {t['ms_median']:.2f} ms median, "
+            f"timing {t['tracked']:5d} vertices ({t['valid_mean']:.0f} valid): "
+            f"{t['ms_median']:.2f} ms median, "
             f"{t['ms_p90']:.2f} p90",
             flush=True,
         )

@@ -165,5 +165,7 @@ def test_config_rejects_bad_values():
         KLTConfig(win_px=8)
     with pytest.raises(ValueError, match="ncc_min"):
         KLTConfig(ncc_min=1.5)
+    with pytest.raises(ValueError, match="reference_width_px"):
+        KLTConfig(reference_width_px=0)
     with pytest.raises(ValueError, match="unknown KLTConfig key"):
         KLTConfig.from_dict({"window": 15})

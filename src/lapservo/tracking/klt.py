@@ -77,7 +77,10 @@ class KLTConfig:
         patch_px: side of the NCC patch (odd).
         ncc_min: minimum NCC of current vs (warped) reference patch, in [-1, 1].
         coherence_max_px: maximum distance between a vertex and its neighbours' local-affine
-            prediction.
+            prediction, for images ``reference_width_px`` wide; it scales with the image
+            width (local deformation residuals do: at 640x480, 2 px flagged 2.8 % of the
+            visible vertices on the combined scene, against 0.5 % at 320x240).
+        reference_width_px: image width at which ``coherence_max_px`` is given.
         min_area_ratio: a vertex whose local affine area ratio, divided by the global one, falls
             below this is treated as turned away (foreshortened) and invalid.
         border_px: vertices closer than this to the image border are invalid (the affine
@@ -111,6 +114,7 @@ class KLTConfig:
     patch_px: int = 11
     ncc_min: float = 0.9
     coherence_max_px: float = 2.0
+    reference_width_px: int = 320
     min_area_ratio: float = 0.25
     border_px: float = 0.0
     reacquire_frames: int = 2
@@ -141,6 +145,8 @@ class KLTConfig:
             raise bad("reference", "'affine' or 'homography'")
         if self.lk_iters_ref < 1:
             raise bad("lk_iters_ref", "integer >= 1")
+        if self.reference_width_px < 1:
+            raise bad("reference_width_px", "integer >= 1")
         if self.search_px < 0:
             raise bad("search_px", "integer >= 0")
         if self.max_coast_frames < 0:
@@ -867,19 +873,20 @@ class KLTTracker:
             uv0, pos, nbrs_c, cand, return_A=True, rows=i_c
         )
         resid = np.linalg.norm(pos - pred, axis=1)
-        coherent = ~(resid > cfg.coherence_max_px)  # NaN (too few neighbours) passes here
+        coh_px = cfg.coherence_max_px * self._hw[1] / cfg.reference_width_px
+        coherent = ~(resid > coh_px)  # NaN (too few neighbours) passes here
         if (cand & ~coherent).any():  # refit without the first pass's outliers
             pred[i_c], det[i_c], cnt[i_c], A_fit[i_c] = local_affine(
                 uv0, pos, nbrs_c, cand & coherent, return_A=True, rows=i_c
             )
             resid = np.linalg.norm(pos - pred, axis=1)
-            coherent = ~(resid > cfg.coherence_max_px)
+            coherent = ~(resid > coh_px)
         # Where too few neighbours are valid to judge, compare with the global homography
         # instead, with twice the tolerance (the homography ignores local deformation).
         lone = cand & ~np.isfinite(resid)
         if lone.any():
             r_h = np.linalg.norm(pos[lone] - apply_homography(H, uv0[lone]), axis=1)
-            coherent[lone] = r_h <= 2.0 * cfg.coherence_max_px
+            coherent[lone] = r_h <= 2.0 * coh_px
         area_ref = homography_area_ratio(H, uv0)
         flat = (det / area_ref) < cfg.min_area_ratio  # NaN -> False: cannot judge, keep
         # A coasting vertex must be confirmed by enough valid neighbours.
