@@ -1,19 +1,21 @@
 """Markerless vertex tracker: pyramidal Lucas-Kanade on the liver texture, with mesh checks.
 
-Per frame (all steps OpenCV / numpy, no ground truth):
+Per frame (all steps OpenCV / numpy, no ground truth; docs/tracking.md has the details):
 
-1. Frame-to-frame pyramidal LK (``cv2.calcOpticalFlowPyrLK``) of the currently valid vertices;
-   it only provides a good initial guess.
-2. A global homography reference -> current is fitted (RANSAC) on those guesses and the reference
-   image is warped by it, so that the reference appearance of every vertex is roughly aligned
-   with the current view (camera rotation, scale, perspective).
-3. Drift control: every vertex is re-tracked from the warped *reference* image to the current
-   image (LK with the guess as initial flow). Errors therefore do not accumulate over long runs.
-4. Checks: forward-backward error of that reference LK, normalised cross-correlation (NCC) of the
-   reference patch against the current patch, local-affine coherence with the mesh neighbours
-   (a vertex must land where the affine map fitted on its neighbours puts it), foreshortening
-   (the local affine area ratio against the global one collapses when the surface turns away),
-   and image borders.
+1. Frame-to-frame pyramidal LK (``cv2.calcOpticalFlowPyrLK``) of the currently valid vertices,
+   from a constant-velocity prediction: initial guesses, a robust homography reference ->
+   current, and the fallback ("coasting") track.
+2. Lost vertices are predicted from their tracked mesh neighbours (local affine maps fitted
+   reference -> current), and every vertex gets the local affine map of its neighbourhood.
+3. Drift control (default ``reference="affine"``): each vertex's reference patch, warped by its
+   local affine map, is re-found in the current image: OpenCV's LK on an atlas of the
+   templates, then inverse-compositional steps with a gain/offset model in numpy. Errors
+   therefore do not accumulate over long runs. (``reference="homography"``: OpenCV LK from the
+   reference image warped by the global homography instead.)
+4. Checks: convergence of that refinement, normalised cross-correlation (NCC) of template and
+   current patch, local-affine coherence with the mesh neighbours (a vertex must land where
+   the affine map fitted on its neighbours puts it), foreshortening (the local affine area
+   ratio against the global one collapses when the surface turns away), and image borders.
 5. Vertices failing a check are invalid; their position is predicted from valid neighbours
    (local affine from the reference positions) or, lacking neighbours, from the homography.
    An invalid vertex becomes valid again after passing every check on ``reacquire_frames``
