@@ -307,8 +307,9 @@ class Templates:
     """Per-vertex templates (N, p, p) float32 and what every LK step reuses.
 
     ``big`` has a one-pixel ring (N, p+2, p+2) (for :func:`lk_from_templates` and the
-    central-difference gradients); ``T`` is its inside, ``gx``, ``gy`` the gradients along u
-    and v; ``mean``, ``std`` (N,) its statistics. For steps on patches inside the image:
+    central-difference gradients); ``T`` (a view) is its inside and :meth:`gradients` its
+    gradients along u and v; ``mean``, ``std`` (N,) its statistics. For steps on patches
+    inside the image:
     ``G`` (N, 3, p*p) stacks the zero-mean unit-std template Tn and the gradients divided by
     ``std`` (gxn, gyn); ``sg`` (N, 2) the sums of gxn and gyn, ``gT`` (N, 2) those of gxn*Tn
     and gyn*Tn; ``hxx``, ``hxy``, ``hyy`` the Gauss-Newton Hessian and ``inv`` its inverse
@@ -317,9 +318,6 @@ class Templates:
     """
 
     big: np.ndarray
-    T: np.ndarray
-    gx: np.ndarray
-    gy: np.ndarray
     mean: np.ndarray
     std: np.ndarray
     G: np.ndarray
@@ -333,10 +331,9 @@ class Templates:
     @classmethod
     def from_ringed(cls, big: np.ndarray) -> Templates:
         """Build from ringed templates (N, p+2, p+2) float32."""
-        T = np.ascontiguousarray(big[:, 1:-1, 1:-1])
+        T = big[:, 1:-1, 1:-1]
         n, p = T.shape[0], T.shape[1]
-        gx = 0.5 * (big[:, 1:-1, 2:] - big[:, 1:-1, :-2])
-        gy = 0.5 * (big[:, 2:, 1:-1] - big[:, :-2, 1:-1])
+        gx, gy = _gradients(big)
         mean = T.mean(axis=(1, 2))
         Z = T - mean[:, None, None]
         std = np.sqrt(np.einsum("nij,nij->n", Z, Z) / float(p * p)) + 1e-6
@@ -349,10 +346,16 @@ class Templates:
         hyy = np.einsum("ni,ni->n", gyn, gyn)
         det = hxx * hyy - hxy * hxy
         inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
-        return cls(big, T, gx, gy, mean, std, G, sg, gT, hxx, hxy, hyy, inv)
+        return cls(big, mean, std, G, sg, gT, hxx, hxy, hyy, inv)
 
-    def __len__(self) -> int:
-        return self.T.shape[0]
+    @property
+    def T(self) -> np.ndarray:
+        """(N, p, p) the templates (a view of ``big``)."""
+        return self.big[:, 1:-1, 1:-1]
+
+    def gradients(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Central-difference gradients (n, p, p) along u and v of templates ``idx``."""
+        return _gradients(self.big[idx])
 
     def __getitem__(self, idx: np.ndarray) -> Templates:
         return Templates(*(getattr(self, f.name)[idx] for f in fields(self)))
@@ -360,6 +363,13 @@ class Templates:
     def __setitem__(self, idx: np.ndarray, other: Templates) -> None:
         for f in fields(self):
             getattr(self, f.name)[idx] = getattr(other, f.name)
+
+
+def _gradients(big: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Central differences along u and v of the insides of ringed patches (N, p+2, p+2)."""
+    return 0.5 * (big[:, 1:-1, 2:] - big[:, 1:-1, :-2]), 0.5 * (
+        big[:, 2:, 1:-1] - big[:, :-2, 1:-1]
+    )
 
 
 def affine_templates(ref: np.ndarray, uv0: np.ndarray, A: np.ndarray, half: int) -> Templates:
@@ -647,7 +657,7 @@ def _ic_lk_masked(
     """Inverse-compositional LK steps for templates ``sel`` (n,) at ``uv`` (n, 2) whose patches
     cross the image border: only the pixels inside count (at least ``min_inside`` of them,
     else the vertex fails: step = inf, NCC = -1). Returns positions, last step, NCC."""
-    T, gx, gy = tpl.T, tpl.gx, tpl.gy
+    T = tpl.T
     half = T.shape[1] // 2
     n = sel.size
     h, w = img.shape[:2]
@@ -672,8 +682,9 @@ def _ic_lk_masked(
 
         ix = sel[act]
         Tn, t_std = _masked_normalise(T[ix], m, cnt)
-        gxn = gx[ix] * m / t_std[:, None, None]
-        gyn = gy[ix] * m / t_std[:, None, None]
+        gx, gy = tpl.gradients(ix)
+        gxn = gx * m / t_std[:, None, None]
+        gyn = gy * m / t_std[:, None, None]
         hxx = (gxn * gxn).sum(axis=(1, 2))
         hxy = (gxn * gyn).sum(axis=(1, 2))
         hyy = (gyn * gyn).sum(axis=(1, 2))
