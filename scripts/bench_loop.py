@@ -14,6 +14,7 @@ import json
 import tempfile
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from lapservo.loop import STAGES, run_closed_loop
@@ -25,6 +26,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--out", type=Path, default=Path("out/bench_loop.json"))
     args = ap.parse_args(argv)
+    cv2.setNumThreads(1)  # as the lapservo CLI does (OPENCV_FOR_THREADS_NUM=1)
     scene, run = demo_configs()
     rows = []
     for w, h in ((320, 240), (640, 480)):

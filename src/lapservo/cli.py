@@ -19,7 +19,14 @@ from pathlib import Path
 # lapservo's matrices are small (6 x 2N normal equations, 6x6 solves): multi-threaded BLAS only adds
 # overhead there (measured 5x slower on 2 threads), and the second core is better left to rendering.
 # Must be set before numpy is imported; a user's explicit setting wins.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+# The same holds for OpenCV's thread pool on the tracker's many small calls (one thread: about
+# 15-20 % faster per frame than two here).
+for _var in (
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "OPENCV_FOR_THREADS_NUM",
+):
     os.environ.setdefault(_var, "1")
 
 _SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
