@@ -798,7 +798,7 @@ class KLTTracker:
         if cfg.frame_to_frame:
             p_ff, ff_ok = self._frame_to_frame(gray)
         else:
-            p_ff, ff_ok = self._uv.copy(), np.zeros(n, bool)
+            p_ff, ff_ok = self._uv + self._vel, np.zeros(n, bool)  # constant velocity
             p_ff[~was] = np.nan
         have = ff_ok if cfg.frame_to_frame else was
         if cfg.frame_to_frame and have.sum() >= 8:
