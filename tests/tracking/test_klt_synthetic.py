@@ -56,6 +56,33 @@ def test_breathing_motion_within_goals(tex, grid):
     assert valid_frac >= 0.95
 
 
+@pytest.mark.parametrize(
+    "cfg",
+    [KLTConfig(frame_to_frame=False), KLTConfig(reference="homography")],
+    ids=["no-frame-to-frame", "homography-reference"],
+)
+def test_cheaper_modes_track_breathing(tex, grid, cfg):
+    """The documented cheaper settings still track the breathing motion within the goals."""
+    pts, faces = grid
+    maps = [S.breathing_map(k / 30.0, amp_px=8.0) for k in range(1, 61)]
+    _, out = _track(tex, pts, faces, maps, cfg=cfg)
+    err = np.concatenate([np.linalg.norm(r.uv_px - gt, axis=1)[r.valid] for r, gt, _ in out])
+    assert np.median(err) < 0.5 and (err > 3.0).mean() < 0.01
+    assert np.mean([r.valid.mean() for r, _, _ in out]) >= 0.9
+
+
+def test_same_input_gives_the_same_output(tex, grid):
+    """Deterministic: two trackers on the same frames agree bit for bit (robust homography
+    fits included)."""
+    pts, faces = grid
+    maps = [S.breathing_map(k / 30.0, amp_px=8.0) for k in range(1, 31)]
+    paint = lambda img, k: S.paint_bar(img, x0_px=-40.0 + 6.0 * k, width_px=30.0)  # noqa: E731
+    runs = [_track(tex, pts, faces, maps, paint=paint)[1] for _ in range(2)]
+    for (a, _, _), (b, _, _) in zip(*runs, strict=True):
+        assert np.array_equal(a.uv_px, b.uv_px) and np.array_equal(a.valid, b.valid)
+        assert np.array_equal(a.confidence, b.confidence)
+
+
 def test_no_drift_over_a_long_run(tex, grid):
     """Periodic motion for 20 s at 30 Hz: the error at the end is as small as at the start."""
     pts, faces = grid
