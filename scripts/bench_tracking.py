@@ -290,7 +290,12 @@ def markdown(results: list, timing: list, meta: dict) -> str:
         "",
         f"{meta['date']} on {meta['machine']}; OpenCV {meta['opencv']}, one OpenCV thread; "
         f"{meta['duration_s']:.0f} s per run at 30 Hz; camera on a 10 mm circle about the "
-        "trocar; errors against the projection of the simulated rendered-surface points.",
+        "trocar; errors against the projection of the simulated rendered-surface points."
+        + (
+            f" Accuracy runs from {meta['accuracy_date']}; the timing table rerun then."
+            if meta.get("accuracy_date")
+            else ""
+        ),
         "",
         "| scene | size | tracked | median px | p95 px | max px | valid of visible | "
         "valid >3 px | hidden v-frames | hidden flagged | recovery frames (med/max) | ms/frame |",
@@ -337,11 +342,21 @@ def main(argv: list[str] | None = None) -> int:
         "--liver-vertices",
         type=int,
         default=20000,
-        help="surface vertices of the generated liver (20000 gives ~1000 visible)",
+        help="surface vertices of the generated liver in the accuracy runs",
+    )
+    ap.add_argument(
+        "--timing-liver-vertices",
+        type=int,
+        default=30000,
+        help="liver of the timing runs (30000: 1000 vertices qualify for tracking)",
     )
     ap.add_argument("--timing-counts", nargs="*", type=int, default=[100, 300, 1000])
     ap.add_argument("--timing-frames", type=int, default=90)
-    ap.add_argument("--timing-only", action="store_true", help="only the ms/frame table")
+    ap.add_argument(
+        "--timing-only",
+        action="store_true",
+        help="only the ms/frame table (the accuracy results already in --json are kept)",
+    )
     ap.add_argument("--json", default="docs/bench_tracking.json")
     ap.add_argument("--md", default="docs/bench_tracking.md")
     args = ap.parse_args(argv)
@@ -350,6 +365,10 @@ def main(argv: list[str] | None = None) -> int:
     cv2.setNumThreads(1)
     cfg = KLTConfig()
     results = []
+    previous_meta = None
+    if args.timing_only and args.json and Path(args.json).exists():
+        old = json.loads(Path(args.json).read_text())
+        results, previous_meta = old.get("accuracy", []), old.get("meta")
     for size in [] if args.timing_only else args.sizes:
         w, h = (int(v) for v in size.lower().split("x"))
         for name in args.scenes:
@@ -365,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['update_ms_median']:.2f} ms  [{r['wall_s']:.0f} s]",
                 flush=True,
             )
-    timing = run_timing(args.timing_counts, args.timing_frames, args.liver_vertices, cfg)
+    timing = run_timing(args.timing_counts, args.timing_frames, args.timing_liver_vertices, cfg)
     for t in timing:
         print(
             f"timing {t['tracked']:5d} vertices ({t['valid_mean']:.0f} valid): "
@@ -380,7 +399,10 @@ def main(argv: list[str] | None = None) -> int:
         "opencv": cv2.__version__,
         "duration_s": args.duration,
         "config": KLTConfig().__dict__,
+        "timing_liver_vertices": args.timing_liver_vertices,
     }
+    if previous_meta is not None:
+        meta["accuracy_date"] = previous_meta.get("accuracy_date", previous_meta.get("date"))
     md = markdown(results, timing, meta)
     print(md)
     if args.json:
