@@ -65,9 +65,10 @@ class KLTConfig:
             median error on the benchmark scenes at 1.5x the warps).
         ff_win_px: window of the frame-to-frame LK (its result is mostly a guess: 9 instead
             of 11 changed valid fractions by 0.1-0.2 %).
-        lk_iters_ref, converge_px: most iterations of the affine refinement (a vertex stops
-            once its step is below 0.02 px) and the largest last step (px) counted as
-            converged.
+        lk_iters_ref, converge_px: most iterations of the affine refinement and the largest
+            last step (px) counted as converged.
+        ref_eps_px: the affine refinement stops once a step is below this (px; 0.02 gave the
+            same errors on the benchmark scenes at about 10 % more time).
         max_coast_frames: longest run of frames a vertex stays valid on its frame-to-frame
             track alone (3 s at 30 Hz).
         coast_ncc_min, coast_ncc_drop: coasting also needs the reference NCC to stay above
@@ -105,6 +106,7 @@ class KLTConfig:
     max_coast_frames: int = 90
     reference: str = "affine"
     lk_iters_ref: int = 10
+    ref_eps_px: float = 0.05
     template_tol: float = 0.02
     ff_win_px: int = 9
     converge_px: float = 0.1
@@ -157,7 +159,14 @@ class KLTConfig:
             raise bad("reacquire_frames", "integer >= 1")
         if self.max_neighbours < 3:
             raise bad("max_neighbours", "integer >= 3")
-        for name in ("fb_max_px", "coherence_max_px", "reacquire_max_px", "ransac_px", "lk_eps"):
+        for name in (
+            "fb_max_px",
+            "coherence_max_px",
+            "reacquire_max_px",
+            "ransac_px",
+            "lk_eps",
+            "ref_eps_px",
+        ):
             if not getattr(self, name) > 0:
                 raise bad(name, "> 0")
         if not 0.0 <= self.min_area_ratio < 1.0:
@@ -1134,7 +1143,13 @@ class KLTTracker:
         # The gain of a tracked vertex's template comes from its image patch last frame.
         known = (np.where(have, self._cur_mean, np.nan), np.where(have, self._cur_std, np.nan))
         r, step, scores, self._new_mean, self._new_std = refine_translation(
-            gray_f, tpl, guess, iters=cfg.lk_iters_ref, img_u8=gray, cur_stats=known
+            gray_f,
+            tpl,
+            guess,
+            iters=cfg.lk_iters_ref,
+            step_eps_px=cfg.ref_eps_px,
+            img_u8=gray,
+            cur_stats=known,
         )
         finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
         r[~finite] = guess[~finite]
