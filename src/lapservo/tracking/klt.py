@@ -292,7 +292,7 @@ def local_affine(
     P[~ok] = np.nan
     pred = P[:, 2, :]  # the translation, since the fit is centred on the vertex
     A = P[:, :2, :].transpose(0, 2, 1)  # current = A @ reference + b
-    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+    det = det2(A)
     if return_A:
         return pred, det, count, A
     return pred, det, count
@@ -322,8 +322,7 @@ class Templates:
     ``G`` (N, 3, p*p) stacks the zero-mean unit-std template Tn and the gradients divided by
     ``std`` (gxn, gyn); ``sg`` (N, 2) the sums of gxn and gyn, ``gT`` (N, 2) those of gxn*Tn
     and gyn*Tn; ``hxx``, ``hxy``, ``hyy`` the Gauss-Newton Hessian and ``inv`` its inverse
-    determinant (0 where singular). Index with an index array for a subset; assign a subset
-    with ``bank[idx] = other``.
+    determinant (0 where singular). Assign a subset with ``bank[idx] = other``.
     """
 
     big: np.ndarray
@@ -353,9 +352,7 @@ class Templates:
         hxx = np.einsum("ni,ni->n", gxn, gxn)
         hxy = np.einsum("ni,ni->n", gxn, gyn)
         hyy = np.einsum("ni,ni->n", gyn, gyn)
-        det = hxx * hyy - hxy * hxy
-        inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
-        return cls(big, mean, std, G, sg, gT, hxx, hxy, hyy, inv)
+        return cls(big, mean, std, G, sg, gT, hxx, hxy, hyy, _inverse_det(hxx, hxy, hyy))
 
     @property
     def T(self) -> np.ndarray:
@@ -365,9 +362,6 @@ class Templates:
     def gradients(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Central-difference gradients (n, p, p) along u and v of templates ``idx``."""
         return _gradients(self.big[idx])
-
-    def __getitem__(self, idx: np.ndarray) -> Templates:
-        return Templates(*(getattr(self, f.name)[idx] for f in fields(self)))
 
     def __setitem__(self, idx: np.ndarray, other: Templates) -> None:
         for f in fields(self):
@@ -547,9 +541,9 @@ def refine_translation(
     that cross the image border use only their pixels inside the image (at least
     ``min_inside`` of them, else the vertex fails: step = inf, NCC = -1).
 
-    With ``img_u8`` (the image as uint8), the iterations of the patches inside the image run in OpenCV (:func:`lk_from_templates`) and
-    up to three inverse-compositional steps with the full gain/offset model follow; otherwise
-    all iterations are numpy inverse-compositional LK.
+    With ``img_u8`` (the image as uint8), the iterations of the patches inside the image run
+    in OpenCV (:func:`lk_from_templates`) and up to three inverse-compositional steps with the
+    full gain/offset model follow; otherwise all iterations are numpy inverse-compositional LK.
 
     Returns the refined (N, 2) positions, the last step length (N,) in pixels, the NCC (N,)
     of template and image patch at the last sampled position (one step before the result),
@@ -632,15 +626,31 @@ def _ic_lk_full(
         score[act] = R[:, 0] / (sd * p2)  # sum(Tn) = 0
         bx = (R[:, 1] - m * tpl.sg[ix, 0]) / sd - tpl.gT[ix, 0]
         by = (R[:, 2] - m * tpl.sg[ix, 1]) / sd - tpl.gT[ix, 1]
-        inv, hxx, hxy, hyy = tpl.inv[ix], tpl.hxx[ix], tpl.hxy[ix], tpl.hyy[ix]
-        du = inv * (hyy * bx - hxy * by)
-        dv = inv * (hxx * by - hxy * bx)
+        du, dv = _gn_step(tpl.inv[ix], tpl.hxx[ix], tpl.hxy[ix], tpl.hyy[ix], bx, by)
         uv[act, 0] -= du
         uv[act, 1] -= dv
         step[act] = np.hypot(du, dv)
         mean[act], std[act] = m, sd
         act = act[~(step[act] < step_eps_px)]
     return uv, step, score, mean, std
+
+
+def _inverse_det(hxx: np.ndarray, hxy: np.ndarray, hyy: np.ndarray) -> np.ndarray:
+    """(N,) 1 / det of the 2x2 Gauss-Newton Hessians [[hxx, hxy], [hxy, hyy]]; 0 if singular."""
+    det = hxx * hyy - hxy * hxy
+    return np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
+
+
+def _gn_step(
+    inv: np.ndarray,
+    hxx: np.ndarray,
+    hxy: np.ndarray,
+    hyy: np.ndarray,
+    bx: np.ndarray,
+    by: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Newton translation step (du, dv) = H^-1 (bx, by), H given by its entries."""
+    return inv * (hyy * bx - hxy * by), inv * (hxx * by - hxy * bx)
 
 
 def _masked_normalise(
@@ -697,8 +707,7 @@ def _ic_lk_masked(
         hxx = (gxn * gxn).sum(axis=(1, 2))
         hxy = (gxn * gyn).sum(axis=(1, 2))
         hyy = (gyn * gyn).sum(axis=(1, 2))
-        det = hxx * hyy - hxy * hxy
-        inv = np.where(det > 1e-9, 1.0 / np.where(det > 1e-9, det, 1.0), 0.0)
+        inv = _inverse_det(hxx, hxy, hyy)
         In, _ = _masked_normalise(sample_patches(img, c, half), m, cnt)
         # NCC at the last sampled position: within the last step (<= step_eps_px for a
         # converged vertex) of the result, so no extra sampling pass is needed.
@@ -706,8 +715,7 @@ def _ic_lk_masked(
         e = In - Tn
         bx = np.einsum("nij,nij->n", gxn, e)
         by = np.einsum("nij,nij->n", gyn, e)
-        du = inv * (hyy * bx - hxy * by)
-        dv = inv * (hxx * by - hxy * bx)
+        du, dv = _gn_step(inv, hxx, hxy, hyy, bx, by)
         du[few] = 0.0
         dv[few] = 0.0
         uv[act, 0] -= du
@@ -768,7 +776,6 @@ class KLTTracker:
         self._A_prev = np.full((ids.size, 2, 2), np.nan)
         self._cur_mean = np.full(ids.size, np.nan)  # image patch statistics last frame
         self._cur_std = np.full(ids.size, np.nan)
-        self._new_mean = self._new_std = self._cur_mean
         self._ncc_prev = np.ones(ids.size)
         self._H = np.eye(3)
         self._half = cfg.patch_px // 2
@@ -836,9 +843,12 @@ class KLTTracker:
 
         # 2. Drift control: re-track every vertex against its reference appearance.
         if cfg.reference == "affine":
-            r, fb, ncc_ref, lk_ok, T_ref = self._refine_affine(gray, guess, have, H, A_in)
+            r, fb, ncc_ref, lk_ok, T_ref, p_mean, p_std = self._refine_affine(
+                gray, guess, have, H, A_in
+            )
         else:
             r, fb, ncc_ref, lk_ok, T_ref = self._refine_homography(gray, guess, H)
+            p_mean = p_std = np.full(n, np.nan)
 
         # 3. Appearance against the reference (NCC), forward-backward, agreement with the
         #    frame-to-frame track: "anchored" measurements.
@@ -919,9 +929,8 @@ class KLTTracker:
         valid = good & (was | (self._streak >= cfg.reacquire_frames))
         self._coast = np.where(valid & coasting, self._coast + 1, 0)
         self._A_prev = np.where(valid[:, None, None], A_fit, np.nan)
-        if cfg.reference == "affine":
-            self._cur_mean = np.where(valid & anchored, self._new_mean, np.nan)
-            self._cur_std = np.where(valid & anchored, self._new_std, np.nan)
+        self._cur_mean = np.where(valid & anchored, p_mean, np.nan)
+        self._cur_std = np.where(valid & anchored, p_std, np.nan)
 
         # 6. Positions: measurements where valid, neighbour predictions elsewhere.
         # Lost vertices in or near the image (by the homography) are re-predicted from the
@@ -1109,8 +1118,9 @@ class KLTTracker:
 
         The affine map of each vertex is fitted on its neighbours' guesses (reference ->
         current); without enough neighbours the homography's Jacobian is used. Returns the
-        positions, the last LK step (px, small when converged), the template NCC, ok and the
-        templates (N, p, p).
+        positions, the last LK step (px, small when converged), the template NCC, ok, the
+        templates (N, p, p) and the mean and std (N,) of the matched image patches (NaN where
+        none; they set the template gains next frame).
         """
         cfg = self.config
         uv0 = self._uv0
@@ -1142,7 +1152,7 @@ class KLTTracker:
             guess[lost] = search_templates(gray_f, tpl.T[lost], guess[lost], cfg.search_px)
         # The gain of a tracked vertex's template comes from its image patch last frame.
         known = (np.where(have, self._cur_mean, np.nan), np.where(have, self._cur_std, np.nan))
-        r, step, scores, self._new_mean, self._new_std = refine_translation(
+        r, step, scores, p_mean, p_std = refine_translation(
             gray_f,
             tpl,
             guess,
@@ -1154,7 +1164,8 @@ class KLTTracker:
         finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
         r[~finite] = guess[~finite]
         ok = finite & (step <= cfg.converge_px)
-        return r, np.where(finite, step, np.inf), np.where(finite, scores, -1.0), ok, tpl.T
+        step = np.where(finite, step, np.inf)
+        return r, step, np.where(finite, scores, -1.0), ok, tpl.T, p_mean, p_std
 
     # --- helpers ----------------------------------------------------------------------------
     def _in_image(self, uv: np.ndarray) -> np.ndarray:
