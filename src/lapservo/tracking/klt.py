@@ -574,15 +574,16 @@ def refine_translation(
         uv[inner], step[inner], score[inner], mean[inner], std[inner] = _ic_lk_full(
             img, tpl, inner, uv[inner], n_in, step_eps_px
         )
-        # Those that moved across the border are redone with the border model.
+        # Those that moved across the border are redone with the border model, from the start.
         out = inner[inside_fraction(uv[inner], half, w, h) < 1.0]
         uv[out] = np.asarray(uv_init, dtype=float)[out]
-        frac[out] = inside_fraction(uv[out], half, w, h)
         step[out], score[out], mean[out], std[out] = np.inf, -1.0, np.nan, np.nan
+    else:
+        out = inner[:0]
     # Patches crossing the border use their pixels inside (those with too few of them fail
     # without iterating). They start from the frame-to-frame track: 4 steps changed nothing
     # against 10 on the benchmark scenes (3 lost 0.2 % of valid points).
-    border = np.flatnonzero((frac < 1.0) & (frac >= min_inside))
+    border = np.union1d(np.flatnonzero((frac < 1.0) & (frac >= min_inside)), out)
     if border.size:
         uv[border], step[border], score[border] = _ic_lk_masked(
             img, tpl, border, uv[border], min(iters, 4), step_eps_px, min_inside
