@@ -34,6 +34,7 @@ import numpy as np
 from lapservo.camera import R_world_mj_from_cv
 from lapservo.config import SceneConfig, from_dict
 from lapservo.scene import build_scene
+from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.tracking import KLTConfig, KLTTracker, OracleTracker, select_vertices
 from lapservo.trajectory import RCMFrame, RCMPose, Trajectory
 
@@ -62,12 +63,6 @@ SCENES = {
         },
     },
 }
-
-
-def _quat_wxyz(R: np.ndarray) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return q
 
 
 class FreeCameraRun:
@@ -111,7 +106,7 @@ class FreeCameraRun:
     def _set_camera(self, t_s: float) -> None:
         T = self.traj.T_world_cam(t_s)
         self.scene.data.mocap_pos[self.mocap] = T[:3, 3]
-        self.scene.data.mocap_quat[self.mocap] = _quat_wxyz(R_world_mj_from_cv(T[:3, :3]))
+        self.scene.data.mocap_quat[self.mocap] = mat_to_quat_wxyz(R_world_mj_from_cv(T[:3, :3]))
 
     def render(self):
         return self.renderer.render(self.scene.data, self.index)

@@ -8,13 +8,8 @@ import numpy as np
 from lapservo.camera import R_world_mj_from_cv
 from lapservo.config import SceneConfig, from_dict
 from lapservo.scene import build_scene
+from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.trajectory import RCMFrame, RCMPose, Trajectory
-
-
-def quat_wxyz(R: np.ndarray) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return q
 
 
 class SceneRun:
@@ -62,10 +57,10 @@ class SceneRun:
     def _place(self) -> None:
         T = self.traj.T_world_cam(self.scene.time_s)
         self.d.mocap_pos[self.scope] = T[:3, 3]
-        self.d.mocap_quat[self.scope] = quat_wxyz(R_world_mj_from_cv(T[:3, :3]))
+        self.d.mocap_quat[self.scope] = mat_to_quat_wxyz(R_world_mj_from_cv(T[:3, :3]))
         if self.probe_T is not None:
             self.d.mocap_pos[self.probe] = self.probe_T[:3, 3]
-            self.d.mocap_quat[self.probe] = quat_wxyz(self.probe_T[:3, :3])
+            self.d.mocap_quat[self.probe] = mat_to_quat_wxyz(self.probe_T[:3, :3])
         mujoco.mj_forward(self.m, self.d)
 
     def instrument_at(self, lateral_m: float, depth_m: float = 0.06) -> None:
@@ -86,7 +81,7 @@ class SceneRun:
         for _ in range(self.steps):
             T = self.traj.T_world_cam(self.scene.time_s)
             self.d.mocap_pos[self.scope] = T[:3, 3]
-            self.d.mocap_quat[self.scope] = quat_wxyz(R_world_mj_from_cv(T[:3, :3]))
+            self.d.mocap_quat[self.scope] = mat_to_quat_wxyz(R_world_mj_from_cv(T[:3, :3]))
             self.scene.step()
         self.index += 1
         return self.render()

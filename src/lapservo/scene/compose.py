@@ -32,6 +32,7 @@ from dm_control import mjcf
 from lapservo.camera import R_world_mj_from_cv
 from lapservo.config import SceneConfig, load_scene_config, resolve_liver_source
 from lapservo.scene import deform, liver_flex
+from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.scene.liver import LiverMesh, generate_liver_mesh
 from lapservo.scene.texture import make_liver_texture, texture_png_bytes
 
@@ -39,12 +40,6 @@ MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
 ARENA_XML = MODELS_DIR / "arena.xml"
 FREE_CAMERA_NAME = "scope_camera"
 FREE_CAM_SITE_NAME = "scope_camera_site"
-
-
-def _quat_from_R(R: np.ndarray) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(R, dtype=float).reshape(9))
-    return q
 
 
 def _rot_z_to(d: np.ndarray) -> np.ndarray:
@@ -284,13 +279,15 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     centre = mesh_w.vertices.mean(axis=0)
     patient = root.find("body", "patient")
     patient.pos = [centre[0], centre[1], 0.0]
-    patient.quat = _quat_from_R(np.column_stack([T_wl[:3, 0], T_wl[:3, 1], [0, 0, 1]]))
+    patient.quat = mat_to_quat_wxyz(np.column_stack([T_wl[:3, 0], T_wl[:3, 1], [0, 0, 1]]))
     top = max(zmin - 0.005, 0.05)  # posterior wall top just under the liver
     root.find("geom", "posterior_wall").pos = [0.0, 0.0, top - 0.02]
     root.find("geom", "table").pos = [0.0, 0.0, max(top - 0.06, 0.02)]
     wall = root.find("body", "abdominal_wall")
     wall.pos = trocar.tolist()
-    root.find("geom", "trocar").quat = _quat_from_R(_rot_z_to(np.asarray(home["shaft_axis_world"])))
+    root.find("geom", "trocar").quat = mat_to_quat_wxyz(
+        _rot_z_to(np.asarray(home["shaft_axis_world"]))
+    )
     if mesh_w.vertices[:, 2].max() > trocar[2] - 0.01:
         raise ValueError(
             f"liver top ({mesh_w.vertices[:, 2].max():.3f} m) is not below the abdominal wall at "
@@ -314,7 +311,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         name=liver_flex.BASE_BODY,
         mocap=True,
         pos=T_wl[:3, 3].tolist(),
-        quat=_quat_from_R(T_wl[:3, :3]),
+        quat=mat_to_quat_wxyz(T_wl[:3, :3]),
     )
     params = liver_flex.FlexParams(
         young_pa=cfg.liver.young_pa,
@@ -350,7 +347,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
             name="scope",
             mocap=True,
             pos=T_world_cam[:3, 3].tolist(),
-            quat=_quat_from_R(R_mj),
+            quat=mat_to_quat_wxyz(R_mj),
         )
         scope.add("camera", name=FREE_CAMERA_NAME, fovy=45.0)
         scope.add("site", name=FREE_CAM_SITE_NAME, size=[0.003], group=3)
@@ -428,7 +425,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     )
     if probe is not None:
         d_w = T_wl[:3, :3] @ probe.dir_liver
-        probe.quat_world = _quat_from_R(_rot_z_to(-d_w))
+        probe.quat_world = mat_to_quat_wxyz(_rot_z_to(-d_w))
     scene = Scene(
         model=model,
         data=data,

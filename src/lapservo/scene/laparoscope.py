@@ -51,8 +51,8 @@ def R_scope_cv(scope_type: str) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _mat_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3, 3) -> unit quaternion (w, x, y, z) with w >= 0."""
+def mat_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3, 3) -> unit quaternion (w, x, y, z) with w >= 0 (MuJoCo's order)."""
     import mujoco
 
     q = np.zeros(4)
@@ -98,7 +98,7 @@ def build_laparoscope(
     root.find("site", "tip").pos = [0.0, 0.0, z_tip]
 
     R_cv = R_scope_cv(scope_type)
-    quat_mj = _mat_to_quat_wxyz(R_world_mj_from_cv(R_cv))
+    quat_mj = mat_to_quat_wxyz(R_world_mj_from_cv(R_cv))
     for el in (root.find("camera", "camera"), root.find("site", "camera_site")):
         el.pos = [0.0, 0.0, z_tip]
         el.quat = quat_mj
