@@ -28,6 +28,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lapservo.geometry import make_T, se3_inv, se3_log
+from lapservo.trocar import ScopeSpeedCaps
+
+_CAPS = ScopeSpeedCaps()
 
 
 def _rx(a: float) -> np.ndarray:
@@ -103,15 +106,23 @@ class RCMFrame:
 
 @dataclass(frozen=True)
 class PlanLimits:
-    """Feasibility limits of a plan (PARAMETERS.md: LapGym's pan/tilt +-40 deg and speed caps,
-    insertion 10-150 mm)."""
+    """Feasibility limits of a plan: LapGym's pan/tilt range +-40 deg, insertion 10-150 mm, and
+    the scope speed caps of :class:`lapservo.trocar.ScopeSpeedCaps` (checked per RCM coordinate:
+    pan, tilt, roll, insertion)."""
 
     pan_tilt_max_deg: float = 40.0
     depth_min_m: float = 0.010
     depth_max_m: float = 0.150
-    pan_tilt_speed_deg_s: float = 20.0
-    roll_speed_deg_s: float = 30.0
-    insertion_speed_m_s: float = 0.035
+    pan_tilt_speed_deg_s: float = _CAPS.pan_tilt_deg_s
+    roll_speed_deg_s: float = _CAPS.roll_deg_s
+    insertion_speed_m_s: float = _CAPS.insertion_m_s
+
+    @property
+    def speed_caps(self) -> ScopeSpeedCaps:
+        """These speed caps as a :class:`lapservo.trocar.ScopeSpeedCaps`."""
+        return ScopeSpeedCaps(
+            self.pan_tilt_speed_deg_s, self.roll_speed_deg_s, self.insertion_speed_m_s
+        )
 
 
 @dataclass

@@ -242,7 +242,7 @@ def test_points_fast_path_equals_mesh_solve(mode):
 
 
 def test_rcm_basis_keeps_the_shaft_through_the_trocar_and_restricted_ls_is_exact():
-    from lapservo.control import rcm_twist_basis
+    from lapservo.trocar import rcm_twist_basis
 
     rng = np.random.default_rng(7)
     trocar = np.array([0.1, -0.05, 0.4])

@@ -94,3 +94,10 @@ def test_waypoints_and_bad_input():
         )
     with pytest.raises(ValueError, match="not one of"):
         Trajectory(fr, "spiral", 4.0, RCMPose(0, 0, 0, 0.07))
+
+
+def test_plan_speed_caps_come_from_the_trocar_module():
+    from lapservo.trocar import ScopeSpeedCaps
+
+    assert PlanLimits().speed_caps == ScopeSpeedCaps()
+    assert PlanLimits(roll_speed_deg_s=10.0).speed_caps.roll_deg_s == 10.0

@@ -28,6 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# Defined in lapservo.trocar; re-exported because lapservo.control's __init__ imports it from here.
+from lapservo.trocar import rcm_twist_basis as rcm_twist_basis
+
 RANK_CASES = ("full_column", "full_row", "none")
 
 
@@ -72,28 +75,6 @@ def _solve_normal(
     return None, None, rank, None
 
 
-def rcm_twist_basis(
-    T_world_cam: np.ndarray, trocar_world: np.ndarray, shaft_axis_world: np.ndarray
-):
-    """(6, 4) basis of the camera twists allowed by a trocar (remote centre of motion).
-
-    Columns: rotations about the trocar point (3, camera-frame angular velocity w, with the linear
-    part ``w x r``, r = camera origin minus trocar) and insertion along the shaft (1). Any
-    ``B @ u`` keeps the shaft through the trocar to first order.
-    """
-    T = np.asarray(T_world_cam, dtype=float)
-    R = T[:3, :3]
-    r = R.T @ (T[:3, 3] - np.asarray(trocar_world, dtype=float))
-    a = R.T @ np.asarray(shaft_axis_world, dtype=float)
-    a = a / np.linalg.norm(a)
-    B = np.zeros((6, 4))
-    # w x r = -r x w = -[r]x w
-    B[:3, :3] = -np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-    B[3:, :3] = np.eye(3)
-    B[:3, 3] = a
-    return B
-
-
 def weighted_ls_correction(
     Ls: np.ndarray,
     errors: np.ndarray,
@@ -109,7 +90,7 @@ def weighted_ls_correction(
         weights: (P,) non-negative weights w_i.
         rank_tol: relative singular-value tolerance of the rank test.
         basis: optional (6, k) twist basis; the correction is restricted to its span
-            (e.g. :func:`rcm_twist_basis`), and the rank cases count k columns.
+            (e.g. :func:`lapservo.trocar.rcm_twist_basis`), and the rank cases count k columns.
     """
     L = np.asarray(Ls, dtype=float)
     e = np.asarray(errors, dtype=float)
