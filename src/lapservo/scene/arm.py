@@ -6,7 +6,8 @@ scene attaches to its world; :func:`build_arm_only_model` compiles the same elem
 
 Arm frame ("base" below): origin at the foot of the pedestal on the floor, z up; the Jaco base
 sits on top of the pedestal at ``(0, 0, pedestal_height_m)``. The home pose leans the scope
-sideways (+y by default), see :class:`ArmConfig`.
+sideways (+y by default), see :class:`ArmConfig` (defined in :mod:`lapservo.scene.arm_config`,
+re-exported here).
 
 Stable names, local to the arm model (the scene adds its attach prefix, ``jaco_arm/`` with
 dm_control's default; use :func:`arm_handles` to resolve them in any model):
@@ -29,18 +30,16 @@ Gravity is compensated (body ``gravcomp``), so the actuators only fight friction
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 import os
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from lapservo.camera import T_world_cam_from_mujoco
-from lapservo.scene.laparoscope import SCOPE_TYPES, build_laparoscope
+from lapservo.scene.arm_config import ArmConfig
+from lapservo.scene.laparoscope import build_laparoscope
 
 ARM_MODEL_NAME = "jaco_arm"
 JOINT_NAMES: tuple[str, ...] = tuple(f"joint_{i}" for i in range(1, 7))
@@ -65,147 +64,6 @@ def _jaco_xml_path() -> str:
     return os.path.join(
         os.path.dirname(dm_control.__file__), "third_party", "kinova", "jaco_arm.xml"
     )
-
-
-def _vec(value: Any, n: int, key: str) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"ArmConfig.{key} must be {n} numbers, got {value!r}") from exc
-    if arr.shape != (n,) or not np.isfinite(arr).all():
-        raise ValueError(f"ArmConfig.{key} must be {n} finite numbers, got {value!r}")
-    return tuple(float(x) for x in arr)
-
-
-@dataclass(frozen=True)
-class ArmConfig:
-    """Arm, scope and actuator settings (metres, radians unless the name says deg).
-
-    Defaults and sources (../shared/PARAMETERS.md):
-      - pedestal 0.3 m under the Jaco base keeps the wrist away from singularities ("Robot").
-      - scope 10 mm x 0.33 m (0.30-0.35 m allowed), 0 or 30 deg optics (30 deg: the general
-        surgery standard), fovy 45 deg ("Laparoscope and trocar").
-      - home insertion depth 70 mm inside the allowed 10-150 mm.
-      - actuator gains: chosen here (not from a source) for a ~50 rad/s closed-loop bandwidth on
-        the Jaco's large armature (4 kg m^2 large joints, 2 kg m^2 small joints); see
-        docs/robot.md for the tracking they give.
-      - joint torque caps 40 / 15 N m and speed caps 0.8 / 1.2 rad/s: assumed, of the order of a
-        Jaco-class arm (no source in PARAMETERS.md); the scope speed caps in lapservo.ik (20 deg/s
-        pan/tilt) keep the joints far below them.
-
-    Home pose: the shaft passes ``home_trocar_m`` (arm frame) leaning ``home_tilt_deg`` from the
-    vertical (tip down) towards the horizontal direction ``home_lean_azimuth_deg`` (0 = +x, away
-    from the robot; 90 = +y, sideways), inserted ``home_insertion_depth_m`` past it, with the
-    image x axis horizontal and the image top towards the lean. The default (trocar 0.35 m in
-    front of the pedestal, 0.35 m up, leaning 30 deg sideways) came out of a search over trocar
-    placements and lean directions: it maximizes the conditioning of pan/tilt/roll/insertion
-    (about 7x better than leaning straight away from the robot, where an 11 deg/s tilt needed
-    the wrist at 120 deg/s; docs/robot.md).
-    """
-
-    pedestal_height_m: float = 0.30
-    pedestal_radius_m: float = 0.07
-    scope_type: str = "30deg"
-    scope_length_m: float = 0.33
-    scope_diameter_m: float = 0.010
-    head_length_m: float = 0.06
-    camera_fovy_deg: float = 45.0
-    tip_light: bool = True
-    home_trocar_m: tuple[float, float, float] = (0.35, 0.0, 0.35)
-    home_tilt_deg: float = 30.0
-    home_lean_azimuth_deg: float = 90.0
-    home_insertion_depth_m: float = 0.07
-    kp_large: float = 10000.0
-    kp_small: float = 5000.0
-    kd_large: float = 400.0
-    kd_small: float = 200.0
-    torque_max_large_nm: float = 40.0
-    torque_max_small_nm: float = 15.0
-    joint_speed_max_large: float = 0.8
-    joint_speed_max_small: float = 1.2
-    continuous_joint_span_rad: float = math.pi
-    gravcomp: bool = True
-    scope_contype: int = 1
-    scope_conaffinity: int = 1
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "home_trocar_m", _vec(self.home_trocar_m, 3, "home_trocar_m"))
-
-        def rng(key: str, lo: float, hi: float) -> None:
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"ArmConfig.{key} must be a number in [{lo}, {hi}], got {v!r}")
-            if not lo <= v <= hi:
-                raise ValueError(f"ArmConfig.{key} = {v} is outside the allowed [{lo}, {hi}]")
-
-        if self.scope_type not in SCOPE_TYPES:
-            raise ValueError(
-                f"ArmConfig.scope_type must be one of {sorted(SCOPE_TYPES)}, "
-                f"got {self.scope_type!r}"
-            )
-        rng("pedestal_height_m", 0.0, 1.0)
-        rng("pedestal_radius_m", 0.02, 0.3)
-        rng("scope_length_m", 0.20, 0.45)
-        rng("scope_diameter_m", 0.003, 0.015)
-        rng("head_length_m", 0.0, 0.2)
-        rng("camera_fovy_deg", 10.0, 120.0)
-        rng("home_tilt_deg", 0.0, 60.0)
-        rng("home_lean_azimuth_deg", -360.0, 360.0)
-        rng("home_insertion_depth_m", 0.01, 0.15)
-        for key in ("kp_large", "kp_small"):
-            rng(key, 1.0, 1e6)
-        for key in ("kd_large", "kd_small"):
-            rng(key, 0.0, 1e5)
-        for key in ("torque_max_large_nm", "torque_max_small_nm"):
-            rng(key, 0.1, 1e4)
-        for key in ("joint_speed_max_large", "joint_speed_max_small"):
-            rng(key, 0.01, 10.0)
-        rng("continuous_joint_span_rad", 0.5, 2.0 * math.pi)
-        for key in ("tip_light", "gravcomp"):
-            if not isinstance(getattr(self, key), bool):
-                raise ValueError(f"ArmConfig.{key} must be true/false, got {getattr(self, key)!r}")
-        for key in ("scope_contype", "scope_conaffinity"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-                raise ValueError(f"ArmConfig.{key} must be an int bitmask >= 0, got {v!r}")
-        if self.home_insertion_depth_m >= self.scope_length_m:
-            raise ValueError(
-                f"ArmConfig.home_insertion_depth_m = {self.home_insertion_depth_m} must be less "
-                f"than scope_length_m = {self.scope_length_m}"
-            )
-
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any], where: str = "arm config") -> ArmConfig:
-        """Config from a dict (e.g. a TOML table); unknown keys -> ValueError naming ``where``."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(names)}")
-        try:
-            return cls(**dict(values))
-        except ValueError as exc:
-            raise ValueError(f"{where}: {exc}") from exc
-
-    @property
-    def oblique_deg(self) -> float:
-        return SCOPE_TYPES[self.scope_type]
-
-    @property
-    def tip_offset_m(self) -> float:
-        """Distance from the wrist flange to the scope tip along the shaft (m)."""
-        return self.head_length_m + self.scope_length_m
-
-    def kp(self) -> np.ndarray:
-        """(6,) position gains, N m / rad."""
-        return np.array([self.kp_large] * 3 + [self.kp_small] * 3)
-
-    def kd(self) -> np.ndarray:
-        """(6,) velocity gains, N m s / rad."""
-        return np.array([self.kd_large] * 3 + [self.kd_small] * 3)
-
-    def joint_speed_max(self) -> np.ndarray:
-        """(6,) joint speed caps, rad/s."""
-        return np.array([self.joint_speed_max_large] * 3 + [self.joint_speed_max_small] * 3)
 
 
 # --------------------------------------------------------------------------------------------
