@@ -194,5 +194,5 @@ def test_config_rejects_bad_values():
         KLTConfig(ncc_min=1.5)
     with pytest.raises(ValueError, match="reference_width_px"):
         KLTConfig(reference_width_px=0)
-    with pytest.raises(ValueError, match="unknown KLTConfig key"):
+    with pytest.raises(ValueError, match="unknown key 'window'"):
         KLTConfig.from_dict({"window": 15})
