@@ -1,65 +1,121 @@
-"""Benchmark the closed loop: per-stage time per camera frame and real-time factor.
+"""Benchmark the closed loop: per-stage time per camera frame and real-time factor, optionally
+side by side with another checkout of lapservo (e.g. the commit before a change).
 
-    MUJOCO_GL=egl python scripts/bench_loop.py [--seconds 5] [--out out/bench_loop.json]
+    MUJOCO_GL=egl python scripts/bench_loop.py [--seconds 5] [--repeats 3]
+        [--baseline /path/to/old/checkout] [--sizes 320x240,640x480] [--out out/bench_loop.json]
 
-Runs the demo scene (breathing + retraction, thesis controller, KLT) at 320x240 and 640x480,
-without the Rerun recording and with it, and prints the median stage times (ms per frame).
+Runs the demo scene (breathing + retraction, thesis controller, KLT) without and with the
+Rerun recording. Each configuration runs ``--repeats`` times, this code and the baseline
+alternating (each run in a fresh process, one BLAS/OpenCV thread), and the table gives medians.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import tempfile
+import os
+import subprocess
+import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from lapservo.loop import STAGES, run_closed_loop
-from lapservo.loop_cli import demo_configs
+HERE = Path(__file__).resolve().parents[1]
+
+# One run, printed as JSON. Works with this API (ClosedLoop) and the one before it
+# (run_closed_loop(scene_cfg, run_cfg, out) with loop_cli.demo_configs).
+_RUN = r"""
+import json, sys, tempfile, dataclasses
+from pathlib import Path
+import cv2, numpy as np
+cv2.setNumThreads(1)
+w, h, secs, record = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.argv[4] == "1"
+with tempfile.TemporaryDirectory() as tmp:
+    out = Path(tmp) if record else None
+    try:
+        from lapservo.cli import DEMO
+        from lapservo.config import config_from_dict
+        from lapservo.loop import run_closed_loop
+        cfg = config_from_dict(DEMO, "<demo>", ".", [f"render.width={w}", f"render.height={h}",
+            f"run.seconds={secs}", f"recording.enabled={'true' if record else 'false'}"])
+        res = run_closed_loop(cfg, out)
+    except ImportError:
+        from lapservo.loop import run_closed_loop
+        from lapservo.loop_cli import demo_configs
+        sc, rc = demo_configs()
+        sc = dataclasses.replace(sc, render=dataclasses.replace(sc.render, width=w, height=h))
+        rc = dataclasses.replace(rc, run=dataclasses.replace(rc.run, seconds=secs, record=record))
+        res = run_closed_loop(sc, rc, out)
+s = res.series
+stages = sorted(k[2:-3] for k in s if k.startswith("t_") and k.endswith("_ms"))
+print(json.dumps({"rtf": res.metrics["real_time_factor"], "frames": res.frames,
+    "roi_view_error_px": res.metrics["roi_view_error_px"]["mean"],
+    "stages_ms": {st: float(np.median(s[f"t_{st}_ms"])) for st in stages}}))
+"""
+
+
+def run_once(src: Path, w: int, h: int, seconds: float, record: bool) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(src / "src"), OPENBLAS_NUM_THREADS="1",
+               OMP_NUM_THREADS="1", OPENCV_FOR_THREADS_NUM="1")
+    env.setdefault("MUJOCO_GL", "egl")
+    p = subprocess.run(
+        [sys.executable, "-c", _RUN, str(w), str(h), str(seconds), "1" if record else "0"],
+        env=env, capture_output=True, text=True, timeout=1800, cwd=str(src),
+    )
+    if p.returncode != 0:
+        raise RuntimeError(f"benchmark run failed in {src}:\n{p.stderr[-3000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--baseline", type=Path, default=None, help="another lapservo checkout")
+    ap.add_argument("--sizes", default="320x240,640x480")
     ap.add_argument("--out", type=Path, default=Path("out/bench_loop.json"))
     args = ap.parse_args(argv)
-    cv2.setNumThreads(1)  # as the lapservo CLI does (OPENCV_FOR_THREADS_NUM=1)
-    scene, run = demo_configs()
+    sources = {"this": HERE}
+    if args.baseline is not None:
+        sources["baseline"] = args.baseline.resolve()
+    sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]
     rows = []
-    for w, h in ((320, 240), (640, 480)):
+    for w, h in sizes:
         for record in (False, True):
-            sc = dataclasses.replace(
-                scene, render=dataclasses.replace(scene.render, width=w, height=h)
-            )
-            rc = dataclasses.replace(
-                run, run=dataclasses.replace(run.run, seconds=args.seconds, record=record)
-            )
-            with tempfile.TemporaryDirectory() as tmp:
-                res = run_closed_loop(sc, rc, Path(tmp) if record else None)
-            s = res.series
-            row = {
-                "resolution": f"{w}x{h}",
-                "record": record,
-                "frames": res.frames,
-                "real_time_factor": res.metrics["real_time_factor"],
-                **{f"{st}_ms_median": float(np.median(s[f"t_{st}_ms"])) for st in STAGES},
-            }
-            row["total_ms_median"] = float(
-                np.median(np.sum([s[f"t_{st}_ms"] for st in STAGES], axis=0))
-            )
-            rows.append(row)
-    hdr = (
-        f"{'res':>8} {'rec':>4} " + " ".join(f"{s:>8}" for s in (*STAGES, "total")) + f" {'RTF':>5}"
-    )
-    print(hdr)
+            runs: dict = {k: [] for k in sources}
+            for _ in range(args.repeats):
+                for name, src in sources.items():  # alternate: the machine's drift hits both
+                    runs[name].append(run_once(src, w, h, args.seconds, record))
+            for name, rs in runs.items():
+                stages = sorted({st for r in rs for st in r["stages_ms"]})
+                rows.append({
+                    "code": name,
+                    "resolution": f"{w}x{h}",
+                    "record": record,
+                    "frames": rs[0]["frames"],
+                    "rtf_median": float(np.median([r["rtf"] for r in rs])),
+                    "rtf_all": [r["rtf"] for r in rs],
+                    "roi_view_error_px": [r["roi_view_error_px"] for r in rs],
+                    "stages_ms_median": {
+                        st: float(np.median([r["stages_ms"].get(st, np.nan) for r in rs]))
+                        for st in stages
+                    },
+                })
+    print(f"{'code':>9} {'res':>8} {'rec':>5} {'RTF':>6}  stages (median ms/frame)")
     for r in rows:
-        vals = " ".join(f"{r[f'{s}_ms_median']:8.2f}" for s in (*STAGES, "total"))
-        print(f"{r['resolution']:>8} {str(r['record']):>4} {vals} {r['real_time_factor']:5.2f}")
+        st = " ".join(f"{k} {v:.2f}" for k, v in r["stages_ms_median"].items())
+        print(f"{r['code']:>9} {r['resolution']:>8} {str(r['record']):>5} {r['rtf_median']:6.2f}  {st}")
+    if "baseline" in sources:
+        print("\nRTF ratio this / baseline (medians):")
+        for r in rows:
+            if r["code"] != "this":
+                continue
+            b = next(x for x in rows if x["code"] == "baseline" and x["resolution"] == r["resolution"]
+                     and x["record"] == r["record"])
+            print(f"  {r['resolution']} record={r['record']}: {r['rtf_median'] / b['rtf_median']:.3f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"benchmark": "closed_loop_stages", "rows": rows}, indent=1))
+    args.out.write_text(json.dumps({"benchmark": "closed_loop", "seconds": args.seconds,
+                                    "repeats": args.repeats, "rows": rows}, indent=1))
     print(f"wrote {args.out}")
     return 0
 

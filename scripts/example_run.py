@@ -1,4 +1,4 @@
-"""Example: build a scene, pick a controller, run the closed loop, save a Rerun recording.
+"""Example: build the loop once, reset it, step it frame by frame, then run it with a recording.
 
     MUJOCO_GL=egl python scripts/example_run.py --controller thesis --seconds 3 --out runs/example
 
@@ -10,9 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lapservo.config import BreathingSection, LiverSection, SceneConfig, load_scene_config
-from lapservo.loop import run_closed_loop
-from lapservo.run_config import ControllerSection, PlanSection, RunConfig, RunSection
+from lapservo.config import config_from_dict, load_config
+from lapservo.loop import ClosedLoop, run_closed_loop
 
 
 def main(argv=None) -> int:
@@ -23,23 +22,33 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("runs/example"))
     args = ap.parse_args(argv)
 
-    # 1. The scene: a file, or a config built in code.
+    # 1. The configuration tree: a file, or a table in code; --set-style overrides on top.
+    sets = [f"controller.name={args.controller!r}", f"run.seconds={args.seconds}", "run.seed=1"]
     if args.scene:
-        scene_cfg = load_scene_config(args.scene)
+        cfg = load_config(args.scene, sets)
     else:
-        scene_cfg = SceneConfig(
-            name="example",
-            liver=LiverSection(target_vertices=3000),
-            breathing=BreathingSection(enabled=True, amplitude_m=0.010, rate_hz=0.2),
+        cfg = config_from_dict(
+            {
+                "name": "example",
+                "liver": {"target_vertices": 1500},
+                "physics": {"timestep_s": 0.002},
+                "breathing": {"enabled": True, "amplitude_m": 0.010, "rate_hz": 0.2},
+                "plan": {"kind": "sweep", "duration_s": 6.0, "amplitude_m": 0.005},
+            },
+            "<example>",
+            overrides=sets,
         )
-    # 2. The run: a straight sweep of the scope tip, the chosen controller, KLT tracking.
-    run_cfg = RunConfig(
-        plan=PlanSection(kind="sweep", duration_s=6.0, amplitude_m=0.005),
-        controller=ControllerSection(name=args.controller),
-        run=RunSection(seconds=args.seconds, seed=1),
-    )
-    # 3. Run; metrics.json, summary.png and recording.rrd land in args.out.
-    result = run_closed_loop(scene_cfg, run_cfg, args.out, progress=True)
+    # 2. Build once, reset, and step by hand: each step returns a frozen FrameRecord.
+    with ClosedLoop(cfg) as loop:
+        ep = loop.reset(seed=1)
+        print(f"tracking {len(ep.vertex_ids)} vertices, {len(ep.faces)} triangles")
+        for _ in range(10):
+            rec = loop.step()
+        print(f"frame {rec.index}: ROI error {rec.metrics['roi_view_error_px']:.2f} px, "
+              f"twist {rec.twist_cam.round(4)}")
+        # 3. The same loop (reset, not rebuilt) driven by run_closed_loop with its observers:
+        #    metrics.json, summary.png and recording.rrd land in args.out.
+        result = run_closed_loop(cfg, args.out, loop=loop, progress=True)
     m = result.metrics
     print(
         f"{result.frames} frames; ROI view error mean {m['roi_view_error_px']['mean']:.2f} px, "

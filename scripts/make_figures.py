@@ -11,30 +11,30 @@ Writes ``readme.png``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from lapservo.cli import DEMO
+from lapservo.config import config_from_dict
 from lapservo.loop import run_closed_loop
-from lapservo.loop_cli import demo_configs
 
 
-def overlay(d: dict, scale: int = 2) -> np.ndarray:
-    """Scope image (RGB) upscaled with the points and triangles drawn on it."""
-    img = cv2.resize(d["frame"].rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+def overlay(rec, faces: np.ndarray, scale: int = 2) -> np.ndarray:
+    """Scope image (RGB) of a FrameRecord upscaled with the points and triangles drawn on it."""
+    img = cv2.resize(rec.frame.rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
     img = np.ascontiguousarray(img)
-    tr, out = d["track"], d["servo"]
-    uv = tr.uv_px * scale
+    out = rec.control
+    uv = rec.uv_tracked_px * scale
     if out.used.any():
         w = out.weights[out.used]
         top = max(float(np.percentile(w, 95)), 1e-9)
-        for f, wi in zip(d["faces"][out.used], w, strict=True):
+        for f, wi in zip(faces[out.used], w, strict=True):
             u = np.clip(wi / top, 0, 1)
             col = (int(255 * u), int(200 * u + 40), int(255 * (1 - u)))
             cv2.polylines(img, [np.round(uv[f]).astype(np.int32)], True, col, 1, cv2.LINE_AA)
-    for p, q in zip(d["uv_ref"] * scale, uv, strict=True):
+    for p, q in zip(rec.uv_ref_px * scale, uv, strict=True):
         cv2.line(
             img,
             tuple(np.round(p).astype(int)),
@@ -43,9 +43,9 @@ def overlay(d: dict, scale: int = 2) -> np.ndarray:
             1,
             cv2.LINE_AA,
         )
-    for p in d["uv_ref"] * scale:
+    for p in rec.uv_ref_px * scale:
         cv2.circle(img, tuple(np.round(p).astype(int)), 3, (0, 200, 255), 1, cv2.LINE_AA)
-    for p, ok in zip(uv, tr.valid, strict=True):
+    for p, ok in zip(uv, rec.valid, strict=True):
         cv2.circle(
             img,
             tuple(np.round(p).astype(int)),
@@ -68,19 +68,23 @@ def main(argv=None) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    scene, run = demo_configs()
-    run = dataclasses.replace(
-        run, run=dataclasses.replace(run.run, seconds=args.seconds, record=False)
-    )
     shots, series = {}, {}
     for name in ("open_loop", "thesis"):
-        rc = dataclasses.replace(run, controller=dataclasses.replace(run.controller, name=name))
+        cfg = config_from_dict(DEMO, "<demo>", ".", [f"run.seconds={args.seconds}",
+                                                      f"controller.name='{name}'"])
 
-        def grab(d, name=name):
-            if name not in shots and d["frame"].t_s >= args.at:
-                shots[name] = overlay(d)
+        class Grab:
+            def on_start(self, loop, name=name):
+                self.loop, self.name = loop, name
 
-        res = run_closed_loop(scene, rc, None, on_frame=grab)
+            def on_frame(self, loop, rec):
+                if self.name not in shots and rec.t_s >= args.at:
+                    shots[self.name] = overlay(rec, loop.episode.faces)
+
+            def on_end(self, loop, error):
+                pass
+
+        res = run_closed_loop(cfg, None, observers=[Grab()])
         series[name] = (np.array(res.series["t_s"]), np.array(res.series["roi_view_error_px"]))
     fig = plt.figure(figsize=(12, 6.6), constrained_layout=True)
     gs = fig.add_gridspec(2, 2, height_ratios=[3, 1.4])

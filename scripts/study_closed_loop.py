@@ -10,17 +10,15 @@ docs/results.md) and ``study.png`` (ROI view error per controller).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from lapservo.config import load_scene_config
+from lapservo.config import load_config
 from lapservo.control.servo import CONTROLLERS
 from lapservo.loop import run_closed_loop
-from lapservo.run_config import PlanSection, RunConfig, RunSection, load_run_config
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ("breathing", "retraction", "combined")
@@ -50,25 +48,24 @@ def main(argv=None) -> int:
     rows = []
     for scene_name in args.scenes.split(","):
         path = ROOT / "scenes" / f"{scene_name}.toml"
-        scene_cfg = load_scene_config(path)
-        scene_cfg = dataclasses.replace(
-            scene_cfg,
-            liver=dataclasses.replace(scene_cfg.liver, target_vertices=args.liver_vertices),
-        )
-        base = load_run_config(path)
         for plan_name in args.plans.split(","):
-            plan = PlanSection(duration_s=args.seconds, **PLANS[plan_name])
+            plan = {"duration_s": args.seconds, **PLANS[plan_name]}
             for variant, ctrl in [
                 (v, c) for v in args.variants.split(",") for c in args.controllers.split(",")
             ]:
-                rc = RunConfig(
-                    plan=plan,
-                    controller=dataclasses.replace(base.controller, name=ctrl, **_variant(variant)),
-                    tracker=dataclasses.replace(base.tracker, kind=args.tracker),
-                    run=RunSection(seconds=args.seconds, seed=args.seed, record=False),
-                )
+                sets = [
+                    f"liver.target_vertices={args.liver_vertices}",
+                    *(f"plan.{k}={json.dumps(v)}" for k, v in plan.items()),
+                    f"controller.name={json.dumps(ctrl)}",
+                    f"tracker.kind={json.dumps(args.tracker)}",
+                    f"run.seconds={args.seconds}",
+                    f"run.seed={args.seed}",
+                    "recording.enabled=false",
+                    *_variant(variant),
+                ]
+                cfg = load_config(path, sets)
                 t0 = time.perf_counter()
-                m = run_closed_loop(scene_cfg, rc, None).metrics
+                m = run_closed_loop(cfg).metrics
                 row = {
                     "scene": scene_name,
                     "plan": plan_name,
@@ -96,17 +93,17 @@ def main(argv=None) -> int:
     return 0
 
 
-def _variant(v: str) -> dict:
-    """Controller-section overrides of a named variant."""
+def _variant(v: str) -> list[str]:
+    """``--set`` overrides of a named variant."""
     if v == "none":
-        return {}
+        return []
     key, _, val = v.partition(":")
     if key == "noise":
-        return {"pixel_noise_px": float(val)}
+        return [f"tracker.pixel_noise_px={float(val)}"]
     if key == "latency":
-        return {"latency_s": float(val)}
+        return [f"controller.latency_s={float(val)}"]
     if key in ("depth", "interaction"):
-        return {key: val}
+        return [f"controller.{key}={json.dumps(val)}"]
     raise SystemExit(f"unknown variant {v!r}")
 
 

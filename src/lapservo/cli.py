@@ -1,44 +1,33 @@
-"""The ``lapservo`` command: one subcommand per job, each delegating to the library.
+"""The ``lapservo`` command: argparse subcommands, each a thin driver of the library.
 
-    lapservo replicate ch2|ch3|ch4|ch5|all --out DIR [--quick]
-    lapservo bench controller [--out FILE]
-    lapservo demo [--out DIR]        (the default closed-loop run, once it exists)
+    lapservo run SCENE [--controller SPEC] [--tracker SPEC] [--set KEY=VALUE ...] --out DIR
+    lapservo demo [--out DIR]                 the default closed-loop run, embedded defaults
+    lapservo compare SCENE --controllers a,b  several controllers, same scene and seed
+    lapservo config SCENE [--set ...]         the fully resolved configuration as TOML
+    lapservo replicate ch2|ch3|ch4|ch5|all    the thesis's experiments (free camera)
+    lapservo bench NAME                       benchmarks (from a source checkout)
 
-Subcommands import their modules lazily so ``lapservo --help`` stays fast.
+SCENE is a TOML file or the name of a packaged scene (``combined``, ``breathing``, ...).
+Every option that sets a configuration value goes through the same validation as the file.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import json
 import os
 import runpy
 import sys
 from pathlib import Path
 
-# lapservo's matrices are small (6 x 2N normal equations, 6x6 solves): multi-threaded BLAS only adds
-# overhead there (measured 5x slower on 2 threads), and the second core is better left to rendering.
-# Must be set before numpy is imported; a user's explicit setting wins.
-# The same holds for OpenCV's thread pool on the tracker's many small calls (one thread: about
-# 15-20 % faster per frame than two here).
-for _var in (
-    "OPENBLAS_NUM_THREADS",
-    "OMP_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "OPENCV_FOR_THREADS_NUM",
-):
+# lapservo's matrices are small (6 x 2N normal equations, 6x6 solves): multi-threaded BLAS only
+# adds overhead there (measured 5x slower on 2 threads), and the second core is better left to
+# rendering. The same holds for OpenCV's thread pool on the tracker's many small calls (one
+# thread: 15-20 % faster per frame than two). Set before numpy is imported; a user's setting wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM"):
     os.environ.setdefault(_var, "1")
 
 _SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
-
-#: Subcommands handled by a library module's ``main(argv) -> int``.
-_MODULE_COMMANDS = {
-    "replicate": ("lapservo.replicate", "Replicate the thesis's experiments (kinematic camera)."),
-    "run": ("lapservo.loop_cli", "Run one closed-loop scene (arm, scope, liver, tracker)."),
-    "demo": ("lapservo.loop_cli", "Run the default closed-loop demo."),
-    "compare": ("lapservo.loop_cli", "Compare controllers on one scene and seed."),
-}
-
 _BENCHES = {
     "controller": "bench_controller.py",
     "scene": "bench_scene.py",
@@ -46,20 +35,235 @@ _BENCHES = {
     "ik": "bench_ik.py",
     "loop": "bench_loop.py",
 }
+SUMMARY_KEYS = (
+    "roi_view_error_px",
+    "roi_tracked_view_error_px",
+    "view_error_px",
+    "pose_deviation_mm",
+    "pose_deviation_deg",
+    "rcm_error_mm",
+    "tracker_error_px",
+)
+
+#: The default demo, embedded (no file needed): breathing plus the thesis's 22 mm retraction of
+#: the superior medial region, a circular survey, the thesis controller, KLT tracking.
+DEMO = {
+    "name": "demo",
+    "liver": {"target_vertices": 1500},
+    "physics": {"timestep_s": 0.002},
+    "breathing": {"enabled": True},
+    "retraction": {"enabled": True, "start_s": 2.0, "ramp_s": 1.5, "hold_s": 2.0, "release_s": 1.5},
+    "plan": {"kind": "circle", "duration_s": 10.0},
+    "run": {"seconds": 10.0},
+}
 
 
-def _bench(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="lapservo bench", description="Run a benchmark script.")
-    ap.add_argument("name", choices=sorted(_BENCHES))
-    ns, rest = ap.parse_known_args(argv)
+def choose_gl_backend(environ=os.environ) -> str | None:
+    """Pick ``MUJOCO_GL=egl`` when there is no display (a headless shell), unless the user set
+    it; returns the backend chosen (None: left alone)."""
+    if environ.get("MUJOCO_GL"):
+        return None
+    if sys.platform.startswith("linux") and not (
+        environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY")
+    ):
+        environ["MUJOCO_GL"] = "egl"
+        environ.setdefault("PYOPENGL_PLATFORM", "egl")
+        return "egl"
+    return None
+
+
+# ----------------------------------------------------------------------------- parser
+
+
+def _version() -> str:
+    from lapservo import __version__
+
+    return __version__
+
+
+def build_parser() -> argparse.ArgumentParser:
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    ap = argparse.ArgumentParser(
+        prog="lapservo",
+        description="Visual servoing of an arm-held laparoscope on a deforming liver.",
+        formatter_class=fmt,
+        allow_abbrev=False,
+    )
+    ap.add_argument("-V", "--version", action="version", version=f"lapservo {_version()}")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def scene_arg(p):
+        p.add_argument("scene", help="scene TOML file, or a packaged scene name (e.g. combined)")
+
+    def config_opts(p):
+        p.add_argument(
+            "--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+            help="override any configuration key, e.g. --set controller.gain=3 (repeatable)",
+        )
+
+    def run_opts(p, single_controller=True):
+        if single_controller:
+            p.add_argument("--controller", metavar="SPEC", default=None,
+                           help="built-in name (open_loop, stacked, averaged, deformation, thesis)"
+                           " or 'package.module:Class' (default: the file's controller.name)")
+        p.add_argument("--tracker", metavar="SPEC", default=None,
+                       help="klt, truth or 'package.module:Class' (default: the file's tracker.kind)")
+        p.add_argument("--seconds", type=float, default=None, help="sim time (default: run.seconds)")
+        p.add_argument("--seed", type=int, default=None, help="seed (default: run.seed)")
+        config_opts(p)
+        p.add_argument("--out", type=Path, default=None,
+                       help="output folder (default: runs/<scene name>)")
+        p.add_argument("--no-record", action="store_true", help="skip the Rerun recording")
+        p.add_argument("--quiet", action="store_true", help="no progress output")
+
+    p = sub.add_parser("run", allow_abbrev=False, help="run one closed-loop scene", formatter_class=fmt,
+                       description="Run one closed-loop scene (arm, scope, liver, tracker).")
+    scene_arg(p)
+    run_opts(p)
+    p = sub.add_parser("demo", allow_abbrev=False, help="run the default closed-loop demo", formatter_class=fmt,
+                       description="The default demo (embedded defaults, no file needed).")
+    run_opts(p)
+    p = sub.add_parser("compare", allow_abbrev=False, help="compare controllers on one scene and seed",
+                       formatter_class=fmt)
+    scene_arg(p)
+    p.add_argument("--controllers", default="open_loop,stacked,thesis",
+                   help="comma-separated controller specs")
+    run_opts(p, single_controller=False)
+    p = sub.add_parser("config", allow_abbrev=False, help="print the fully resolved configuration as TOML",
+                       formatter_class=fmt)
+    p.add_argument("scene", help="scene TOML file, a packaged scene name, or 'demo'")
+    config_opts(p)
+    p = sub.add_parser("replicate", help="replicate the thesis's experiments (free camera)",
+                       add_help=False)
+    p.add_argument("args", nargs=argparse.REMAINDER)
+    p = sub.add_parser("bench", help="run a benchmark (source checkout)", formatter_class=fmt)
+    p.add_argument("name", choices=sorted(_BENCHES))
+    p.add_argument("args", nargs=argparse.REMAINDER, help="the benchmark's own options")
+    return ap
+
+
+# ----------------------------------------------------------------------------- commands
+
+
+def load_cli_config(scene: str | None, sets: list[str], ns=None):
+    """The resolved config of a scene file/name (or the demo when ``scene`` is None) with the
+    command's options turned into ``--set`` overrides (same validation as the file)."""
+    from lapservo.config import config_from_dict, load_config
+
+    sets = list(sets)
+    if ns is not None:
+        for opt, key in (("controller", "controller.name"), ("tracker", "tracker.kind"),
+                         ("seconds", "run.seconds"), ("seed", "run.seed")):
+            v = getattr(ns, opt, None)
+            if v is not None:
+                sets.append(f"{key}={json.dumps(v) if isinstance(v, str) else repr(v)}")
+        if getattr(ns, "no_record", False):
+            sets.append("recording.enabled=false")
+    if scene is None or scene == "demo":
+        return config_from_dict(DEMO, "<demo>", ".", sets)
+    from lapservo.resources import scene_path
+
+    return load_config(scene_path(scene), sets)
+
+
+def _print_summary(m: dict) -> None:
+    print(
+        f"scene {m.get('scene')} | controller {m.get('controller')} | tracker {m.get('tracker')}"
+        f" | {m.get('frames')} frames, {m.get('sim_time_s', 0):.1f} s sim in "
+        f"{m.get('wall_time_s', 0):.1f} s (RTF {m.get('real_time_factor') or 0:.2f})"
+    )
+    for k in SUMMARY_KEYS:
+        v = m.get(k) or {}
+        if v.get("mean") is not None:
+            print(f"  {k:<26} mean {v['mean']:8.3f}  p95 {v['p95']:8.3f}  max {v['max']:8.3f}")
+    clear = m.get("min_scope_liver_clearance_mm")
+    print(
+        f"  controller fallbacks {m.get('controller_fallbacks')}, joint-limit violations "
+        f"{m.get('joint_limit_violations')}, min scope-liver clearance "
+        f"{clear if clear is not None else float('nan'):.1f} mm"
+    )
+
+
+def _run(cfg, out: Path, quiet: bool) -> dict:
+    from lapservo.loop import run_closed_loop
+
+    res = run_closed_loop(cfg, out, progress=not quiet)
+    return res.metrics
+
+
+def cmd_run(ns) -> int:
+    cfg = load_cli_config(None if ns.command == "demo" else ns.scene, ns.sets, ns)
+    out = ns.out or Path("runs") / cfg.name
+    m = _run(cfg, out, ns.quiet)
+    _print_summary(m)
+    files = "metrics.json, summary.png" + (", recording.rrd" if cfg.recording.enabled else "")
+    print(f"wrote {out}/: {files}")
+    return 0
+
+
+def cmd_compare(ns) -> int:
+    import dataclasses
+
+    names = [c.strip() for c in ns.controllers.split(",") if c.strip()]
+    if not names:
+        raise SystemExit("lapservo compare: --controllers is empty")
+    base = load_cli_config(ns.scene, ns.sets, ns)
+    out = ns.out or Path("runs") / base.name
+    table = {}
+    for name in names:
+        from lapservo.config import with_overrides
+
+        cfg = with_overrides(base, [f"controller.name={json.dumps(name)}"])
+        cfg = dataclasses.replace(cfg, name=base.name)
+        print(f"== {name}")
+        m = _run(cfg, out / name.replace(":", "_"), ns.quiet)
+        _print_summary(m)
+        table[name] = m
+    write_comparison(out, table)
+    print(f"wrote {out / 'comparison.md'} and {out / 'comparison.json'}")
+    return 0
+
+
+def write_comparison(out: Path, table: dict) -> None:
+    """``comparison.json`` as ``{"controllers": {NAME: metrics}}`` and a markdown table."""
+    out.mkdir(parents=True, exist_ok=True)
+    slim = {k: {kk: vv for kk, vv in v.items() if kk != "series"} for k, v in table.items()}
+    (out / "comparison.json").write_text(json.dumps({"controllers": slim}, indent=1))
+    cols = SUMMARY_KEYS
+    lines = [
+        "| controller | " + " | ".join(f"{c} mean / p95" for c in cols) + " | fallbacks |",
+        "|---" * (len(cols) + 2) + "|",
+    ]
+    for name, m in slim.items():
+        cells = []
+        for c in cols:
+            v = m.get(c) or {}
+            cells.append("n/a" if v.get("mean") is None else f"{v['mean']:.2f} / {v['p95']:.2f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {m.get('controller_fallbacks')} |")
+    (out / "comparison.md").write_text("\n".join(lines) + "\n")
+
+
+def cmd_config(ns) -> int:
+    from lapservo.config import to_toml
+
+    cfg = load_cli_config(ns.scene, ns.sets)
+    sys.stdout.write(to_toml(cfg))
+    return 0
+
+
+def cmd_replicate(ns) -> int:
+    from lapservo.replicate import main as replicate_main
+
+    return int(replicate_main(ns.args) or 0)
+
+
+def cmd_bench(ns) -> int:
     path = _SCRIPTS / _BENCHES[ns.name]
     if not path.exists():
-        print(
-            f"lapservo bench: {path} not found (benchmarks run from a source checkout)",
-            file=sys.stderr,
-        )
+        print(f"lapservo bench: {path} not found (benchmarks run from a source checkout)",
+              file=sys.stderr)
         return 2
-    sys.argv = [str(path), *rest]
+    sys.argv = [str(path), *ns.args]
     try:
         runpy.run_path(str(path), run_name="__main__")
     except SystemExit as e:  # the scripts end with raise SystemExit(main())
@@ -67,31 +271,29 @@ def _bench(argv: list[str]) -> int:
     return 0
 
 
+_COMMANDS = {
+    "run": cmd_run,
+    "demo": cmd_run,
+    "compare": cmd_compare,
+    "config": cmd_config,
+    "replicate": cmd_replicate,
+    "bench": cmd_bench,
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    commands = {**{k: v[1] for k, v in _MODULE_COMMANDS.items()}, "bench": "Run a benchmark."}
-    if not argv or argv[0] in ("-h", "--help"):
-        print("usage: lapservo COMMAND [ARGS]\n\ncommands:")
-        for name, desc in commands.items():
-            print(f"  {name:<10} {desc}")
-        return 0 if argv else 2
-    if argv[0] in ("-V", "--version"):
-        from lapservo import __version__
+    ns = build_parser().parse_args(argv)
+    choose_gl_backend()
+    from lapservo.config import ConfigError
+    from lapservo.loop.plan import PlanError
+    from lapservo.plugins import PluginError
 
-        print(__version__)
-        return 0
-    cmd, rest = argv[0], argv[1:]
-    if cmd == "bench":
-        return _bench(rest)
-    if cmd not in _MODULE_COMMANDS:
-        print(
-            f"lapservo: unknown command {cmd!r}; choose from {', '.join(commands)}", file=sys.stderr
-        )
+    try:
+        return _COMMANDS[ns.command](ns)
+    except (ConfigError, PlanError, PluginError, FileNotFoundError) as e:
+        print(f"lapservo {ns.command}: {e}", file=sys.stderr)
         return 2
-    module = importlib.import_module(_MODULE_COMMANDS[cmd][0])
-    if cmd == "replicate":
-        return int(module.main(rest) or 0)
-    return int(module.main([cmd, *rest]) or 0)
 
 
 if __name__ == "__main__":

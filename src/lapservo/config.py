@@ -1,59 +1,61 @@
-"""TOML configuration -> typed, validated, frozen dataclasses.
+"""The configuration tree: every section of a lapservo TOML file, and its one loader.
 
-A generic loader (:func:`from_dict`) fills any dataclass from a TOML table, recursing into nested
-dataclasses, tuples, lists of dataclasses and ``X | None``, and validating each value against
-the field's metadata: ``range=(lo, hi)`` (inclusive), ``choices=(...)``, ``length=n``. Any
-problem raises one :class:`ConfigError` that names the file, the dotted key, the value and what
-is allowed. Other modules add their own sections by defining a dataclass and calling
-:func:`load_section` (``[plan]``, ``[run]``, ``[controller]``, ``[tracker]``, ...); the scene
-loader ignores the sections listed in :data:`OTHER_SECTIONS` and rejects any other unknown key.
+A file (``scenes/*.toml``) is one :class:`SceneConfig`; its top-level tables are the sections,
+each a frozen dataclass defined once with its defaults, ranges, allowed values and docs
+(:mod:`lapservo.schema`), next to the code that reads it:
 
-Defaults cite ../shared/PARAMETERS.md.
+    [liver] [placement] [render] [physics] [breathing] [retraction] [[forces]]   (this module)
+    [arm]          lapservo.scene.arm_config.ArmConfig
+    [ik]           lapservo.ik.config.IKConfig
+    [tracker]      lapservo.tracking.config.TrackerConfig, with [tracker.klt] (KLTConfig)
+    [controller]   lapservo.control.config.ControllerConfig
+    [plan] [run] [recording]   lapservo.run_config
+
+:func:`load_config` validates every section of a file; an unknown section or key is a
+:class:`ConfigError` naming the file, the key and what is allowed. ``overrides`` (the CLI's
+``--set a.b=c``) go through the same validation. :func:`to_toml` writes a resolved tree back.
+Defaults and their sources are documented in docs/scene.md and docs/method.md.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import sys
-import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from lapservo.control.config import ControllerConfig
+from lapservo.ik.config import IKConfig
+from lapservo.run_config import PlanSection, RecordingSection, RunSection
+from lapservo.scene.arm_config import ArmConfig
+from lapservo.schema import (  # noqa: F401 - re-exported: the mechanism's public names
+    ConfigError,
+    _f,
+    check_fields,
+    convert,
+    from_dict,
+    param,
+    read_toml,
+    section,
+    walk_params,
+)
+from lapservo.tracking.config import TrackerConfig
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-#: Top-level TOML sections owned by other modules; :func:`load_scene_config` skips them.
-OTHER_SECTIONS = frozenset(
-    {"plan", "run", "controller", "tracker", "ik", "features", "logging", "recording", "loop"}
-)
-
-
-class ConfigError(ValueError):
-    """A configuration problem; the message names the file, the key and what is allowed."""
-
-
-def _f(
-    default: Any,
-    *,
-    range: tuple | None = None,
-    choices: tuple | None = None,
-    length: int | None = None,
-    doc: str = "",
-) -> Any:
-    """A dataclass field with validation metadata (tuple/list defaults are copied)."""
-    md = {"range": range, "choices": choices, "length": length, "doc": doc}
-    if isinstance(default, (list, dict)):
-        return field(default_factory=lambda: type(default)(default), metadata=md)
-    return field(default=default, metadata=md)
+#: Backwards-compatible name of the ``[arm]`` section.
+ArmSection = ArmConfig
 
 
 # ----------------------------------------------------------------------------- scene sections
 
 
+@section
 @dataclass(frozen=True)
 class LiverSection:
     """[liver]: the organ mesh, its soft-body material and its texture."""
@@ -93,26 +95,16 @@ class LiverSection:
     texture_seed: int = _f(0, range=(0, 2**31 - 1))
 
 
-@dataclass(frozen=True)
-class ArmSection:
-    """[arm]: which scope carrier. 'jaco' = robot's arm builder; 'free' = a mocap-held scope."""
-
-    kind: str = _f("jaco", choices=("jaco", "free"))
-    scope_type: str = _f(
-        "30deg", choices=("0deg", "30deg"), doc="PARAMETERS.md: 30 deg is the general standard"
-    )
-    tilt_deg: float = _f(30.0, range=(0.0, 60.0), doc="home shaft tilt from the vertical")
-
-
+@section
 @dataclass(frozen=True)
 class PlacementSection:
     """[placement]: where the patient goes relative to the scope's home pose."""
 
     working_distance_m: float = _f(0.10, range=(0.08, 0.12), doc="PARAMETERS.md: 80-120 mm")
-    insertion_depth_m: float = _f(0.07, range=(0.01, 0.15), doc="PARAMETERS.md: 10-150 mm")
     target_region: str = _f("superior_medial", doc="liver region centred in the home view")
 
 
+@section
 @dataclass(frozen=True)
 class RenderSection:
     """[render]: off-screen camera images."""
@@ -128,6 +120,7 @@ class RenderSection:
     )
 
 
+@section
 @dataclass(frozen=True)
 class PhysicsSection:
     """[physics]: integrator settings (flex elasticity needs Euler; DESIGN.md)."""
@@ -136,6 +129,7 @@ class PhysicsSection:
     gravity: bool = _f(True, doc="world gravity (the liver is always gravity-compensated)")
 
 
+@section
 @dataclass(frozen=True)
 class BreathingSection:
     """[breathing]: cos^4 motion of the pinned liver base (PARAMETERS.md)."""
@@ -148,6 +142,7 @@ class BreathingSection:
     start_s: float = _f(0.0, range=(0.0, 1e6))
 
 
+@section
 @dataclass(frozen=True)
 class RetractionSection:
     """[retraction]: a mocap probe pushes a region by depth_m along direction_liver, releases."""
@@ -180,6 +175,7 @@ class RetractionSection:
     paddle_thickness_m: float = _f(0.006, range=(0.002, 0.02))
 
 
+@section
 @dataclass(frozen=True)
 class ForceItem:
     """[[forces]]: a constant force on a region's vertices between start_s and end_s."""
@@ -191,180 +187,138 @@ class ForceItem:
     end_s: float = _f(1.0, range=(0.0, 1e6))
 
 
+@section
 @dataclass(frozen=True)
 class SceneConfig:
-    """A whole scene file (``scenes/*.toml``)."""
+    """The whole configuration tree: one scene file (``scenes/*.toml``)."""
 
-    name: str = _f("scene")
+    name: str = _f("scene", doc="run name (letters, digits, '-', '_', '.')")
     liver: LiverSection = field(default_factory=LiverSection)
-    arm: ArmSection = field(default_factory=ArmSection)
+    arm: ArmConfig = field(default_factory=ArmConfig)
     placement: PlacementSection = field(default_factory=PlacementSection)
     render: RenderSection = field(default_factory=RenderSection)
     physics: PhysicsSection = field(default_factory=PhysicsSection)
     breathing: BreathingSection = field(default_factory=BreathingSection)
     retraction: RetractionSection = field(default_factory=RetractionSection)
     forces: list[ForceItem] = field(default_factory=list)
+    plan: PlanSection = field(default_factory=PlanSection)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    ik: IKConfig = field(default_factory=IKConfig)
+    run: RunSection = field(default_factory=RunSection)
+    recording: RecordingSection = field(default_factory=RecordingSection)
     #: Directory relative paths in the file are resolved against (set by the loader).
     base_dir: str = _f(".")
 
 
-# ----------------------------------------------------------------------------- generic loader
+#: The top-level sections (tables) of a file, in the order :func:`to_toml` writes them.
+SECTIONS = tuple(f.name for f in dataclasses.fields(SceneConfig) if f.name not in ("name", "base_dir"))
 
 
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
+# ----------------------------------------------------------------------------- loading
 
 
-def _convert(value: Any, tp: Any, key: str, src: str, md: dict) -> Any:
-    origin = typing.get_origin(tp)
-    args = typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        (inner,) = [a for a in args if a is not type(None)]
-        return _convert(value, inner, key, src, md)
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            raise ConfigError(f"{src}: [{key}] must be a table, got {value!r}")
-        return from_dict(tp, value, src=src, prefix=key)
-    if origin is tuple or origin is list:
-        seq_ok = isinstance(value, (list, tuple))
-        if not seq_ok:
-            raise ConfigError(f"{src}: key '{key}' must be an array, got {value!r}")
-        n = md.get("length")
-        if n is not None and len(value) != n:
-            raise ConfigError(f"{src}: key '{key}' must have {n} elements, got {len(value)}")
-        if origin is tuple and args and args[-1] is not Ellipsis and len(args) != len(value):
-            raise ConfigError(f"{src}: key '{key}' must have {len(args)} elements, got {value!r}")
-        elem_types = (
-            args
-            if origin is tuple and args and args[-1] is not Ellipsis
-            else ([args[0]] * len(value))
-        )
-        sub_md = {"range": md.get("range"), "choices": None, "length": None}
-        out = [
-            _convert(v, t, f"{key}[{i}]", src, sub_md)
-            for i, (v, t) in enumerate(zip(value, elem_types, strict=True))
-        ]
-        return tuple(out) if origin is tuple else out
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{src}: key '{key}' must be true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{src}: key '{key}' must be an integer, got {value!r}")
-        out = value
-    elif tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{src}: key '{key}' must be a number, got {value!r}")
-        out = float(value)
-    elif tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{src}: key '{key}' must be a string, got {value!r}")
-        out = value
-    else:  # pragma: no cover - programming error
-        raise TypeError(f"unsupported config field type {_type_name(tp)} for {key}")
-    rng = md.get("range")
-    if rng is not None and not (rng[0] <= out <= rng[1]):
-        raise ConfigError(
-            f"{src}: key '{key}' = {value!r} is out of range; allowed [{rng[0]}, {rng[1]}]"
-        )
-    ch = md.get("choices")
-    if ch is not None and out not in ch:
-        raise ConfigError(f"{src}: key '{key}' = {value!r} is not allowed; choose one of {ch}")
+def parse_override(item: str) -> tuple[list[str], Any]:
+    """``"controller.gain=3"`` -> (["controller", "gain"], 3). The value is read as a TOML value
+    (numbers, true/false, "strings", [arrays]); a bare word is taken as a string."""
+    key, sep, raw = item.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not p.strip() for p in key.split(".")):
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. controller.gain=3")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return [p.strip() for p in key.split(".")], value
+
+
+def apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
+    """A copy of the raw table ``data`` with each ``KEY=VALUE`` set (dotted keys into tables)."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for item in overrides:
+        path, value = parse_override(item)
+        node = out
+        for i, part in enumerate(path[:-1]):
+            nxt = node.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                raise ConfigError(
+                    f"--set {item!r}: '{'.'.join(path[: i + 1])}' is not a table"
+                )
+            node = nxt
+        node[path[-1]] = value
     return out
 
 
-def from_dict(
-    cls: type, data: dict, src: str = "<dict>", prefix: str = "", ignore: frozenset = frozenset()
-) -> Any:
-    """Build dataclass ``cls`` from a (TOML) dict, validating every key.
-
-    Args:
-        cls: a dataclass type whose fields may carry ``range``/``choices``/``length`` metadata.
-        data: the table.
-        src: file name used in error messages.
-        prefix: dotted key of this table in the file.
-        ignore: keys to skip silently (sections owned by other modules).
-    Raises:
-        ConfigError naming ``src`` and the dotted key for unknown keys or bad values.
-    """
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs = {}
-    for k, v in data.items():
-        key = f"{prefix}.{k}" if prefix else k
-        if k in ignore:
-            continue
-        if k not in fields or k == "base_dir":
-            allowed = ", ".join(n for n in fields if n != "base_dir")
-            raise ConfigError(f"{src}: unknown key '{key}'; allowed keys: {allowed}")
-        f = fields[k]
-        tp = hints[k]
-        if typing.get_origin(tp) is list and dataclasses.is_dataclass(typing.get_args(tp)[0]):
-            if not isinstance(v, list):
-                raise ConfigError(f"{src}: '{key}' must be an array of tables ([[{key}]])")
-            kwargs[k] = [
-                from_dict(typing.get_args(tp)[0], item, src, f"{key}[{i}]")
-                if isinstance(item, dict)
-                else _raise(ConfigError(f"{src}: '{key}[{i}]' must be a table"))
-                for i, item in enumerate(v)
-            ]
-            continue
-        kwargs[k] = _convert(v, tp, key, src, dict(f.metadata))
-    return cls(**kwargs)
-
-
-def _raise(e: Exception):
-    raise e
-
-
-def _read_toml(path: str | Path) -> tuple[dict, str]:
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"{p}: configuration file not found")
-    try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh), str(p)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: invalid TOML: {e}") from e
-
-
-def load_section(path: str | Path, section: str, cls: type, required: bool = False) -> Any:
-    """Load one top-level ``[section]`` of a TOML file into dataclass ``cls``.
-
-    Missing section -> ``cls()`` defaults (or ConfigError when ``required``).
-    """
-    data, src = _read_toml(path)
-    if section not in data:
-        if required:
-            raise ConfigError(f"{src}: missing section [{section}]")
-        return cls()
-    return _convert(data[section], cls, section, src, {})
-
-
-def load_scene_config(path: str | Path) -> SceneConfig:
-    """Load and validate a scene TOML file (``scenes/*.toml``) into a :class:`SceneConfig`.
-
-    Relative ``liver.source`` paths are resolved against the file's directory. Sections named in
-    :data:`OTHER_SECTIONS` are skipped; any other unknown key raises :class:`ConfigError`.
-    """
-    data, src = _read_toml(path)
-    cfg = from_dict(SceneConfig, data, src=src, ignore=OTHER_SECTIONS)
-    cfg = dataclasses.replace(cfg, base_dir=str(Path(path).resolve().parent))
+def config_from_dict(
+    data: dict, src: str = "<dict>", base_dir: str | Path = ".", overrides: typing.Iterable[str] = ()
+) -> SceneConfig:
+    """Validate a whole tree given as a (TOML) table, then each override through the same
+    checks; ConfigError names ``src`` (or the ``--set`` item) and the key."""
+    cfg = from_dict(SceneConfig, data, src=src)
+    overrides = list(overrides)
+    if overrides:
+        for item in overrides:  # each alone first, so that an error names the culprit
+            from_dict(SceneConfig, apply_overrides(data, [item]), src=f"--set {item}")
+        cfg = from_dict(SceneConfig, apply_overrides(data, overrides), src=f"{src} with --set")
+    cfg = dataclasses.replace(cfg, base_dir=str(Path(base_dir).resolve()))
+    cfg = _resolve_paths(cfg)
     validate_scene_config(cfg, src)
     return cfg
 
 
+def load_config(path: str | Path, overrides: typing.Iterable[str] = ()) -> SceneConfig:
+    """Load and validate a scene file (every section) plus ``--set`` overrides."""
+    data, src = read_toml(path)
+    return config_from_dict(data, src, Path(path).resolve().parent, overrides)
+
+
+def load_scene_config(path: str | Path, overrides: typing.Iterable[str] = ()) -> SceneConfig:
+    """Same as :func:`load_config` (the name the scene code has always used)."""
+    return load_config(path, overrides)
+
+
+def load_section(path: str | Path, section: str, cls: type, required: bool = False) -> Any:
+    """One top-level ``[section]`` of a file as dataclass ``cls`` (defaults when missing)."""
+    data, src = read_toml(path)
+    if section not in data:
+        if required:
+            raise ConfigError(f"{src}: missing section [{section}]")
+        return cls()
+    return convert(data[section], cls, section, src, {})
+
+
+def with_overrides(cfg: SceneConfig, overrides: typing.Iterable[str]) -> SceneConfig:
+    """``cfg`` with ``KEY=VALUE`` overrides applied through the loader's validation."""
+    overrides = list(overrides)
+    if not overrides:
+        return cfg
+    return config_from_dict(config_to_dict(cfg), f"<config {cfg.name}>", cfg.base_dir, overrides)
+
+
+def _resolve_paths(cfg: SceneConfig) -> SceneConfig:
+    src = cfg.liver.source
+    if src != "generated" and not Path(src).is_absolute():
+        liver = dataclasses.replace(cfg.liver, source=str((Path(cfg.base_dir) / src).resolve()))
+        cfg = dataclasses.replace(cfg, liver=liver)
+    return cfg
+
+
 def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
-    """Cross-field checks; raises ConfigError."""
+    """Cross-section checks; raises ConfigError."""
+    import re
+
     from lapservo.scene.liver import REGION_NAMES
 
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", cfg.name) or ".." in cfg.name:
+        raise ConfigError(
+            f"{src}: key 'name' = {cfg.name!r}: use letters, digits, '-', '_' and '.', "
+            "starting with a letter or digit (it names the run's output folder)"
+        )
     if cfg.liver.source != "generated":
-        p = Path(cfg.liver.source)
-        if not p.is_absolute():
-            p = Path(cfg.base_dir) / p
+        p = resolve_liver_source(cfg)
         if not p.is_file():
             raise ConfigError(
                 f"{src}: key 'liver.source' = {cfg.liver.source!r}: file not found (looked at {p})"
@@ -374,10 +328,12 @@ def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
                 f"{src}: key 'liver.source' must be an .obj, .stl or .ply file, "
                 f"got {cfg.liver.source!r}"
             )
-    for key, region in [
+    regions = [
         ("placement.target_region", cfg.placement.target_region),
         ("retraction.region", cfg.retraction.region),
-    ] + [(f"forces[{i}].region", f.region) for i, f in enumerate(cfg.forces)]:
+        ("plan.roi_region", cfg.plan.roi_region),
+    ] + [(f"forces[{i}].region", f.region) for i, f in enumerate(cfg.forces)]
+    for key, region in regions:
         if region not in REGION_NAMES:
             raise ConfigError(
                 f"{src}: key '{key}' = {region!r} is not a liver region; choose "
@@ -397,3 +353,91 @@ def resolve_liver_source(cfg: SceneConfig) -> Path | None:
         return None
     p = Path(cfg.liver.source)
     return p if p.is_absolute() else Path(cfg.base_dir) / p
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def config_to_dict(cfg: Any) -> dict:
+    """The tree as plain TOML-able data (tuples -> lists; None values and ``base_dir`` left out)."""
+
+    def conv(v: Any) -> Any:
+        if dataclasses.is_dataclass(v):
+            return {
+                f.name: conv(getattr(v, f.name))
+                for f in dataclasses.fields(v)
+                if f.init and f.name != "base_dir" and getattr(v, f.name) is not None
+            }
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        if isinstance(v, dict):
+            return {str(k): conv(x) for k, x in v.items()}
+        return v
+
+    return conv(cfg)
+
+
+def _toml_value(v: Any) -> str:
+    import json
+
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def _toml_key(k: str) -> str:
+    import re
+
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_value(k)
+
+
+def _write_table(lines: list[str], name: str, table: dict, docs: dict[str, str]) -> None:
+    scalars = {k: v for k, v in table.items() if not isinstance(v, dict) or k in _INLINE}
+    subs = {k: v for k, v in table.items() if k not in scalars}
+    lines.append(f"[{name}]")
+    for k, v in scalars.items():
+        doc = docs.get(f"{name}.{k}", "")
+        line = f"{_toml_key(k)} = {_toml_value(v)}"
+        lines.append(f"{line:<40} # {doc}" if doc else line)
+    lines.append("")
+    for k, v in subs.items():
+        _write_table(lines, f"{name}.{k}", v, docs)
+
+
+#: Dict-valued parameters written inline (they are values, not sub-sections).
+_INLINE = frozenset({"joint_range_override"})
+
+
+def _doc_line(md) -> str:
+    """The comment of a key in :func:`to_toml`: its doc and what is allowed."""
+    parts = [md.get("doc", "")] if md.get("doc") else []
+    if md.get("range") is not None:
+        parts.append(f"[{md['range'][0]}, {md['range'][1]}]")
+    if md.get("choices") is not None:
+        parts.append(" | ".join(map(str, md["choices"])))
+    return "; ".join(parts)
+
+
+def to_toml(cfg: SceneConfig) -> str:
+    """The resolved tree as a TOML document that :func:`load_config` reads back to ``cfg``."""
+    data = config_to_dict(cfg)
+    docs = {k: _doc_line(f.metadata) for k, f, _ in walk_params(SceneConfig)}
+    lines = [f"name = {_toml_value(data.pop('name'))}", ""]
+    for sec in SECTIONS:
+        v = data.get(sec)
+        if isinstance(v, list):
+            for item in v:
+                lines.append(f"[[{sec}]]")
+                lines += [f"{_toml_key(k)} = {_toml_value(x)}" for k, x in item.items()]
+                lines.append("")
+        elif v is not None:
+            _write_table(lines, sec, v, docs)
+    return "\n".join(lines).rstrip() + "\n"

@@ -203,6 +203,11 @@ class RunRecorder:
             elif value is not None and np.isfinite(value):
                 r.log(f"plots/{name}", rr.Scalars(float(value)))
 
+    def log_text(self, entity: str, text: str, markdown: bool = False) -> None:
+        """A static text document (e.g. the resolved configuration, the versions) at ``entity``."""
+        media = rr.MediaType.MARKDOWN if markdown else rr.MediaType.TEXT
+        self.rec.log(entity, rr.TextDocument(text, media_type=media), static=True)
+
     def log_series_names(self, groups: dict[str, list[str]]) -> None:
         """Static legend names of grouped scalar series (``scalars`` entries that are lists)."""
         for name, labels in groups.items():

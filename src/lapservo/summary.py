@@ -39,7 +39,9 @@ def summary_figure(series: dict, info: dict, path: Path) -> None:
     ax[1, 1].plot(t, 10 * s("tracker_valid_fraction"), label="10 x valid fraction")
     ax[1, 1].set(title="tracking", xlabel="t [s]")
     ax[1, 1].legend()
-    stages = ["physics", "render", "track", "control", "ik", "logging"]
+    from lapservo.loop.record import STAGES
+
+    stages = [k for k in STAGES if f"t_{k}_ms" in series]
     means = [float(np.nanmean(s(f"t_{k}_ms"))) for k in stages]
     ax[1, 2].bar(stages, means)
     ax[1, 2].set(title="mean stage time per frame [ms]")

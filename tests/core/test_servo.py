@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -100,7 +102,7 @@ def test_fallback_when_too_few_triangles_are_valid():
 
 
 def test_bad_controller_config():
-    with pytest.raises(ValueError, match="not one of"):
+    with pytest.raises(ValueError, match="not a controller"):
         ServoConfig(name="magic")
     with pytest.raises(ValueError, match="interaction"):
         ServoConfig(interaction="both")
@@ -109,13 +111,13 @@ def test_bad_controller_config():
 def test_area_smoothing_reduces_noise_in_the_thesis_weights():
     V, F, T_ref = setup(9)
     rng = np.random.default_rng(0)
-    cfg_raw = ServoConfig(name="thesis")
+    cfg_raw = ServoConfig(name="thesis", weight_smoothing=0.0)
     cfg_s = ServoConfig(name="thesis", weight_smoothing=0.9)
     state: dict = {}
     w_raw, w_s = [], []
     for _ in range(60):
         m = measure(T_ref, T_ref, V, V, F)  # no deformation: ideal weights are the floor
-        m.uv_px = m.uv_px + rng.normal(0.0, 1.0, m.uv_px.shape)
+        m = dataclasses.replace(m, uv_px=m.uv_px + rng.normal(0.0, 1.0, m.uv_px.shape))
         w_raw.append(servo_step(cfg_raw, m, CAM).weights)
         w_s.append(servo_step(cfg_s, m, CAM, state=state).weights)
     excess_raw = np.mean(w_raw[-20:]) - cfg_raw.thesis_floor_px2

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import signal
@@ -14,36 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lapservo.config import (
-    BreathingSection,
-    ConfigError,
-    LiverSection,
-    PhysicsSection,
-    SceneConfig,
-    load_scene_config,
-)
-from lapservo.loop import PlanError, run_closed_loop, with_overrides
+from lapservo.config import ConfigError, load_config
+from lapservo.loop import ClosedLoop, PlanError, run_closed_loop
 from lapservo.metrics import REQUIRED
 from lapservo.recording import read_entities
-from lapservo.run_config import PlanSection, RunConfig, RunSection, load_run_config
-
-# The closed-loop defaults of scenes/*.toml: 1500-vertex liver, 2 ms physics step.
-BREATHING = SceneConfig(
-    name="t_breathing",
-    liver=LiverSection(target_vertices=1500),
-    physics=PhysicsSection(timestep_s=0.002),
-    breathing=BreathingSection(enabled=True),
-)
-
-
-def cfg(seconds, **kw):
-    return RunConfig(
-        plan=PlanSection(kind="hold", duration_s=5.0), run=RunSection(seconds=seconds, **kw)
-    )
+from tests.loop.conftest import make_cfg
 
 
 def test_closed_loop_smoke_klt(tmp_path):
-    res = run_closed_loop(BREATHING, cfg(1.5, metrics_every_s=0.5), tmp_path)
+    cfg = make_cfg(1.5, "run.metrics_every_s=0.5", "recording.enabled=true")
+    res = run_closed_loop(cfg, tmp_path)
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert res.completed and m["completed"] and m["error"] is None
     for k in REQUIRED:
@@ -52,6 +31,10 @@ def test_closed_loop_smoke_klt(tmp_path):
     assert m["joint_limit_violations"] == 0
     assert m["tracker_error_px"]["p95"] < 3.0
     assert all(np.isfinite(v) for v in res.series["pose_deviation_mm"])
+    # provenance: the resolved configuration, versions and the commit travel with the run
+    assert m["config"]["controller"]["name"] == "thesis" and m["config"]["run"]["seconds"] == 1.5
+    assert m["versions"]["mujoco"] and m["versions"]["mink"] and m["versions"]["rerun-sdk"]
+    assert "git_commit" in m
     ents = read_entities(tmp_path / "recording.rrd")
     for e in (
         "/world/liver",
@@ -59,15 +42,16 @@ def test_closed_loop_smoke_klt(tmp_path):
         "/world/camera/image",
         "/world/camera/image/tracked",
         "/plots/rcm_error_mm",
+        "/run/config",
+        "/run/provenance",
     ):
         assert e in ents, (e, sorted(ents))
     assert (tmp_path / "summary.png").stat().st_size > 10_000
 
 
 def test_servoing_with_truth_tracking_beats_open_loop_under_breathing():
-    base = with_overrides(cfg(3.0, record=False), tracker="truth")
-    open_ = run_closed_loop(BREATHING, with_overrides(base, controller="open_loop"), None)
-    thesis = run_closed_loop(BREATHING, with_overrides(base, controller="thesis"), None)
+    open_ = run_closed_loop(make_cfg(3.0, "tracker.kind='truth'", "controller.name='open_loop'"))
+    thesis = run_closed_loop(make_cfg(3.0, "tracker.kind='truth'"))
     e_open = open_.metrics["roi_view_error_px"]["mean"]
     e_th = thesis.metrics["roi_view_error_px"]["mean"]
     assert e_open > 5.0  # breathing really moves the view
@@ -75,22 +59,27 @@ def test_servoing_with_truth_tracking_beats_open_loop_under_breathing():
     assert thesis.metrics["rcm_error_mm"]["max"] < 1.0
 
 
-def test_same_seed_same_numbers():
-    a = run_closed_loop(BREATHING, cfg(0.5, record=False), None)
-    b = run_closed_loop(BREATHING, cfg(0.5, record=False), None)
-    assert a.series["roi_view_error_px"] == b.series["roi_view_error_px"]
-    assert a.series["rcm_error_mm"] == b.series["rcm_error_mm"]
+def test_same_seed_same_numbers_and_reset_repeats_the_episode():
+    cfg = make_cfg(0.5)
+    a = run_closed_loop(cfg)
+    with ClosedLoop(cfg) as loop:
+        b = run_closed_loop(cfg, loop=loop)
+        t0 = time.perf_counter()
+        c = run_closed_loop(cfg, loop=loop)  # reset, not rebuilt: the same episode again
+        assert time.perf_counter() - t0 < 60
+    for k in ("roi_view_error_px", "rcm_error_mm", "tracker_error_px", "twist_lin_mm_s"):
+        assert a.series[k] == b.series[k] == c.series[k], k
 
 
 _KILL_SCRIPT = """
 import sys
 from pathlib import Path
-from lapservo.config import BreathingSection, SceneConfig
+from lapservo.config import config_from_dict
 from lapservo.loop import run_closed_loop
-from lapservo.run_config import PlanSection, RunConfig, RunSection
-run_closed_loop(SceneConfig(name="killed", breathing=BreathingSection(enabled=True)),
-                RunConfig(plan=PlanSection(kind="hold", duration_s=5.0),
-                          run=RunSection(seconds=60.0, metrics_every_s=0.2)), Path(sys.argv[1]))
+cfg = config_from_dict({"name": "killed", "breathing": {"enabled": True},
+                        "plan": {"kind": "hold", "duration_s": 5.0},
+                        "run": {"seconds": 60.0, "metrics_every_s": 0.2}})
+run_closed_loop(cfg, Path(sys.argv[1]))
 """
 
 
@@ -121,72 +110,55 @@ def test_bad_scene_files_and_infeasible_plans(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[breathing]\nenabled = true\namplitude_m = 0.5\n")
     with pytest.raises(ConfigError, match=r"bad.toml.*breathing.amplitude_m"):
-        load_scene_config(bad)
+        load_config(bad)
     bad.write_text("[controller]\nname = 'magic'\n")
-    with pytest.raises(ConfigError, match=r"controller.name"):
-        load_run_config(bad)
-    deep = dataclasses.replace(
-        cfg(1.0),
-        plan=PlanSection(
-            kind="waypoints", duration_s=2.0, waypoints=[[0, 0, 0, 0, 70], [2, 0, 0, 0, 200]]
-        ),
+    with pytest.raises(ConfigError, match=r"bad.toml.*\[controller\].*'magic'"):
+        load_config(bad)
+    deep = make_cfg(
+        1.0, plan={"kind": "waypoints", "duration_s": 2.0,
+                   "waypoints": [[0, 0, 0, 0, 70], [2, 0, 0, 0, 200]]}
     )
     with pytest.raises(PlanError, match="insertion depth"):
-        run_closed_loop(BREATHING, deep, None)
-    far = dataclasses.replace(
-        cfg(1.0), plan=PlanSection(kind="sweep", duration_s=20.0, amplitude_m=0.06)
-    )
+        run_closed_loop(deep)
+    far = make_cfg(1.0, plan={"kind": "sweep", "duration_s": 20.0, "amplitude_m": 0.06})
     with pytest.raises(PlanError, match="leaves the view"):
-        run_closed_loop(BREATHING, far, None)
+        run_closed_loop(far)
 
 
-def test_scene_files_in_repo_load_with_run_sections():
+def test_scene_files_in_repo_load():
     for p in sorted(Path(__file__).resolve().parents[2].glob("scenes/*.toml")):
-        load_scene_config(p)
-        load_run_config(p)
+        load_config(p)
 
 
 def test_cli_compare_writes_comparison_table(tmp_path):
     scene = tmp_path / "s.toml"
     scene.write_text(
-        'name = "cmp"\n[breathing]\nenabled = true\n[plan]\nkind = "hold"\n[run]\nrecord = false\n'
+        'name = "cmp"\n[breathing]\nenabled = true\n[plan]\nkind = "hold"\n'
+        "[recording]\nenabled = false\n"
     )
     from lapservo.cli import main
 
-    rc = main(
-        [
-            "compare",
-            str(scene),
-            "--controllers",
-            "open_loop,thesis",
-            "--seconds",
-            "0.4",
-            "--out",
-            str(tmp_path / "out"),
-            "--quiet",
-            "--no-record",
-        ]
-    )
-    assert rc == 0
+    out = str(tmp_path / "out")
+    args = ["compare", str(scene), "--controllers", "open_loop,thesis", "--seconds", "0.4"]
+    assert main([*args, "--out", out, "--quiet", "--no-record"]) == 0
     doc = json.loads((tmp_path / "out" / "comparison.json").read_text())
     assert set(doc["controllers"]) == {"open_loop", "thesis"}
     for m in doc["controllers"].values():
         for k in REQUIRED:
             assert set(m[k]) >= {"mean", "p95", "max"}
     assert "| thesis |" in (tmp_path / "out" / "comparison.md").read_text()
-    assert main(["compare", str(scene), "--controllers", "nope"]) == 2
+    assert main(["compare", str(scene), "--controllers", "nope", "--out", out]) == 2
 
 
 def test_latency_noise_and_depth_image_options_run():
-    from lapservo.run_config import ControllerSection
-
-    rc = dataclasses.replace(
-        cfg(0.5, record=False),
-        controller=ControllerSection(
-            latency_s=0.1, pixel_noise_px=1.0, depth="image", interaction="mean"
-        ),
+    cfg = make_cfg(
+        0.5,
+        "controller.latency_s=0.1",
+        "tracker.pixel_noise_px=1.0",
+        "controller.depth='image'",
+        "controller.interaction='mean'",
     )
-    res = run_closed_loop(BREATHING, rc, None)
+    res = run_closed_loop(cfg)
     assert res.completed and res.metrics["rcm_error_mm"]["max"] < 1.0
     # 1 px of injected noise shows in the tracker error against ground truth.
     assert res.metrics["tracker_error_px"]["mean"] > 0.5

@@ -48,9 +48,6 @@ class IKConfig:
     posture_cost: float = param(1e-6, range=_COST, doc="posture regularizer towards home")
     damping: float = param(1e-8, range=(_TINY, 1e3), doc="Levenberg-Marquardt damping of the QP")
     joint_limit_gain: float = param(0.5, range=_GAIN, doc="joint-range limit gain")
-    joint_limit_margin_rad: float = param(
-        0.02, range=(0.0, 0.5), doc="joint-range margin (rad; not used by ScopeIK)"
-    )
     limit_gain: float = param(0.5, range=_GAIN, doc="insertion-depth and keep-out limit gain")
     joint_accel_max_rad_s2: float = param(
         3.0, range=(_TINY, 1000.0), doc="joint acceleration cap (rad/s^2)"

@@ -3,7 +3,7 @@
 ``build_scene(cfg) -> Scene``. Placement follows the scope's home pose (from
 ``lapservo.scene.arm.home_scope_pose``, the arm base at the world origin):
 
-- the trocar is the home trocar point on the shaft (``placement.insertion_depth_m`` before the
+- the trocar is the home trocar point on the shaft (``arm.home_insertion_depth_m`` before the
   tip; PARAMETERS.md 10-150 mm) and the abdominal wall slab is centred on it, horizontal;
 - the liver lies supine (liver +z anterior = world +z), its cranial axis (+y) along the image's
   up direction projected on the horizontal, and the anterior surface point above the centre of
@@ -31,12 +31,13 @@ from dm_control import mjcf
 
 from lapservo.camera import R_world_mj_from_cv
 from lapservo.config import SceneConfig, load_scene_config, resolve_liver_source
+from lapservo.resources import model_path
 from lapservo.scene import deform, liver_flex
 from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.scene.liver import LiverMesh, generate_liver_mesh
 from lapservo.scene.texture import make_liver_texture, texture_png_bytes
 
-MODELS_DIR = Path(__file__).resolve().parents[3] / "models"
+MODELS_DIR = model_path()  # packaged models/ (lapservo.resources)
 ARENA_XML = MODELS_DIR / "arena.xml"
 FREE_CAMERA_NAME = "scope_camera"
 FREE_CAM_SITE_NAME = "scope_camera_site"
@@ -169,7 +170,7 @@ def _free_home_pose(cfg: SceneConfig) -> dict:
     trocar = np.array([0.50, 0.0, 0.30])
     tilt = np.radians(30.0)
     axis = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
-    depth = cfg.placement.insertion_depth_m
+    depth = cfg.arm.home_insertion_depth_m
     tip = trocar + depth * axis
     # OpenCV camera: z along the shaft, image x horizontal (-y world), image top away from robot.
     z = axis
@@ -190,13 +191,8 @@ def _free_home_pose(cfg: SceneConfig) -> dict:
 
 
 def _arm_config(cfg: SceneConfig):
-    from lapservo.scene import arm as arm_mod
-
-    return arm_mod.ArmConfig(
-        scope_type=cfg.arm.scope_type,
-        home_tilt_deg=cfg.arm.tilt_deg,
-        home_insertion_depth_m=cfg.placement.insertion_depth_m,
-    )
+    """The ``[arm]`` section (the arm builder's own config)."""
+    return cfg.arm
 
 
 def liver_pose_for_view(

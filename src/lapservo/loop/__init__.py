@@ -1,0 +1,42 @@
+"""The closed loop: :class:`ClosedLoop` (build once, ``reset(seed)``, ``step()`` -> a frozen
+:class:`FrameRecord`), its observers and the one-call driver :func:`run_closed_loop`."""
+
+from lapservo.loop.closed_loop import ClosedLoop
+from lapservo.loop.observers import (
+    Callback,
+    MetricsWriter,
+    Observer,
+    Progress,
+    RecordingObserver,
+    RunResult,
+)
+from lapservo.loop.plan import PlanError, check_plan, feedforward_twist, make_trajectory
+from lapservo.loop.record import STAGES, Episode, FrameRecord
+from lapservo.loop.run import run_closed_loop
+from lapservo.loop.shaping import LatencyBuffer, TwistShaper, rate_limit
+from lapservo.loop.subset import select_tracked, subset_triangles
+from lapservo.loop.timing import StageTimer
+
+__all__ = [
+    "STAGES",
+    "Callback",
+    "ClosedLoop",
+    "Episode",
+    "FrameRecord",
+    "LatencyBuffer",
+    "MetricsWriter",
+    "Observer",
+    "PlanError",
+    "Progress",
+    "RecordingObserver",
+    "RunResult",
+    "StageTimer",
+    "TwistShaper",
+    "check_plan",
+    "feedforward_twist",
+    "make_trajectory",
+    "rate_limit",
+    "run_closed_loop",
+    "select_tracked",
+    "subset_triangles",
+]

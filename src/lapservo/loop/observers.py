@@ -1,0 +1,261 @@
+"""Observers of the closed loop's frame records: metrics.json, the Rerun recording, progress,
+user callbacks. Each has ``on_start(loop)``, ``on_frame(loop, rec)`` and ``on_end(loop, error)``;
+none of them changes what the loop computes."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lapservo.loop.record import STAGES, FrameRecord
+from lapservo.metrics import MetricsLog
+
+
+class Observer:
+    """Base class with no-op hooks."""
+
+    def on_start(self, loop) -> None:
+        pass
+
+    def on_frame(self, loop, rec: FrameRecord) -> None:
+        pass
+
+    def on_end(self, loop, error: BaseException | None) -> None:
+        pass
+
+
+class Callback(Observer):
+    """A plain function ``f(rec)`` called after every frame."""
+
+    def __init__(self, fn) -> None:
+        self.fn = fn
+
+    def on_frame(self, loop, rec: FrameRecord) -> None:
+        self.fn(rec)
+
+
+def as_observer(o: Any) -> Observer:
+    """An observer as is; a callable as a :class:`Callback`."""
+    if all(hasattr(o, h) for h in ("on_start", "on_frame", "on_end")):
+        return o
+    if callable(o):
+        return Callback(o)
+    raise TypeError(f"{o!r} is neither an observer (on_start/on_frame/on_end) nor a callable")
+
+
+@dataclass
+class RunResult:
+    """What a run produced: the metrics document and where its files are."""
+
+    metrics: dict
+    out_dir: Path | None
+    frames: int
+    completed: bool
+    error: str | None = None
+    series: dict = field(default_factory=dict)
+
+
+class MetricsWriter(Observer):
+    """Per-frame series and their summaries; ``metrics.json`` (and ``summary.png`` at the end)
+    in ``out_dir``, rewritten every ``run.metrics_every_s`` of sim time so that a killed run
+    leaves what it did. ``out_dir`` None: in memory only (:meth:`result`)."""
+
+    def __init__(self, out_dir: Path | None, extra: dict | None = None) -> None:
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.extra = dict(extra or {})
+        self.log = MetricsLog()
+        self.doc: dict = {}
+        self.completed = False
+        self.error: str | None = None
+
+    def on_start(self, loop) -> None:
+        self.log = MetricsLog()
+        self.info = dict(loop.episode.info)
+        self.fallback_reasons: dict[str, int] = {}
+        self.wall0 = time.perf_counter()
+        self.next_write_t = loop.cfg.run.metrics_every_s
+        self.frames = 0
+        self.dt_frame = loop.dt_frame
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+
+    def on_frame(self, loop, rec: FrameRecord) -> None:
+        self.frames = rec.index + 1
+        self.log.add(**{k: v for k, v in rec.metrics.items()})
+        self.log.add(**{f"t_{s}_ms": rec.timings_ms.get(s, 0.0) for s in STAGES[:-1]})
+        if rec.control.case == "fallback":
+            reason = rec.control.info.get("reason", "?")
+            self.fallback_reasons[reason] = self.fallback_reasons.get(reason, 0) + 1
+        if self.out_dir is not None and rec.t_s + loop.dt_frame >= self.next_write_t:
+            self.next_write_t += loop.cfg.run.metrics_every_s
+            self._write(loop, final=False)
+
+    def on_end(self, loop, error: BaseException | None) -> None:
+        self.completed = error is None and loop.done
+        self.error = None if error is None else f"{type(error).__name__}: {error}"
+        self.doc = self._write(loop, final=True)
+        if self.out_dir is not None and self.frames > 1:
+            try:
+                from lapservo.summary import summary_figure
+
+                summary_figure(self.log.series, self.info, self.out_dir / "summary.png")
+            except Exception as fig_err:  # noqa: BLE001 - a figure must not hide the run's error
+                sys.stderr.write(f"summary.png not written: {fig_err}\n")
+
+    def _doc(self, loop, final: bool) -> dict:
+        wall = time.perf_counter() - self.wall0
+        sim = self.frames * self.dt_frame
+        s = self.log.series
+        clear = [x for x in s.get("scope_liver_clearance_mm", []) if np.isfinite(x)]
+        doc = dict(self.info)
+        doc.update(
+            completed=self.completed and final,
+            error=self.error,
+            frames=self.frames,
+            sim_time_s=sim,
+            wall_time_s=wall,
+            real_time_factor=(sim / wall if wall > 0 else None),
+            controller_fallbacks=int(np.nansum(s.get("controller_fallback", []))),
+            controller_fallback_reasons=dict(self.fallback_reasons),
+            joint_limit_violations=int(np.nansum(s.get("joint_limit_violation", []))),
+            min_scope_liver_clearance_mm=(min(clear) if clear else None),
+            stage_time_ms=loop.timer.mean_ms(),
+        )
+        doc.update(self.extra)
+        return doc
+
+    def _write(self, loop, final: bool) -> dict:
+        extra = self._doc(loop, final)
+        if self.out_dir is None:
+            return {**extra, **self.log.summary()}
+        return self.log.write(self.out_dir / "metrics.json", extra, series=final)
+
+    def result(self) -> RunResult:
+        return RunResult(
+            self.doc, self.out_dir, self.frames, self.completed, self.error, self.log.series
+        )
+
+
+class RecordingObserver(Observer):
+    """The Rerun recording ``path`` of the run: static scene data, then every frame."""
+
+    def __init__(self, path: Path, config_toml: str = "", provenance: dict | None = None) -> None:
+        self.path = Path(path)
+        self.config_toml = config_toml
+        self.provenance = provenance or {}
+        self.rec = None
+
+    def on_start(self, loop) -> None:
+        from lapservo.recording import RunRecorder
+
+        cfg, ep = loop.cfg, loop.episode
+        self.rec = RunRecorder(
+            self.path,
+            f"{cfg.name}-{ep.info['controller']}-seed{ep.seed}",
+            jpeg_quality=cfg.recording.jpeg_quality,
+        )
+        traj = loop.traj
+        ref_path = np.array([traj.T_world_cam(t)[:3, 3] for t in np.arange(0, traj.duration_s, 0.05)])
+        cam = loop.camera
+        self.rec.log_static(loop.scene.liver.faces, loop.trocar_world, ref_path, cam.width,
+                            cam.height, cam.fx)
+        self.rec.log_series_names(
+            {
+                "twist": ["vx mm/s", "vy mm/s", "vz mm/s", "wx deg/s", "wy deg/s", "wz deg/s"],
+                "joints": [f"q{i + 1} rad" for i in range(6)],
+                "timing_ms": list(STAGES[:-1]),
+            }
+        )
+        if self.config_toml:
+            self.rec.log_text("run/config", self.config_toml)
+        if self.provenance:
+            self.rec.log_text("run/provenance", json.dumps(self.provenance, indent=1))
+        self.scope_len = loop.cfg.arm.scope_length_m
+        self.image_every = loop.cfg.recording.image_every
+
+    def on_frame(self, loop, rec: FrameRecord) -> None:
+        out, m, T_cam = rec.control, rec.metrics, rec.T_world_cam
+        shaft_axis = T_cam[:3, :3] @ loop.R_scope_cv.T[:, 2]
+        used = out.used.any() if len(out.used) else False
+        self.rec.log_frame(
+            rec.index,
+            rec.t_s,
+            rec.liver_vertices_world,
+            T_cam,
+            rec.frame.rgb if rec.index % self.image_every == 0 else None,
+            rec.uv_tracked_px,
+            rec.valid,
+            rec.uv_ref_px,
+            rec.uv_true_px,
+            rec.uv_tracked_px[loop.episode.faces[out.used]] if used else None,
+            out.weights[out.used] if used else None,
+            {
+                "view_error_px/roi": m["roi_view_error_px"],
+                "view_error_px/all": m["view_error_px"],
+                "pose_deviation/mm": m["pose_deviation_mm"],
+                "pose_deviation/deg": m["pose_deviation_deg"],
+                "rcm_error_mm": m["rcm_error_mm"],
+                "controller/triangles_used": float(out.n_triangles),
+                "controller/fallback": float(out.case == "fallback"),
+                "tracker/valid_fraction": m["tracker_valid_fraction"],
+                "twist": [*(rec.twist_cam[:3] * 1e3), *np.degrees(rec.twist_cam[3:])],
+                "joints": list(rec.ik.q_start),
+                "timing_ms": [rec.timings_ms.get(s, 0.0) for s in STAGES[:-1]],
+            },
+            shaft_world=np.array([T_cam[:3, 3], T_cam[:3, 3] - self.scope_len * shaft_axis]),
+            T_world_ref=rec.T_world_ref,
+        )
+
+    def on_end(self, loop, error: BaseException | None) -> None:
+        if self.rec is not None:
+            self.rec.close()
+
+
+class Progress(Observer):
+    """Progress with an ETA on stderr: a tqdm bar on a terminal, plain periodic lines
+    (every ``every_s`` of wall time) when stderr is not a terminal (CI logs, pipes)."""
+
+    def __init__(self, stream=None, every_s: float = 5.0) -> None:
+        self.stream = stream or sys.stderr
+        self.every_s = every_s
+        self.bar = None
+
+    def on_start(self, loop) -> None:
+        self.n = loop.n_frames
+        self.t0 = self.last = time.perf_counter()
+        if getattr(self.stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.n, file=self.stream, unit="frame", leave=False,
+                            desc=loop.cfg.name)
+
+    def on_frame(self, loop, rec: FrameRecord) -> None:
+        m = rec.metrics
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(
+                f"roi {m['roi_view_error_px']:5.2f} px rcm {m['rcm_error_mm']:5.3f} mm", refresh=False
+            )
+            return
+        now = time.perf_counter()
+        k = rec.index + 1
+        if now - self.last >= self.every_s or k == self.n:
+            self.last = now
+            el = now - self.t0
+            eta = el / k * (self.n - k)
+            self.stream.write(
+                f"[{loop.cfg.name}] frame {k}/{self.n} ({100 * k / self.n:.0f} %), "
+                f"sim {rec.t_s + loop.dt_frame:.1f} s, elapsed {el:.0f} s, ETA {eta:.0f} s, "
+                f"roi err {m['roi_view_error_px']:.2f} px, rcm {m['rcm_error_mm']:.3f} mm\n"
+            )
+            self.stream.flush()
+
+    def on_end(self, loop, error: BaseException | None) -> None:
+        if self.bar is not None:
+            self.bar.close()

@@ -1,0 +1,53 @@
+"""Trackers by name: the built-ins of :data:`TRACKERS` and users' import paths.
+
+Every tracker implements :class:`lapservo.tracking.base.VertexTracker` (``register`` once on the
+first frame, ``update`` per frame -> :class:`TrackResult`). Factories are called as
+``factory(cfg, scene=..., surface_offset_m=...)`` with the ``[tracker]`` section; a user's class
+gets the same through ``from_config(cfg, **context)`` when it defines it, else ``Cls()``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from lapservo.plugins import Registry
+from lapservo.tracking.config import TrackerConfig
+
+TRACKERS = Registry("tracker")
+
+
+def _klt(cfg: TrackerConfig, **context: Any):
+    from lapservo.tracking.klt import KLTTracker
+
+    tr = KLTTracker(cfg.klt)
+    tr.name = "klt"
+    return tr
+
+
+def _truth(cfg: TrackerConfig, scene=None, surface_offset_m: float = 0.0, **context: Any):
+    from lapservo.tracking.oracle import OracleTracker
+
+    if scene is None:
+        raise ValueError("the 'truth' tracker needs the scene (ground-truth vertex positions)")
+    tr = OracleTracker(scene.liver_surface_vertices_world, surface_offset_m)
+    tr.name = "truth"
+    return tr
+
+
+TRACKERS.add("klt", _klt)
+TRACKERS.add("truth", _truth)
+
+
+def make_tracker(spec: Any, cfg: TrackerConfig | None = None, **context: Any):
+    """A tracker from a registered name, an import path, a class, or an object (as is);
+    wrapped in :class:`lapservo.tracking.noise.NoisyTracker` when the section asks for pixel
+    noise or dropout."""
+    from lapservo.tracking.noise import NoiseConfig, NoisyTracker
+
+    cfg = cfg or TrackerConfig()
+    tracker = TRACKERS.build(cfg.kind if spec is None else spec, cfg, **context)
+    if cfg.dropout > 0 or cfg.pixel_noise_px > 0:
+        tracker = NoisyTracker(
+            tracker, NoiseConfig(sigma_px=cfg.pixel_noise_px, dropout_prob=cfg.dropout)
+        )
+    return tracker
