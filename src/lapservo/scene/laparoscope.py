@@ -29,9 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from lapservo.camera import R_world_mj_from_cv
+from lapservo.resources import model_path
 
 #: Template MJCF of the scope.
-LAPAROSCOPE_XML = Path(__file__).resolve().parents[3] / "models" / "arm" / "laparoscope.xml"
+LAPAROSCOPE_XML: Path = model_path("arm", "laparoscope.xml")
 
 #: Oblique angle (deg) of each supported scope type.
 SCOPE_TYPES: dict[str, float] = {"0deg": 0.0, "30deg": 30.0}
