@@ -48,7 +48,9 @@ with tempfile.TemporaryDirectory() as tmp:
         res = run_closed_loop(sc, rc, out)
 s = res.series
 stages = sorted(k[2:-3] for k in s if k.startswith("t_") and k.endswith("_ms"))
+import lapservo
 print(json.dumps({"rtf": res.metrics["real_time_factor"], "frames": res.frames,
+    "lapservo_file": lapservo.__file__,
     "roi_view_error_px": res.metrics["roi_view_error_px"]["mean"],
     "stages_ms": {st: float(np.median(s[f"t_{st}_ms"])) for st in stages}}))
 """
@@ -93,6 +95,7 @@ def main(argv=None) -> int:
                     "resolution": f"{w}x{h}",
                     "record": record,
                     "frames": rs[0]["frames"],
+                    "lapservo_file": rs[0]["lapservo_file"],
                     "rtf_median": float(np.median([r["rtf"] for r in rs])),
                     "rtf_all": [r["rtf"] for r in rs],
                     "roi_view_error_px": [r["roi_view_error_px"] for r in rs],

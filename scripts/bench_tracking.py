@@ -38,7 +38,7 @@ from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.tracking import KLTConfig, KLTTracker, OracleTracker, select_vertices
 from lapservo.trajectory import RCMFrame, RCMPose, Trajectory
 
-#: Scene variants (SceneConfig sections). Breathing: PARAMETERS.md defaults (10 mm, 0.2 Hz).
+#: Scene variants (SceneConfig sections). Breathing: docs/method.md parameters defaults (10 mm, 0.2 Hz).
 #: Retraction: the thesis's non-linear deformation, 22 mm on the superior medial region, by a
 #: probe that also occludes the view while it pushes.
 SCENES = {

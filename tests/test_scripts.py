@@ -55,3 +55,46 @@ def test_controller_benchmark_writes_json(tmp_path):
 @pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "scripts").glob("*.py")))
 def test_every_script_has_a_help(name):
     run([str(ROOT / "scripts" / name), "--help"], ROOT)
+
+
+def test_custom_controller_and_tracker_through_the_api_and_the_cli(tmp_path):
+    """A controller and a tracker written outside the package run with no change to lapservo:
+    as objects through the Python API, and as import paths from the CLI (run from scripts/)."""
+    out = run([str(ROOT / "scripts/example_custom_controller.py"), "--seconds", "1"], ROOT)
+    assert "controller point_ibvs" in out
+    out = run([str(ROOT / "scripts/example_custom_tracker.py"), "--seconds", "1"], ROOT)
+    assert "tracker plain_lk" in out
+    cli = [
+        "-m", "lapservo.cli", "run", "breathing",
+        "--controller", "example_custom_controller:PointIBVS",
+        "--tracker", "example_custom_tracker:PlainLK",
+        "--seconds", "1", "--no-record", "--quiet", "--out", str(tmp_path),
+    ]
+    run(cli, ROOT / "scripts")
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["completed"] and m["controller"] == "point_ibvs" and m["tracker"] == "plain_lk"
+    assert m["config"]["controller"]["name"] == "example_custom_controller:PointIBVS"
+    assert m["rcm_error_mm"]["max"] < 1.0
+    # the plain LK tracker follows the breathing liver to about a pixel
+    assert m["tracker_error_px"]["mean"] < 2.0 and m["roi_view_error_px"]["mean"] < 8.0
+
+
+def test_cli_refuses_bad_options_and_values(tmp_path):
+    def cli(*args):
+        return subprocess.run([sys.executable, "-m", "lapservo.cli", *args], cwd=tmp_path,
+                              env=ENV, capture_output=True, text=True, timeout=300)
+
+    p = cli("compare", "breathing", "--controller", "thesis")
+    assert p.returncode == 2 and "unrecognized arguments: --controller" in p.stderr
+    p = cli("run", "breathing", "--set", "controller.gain=-1", "--out", "x")
+    assert p.returncode == 2 and "controller.gain" in p.stderr and "[0.0, 50.0]" in p.stderr
+    p = cli("run", "breathing", "--seconds", "0", "--out", "x")
+    assert p.returncode == 2 and "run.seconds" in p.stderr
+    p = cli("run", "nope_scene", "--out", "x")
+    assert p.returncode == 2 and "breathing" in p.stderr  # lists the packaged scenes
+    p = cli("run", "breathing", "--controller", "no_such_mod:X", "--seconds", "0.1", "--out", "x")
+    assert p.returncode == 2 and "cannot import module 'no_such_mod'" in p.stderr
+    p = cli("config", "combined", "--set", "ik.rcm_cost=50")
+    assert p.returncode == 0 and "rcm_cost = 50.0" in p.stdout and "[tracker.klt]" in p.stdout
+    p = cli("--version")
+    assert p.returncode == 0 and p.stdout.startswith("lapservo ")

@@ -1,6 +1,6 @@
 """Pinhole camera model and the OpenCV <-> MuJoCo camera-axis conversion.
 
-Frames (see ../shared/CONVENTIONS.md):
+Frames (see docs/method.md, conventions):
 - OpenCV camera frame ("cv"): x right, y down, z forward along the optical axis. All vision
   math in lapservo uses it.
 - MuJoCo camera frame ("mj"): x right, y up, the camera looks along -z.

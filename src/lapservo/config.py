@@ -67,15 +67,15 @@ class LiverSection:
         (0.21, 0.16, 0.11),
         range=(0.02, 0.5),
         length=3,
-        doc="transverse, cranio-caudal, antero-posterior size (PARAMETERS.md: 20-22.5, "
+        doc="transverse, cranio-caudal, antero-posterior size (docs/method.md parameters: 20-22.5, "
         "15-17.5, 10-12.5 cm)",
     )
     mesh_unit_m: float = _f(
         0.0, range=(0.0, 1.0), doc="user mesh: metres per file unit (0 = guess from the size)"
     )
     decimate_to_faces: int = _f(0, range=(0, 1_000_000), doc="user mesh: 0 = keep")
-    young_pa: float = _f(5000.0, range=(500.0, 100_000.0), doc="PARAMETERS.md: 5 kPa (2-10)")
-    poisson: float = _f(0.4, range=(0.0, 0.45), doc="PARAMETERS.md: 0.3-0.45 is stable")
+    young_pa: float = _f(5000.0, range=(500.0, 100_000.0), doc="docs/method.md parameters: 5 kPa (2-10)")
+    poisson: float = _f(0.4, range=(0.0, 0.45), doc="docs/method.md parameters: 0.3-0.45 is stable")
     density_kg_m3: float = _f(1060.0, range=(500.0, 2000.0))
     damping: float = _f(
         0.05,
@@ -100,7 +100,7 @@ class LiverSection:
 class PlacementSection:
     """[placement]: where the patient goes relative to the scope's home pose."""
 
-    working_distance_m: float = _f(0.10, range=(0.08, 0.12), doc="PARAMETERS.md: 80-120 mm")
+    working_distance_m: float = _f(0.10, range=(0.08, 0.12), doc="docs/method.md parameters: 80-120 mm")
     target_region: str = _f("superior_medial", doc="liver region centred in the home view")
 
 
@@ -109,9 +109,9 @@ class PlacementSection:
 class RenderSection:
     """[render]: off-screen camera images."""
 
-    width: int = _f(320, range=(16, 1920), doc="PARAMETERS.md: 320x240 CI, 640x480 review")
+    width: int = _f(320, range=(16, 1920), doc="docs/method.md parameters: 320x240 CI, 640x480 review")
     height: int = _f(240, range=(16, 1440))
-    fps_hz: float = _f(30.0, range=(1.0, 120.0), doc="PARAMETERS.md: 25-30 Hz")
+    fps_hz: float = _f(30.0, range=(1.0, 120.0), doc="docs/method.md parameters: 25-30 Hz")
     msaa_samples: int = _f(
         0,
         range=(0, 16),
@@ -123,7 +123,7 @@ class RenderSection:
 @section
 @dataclass(frozen=True)
 class PhysicsSection:
-    """[physics]: integrator settings (flex elasticity needs Euler; DESIGN.md)."""
+    """[physics]: integrator settings (flex elasticity needs Euler; docs/method.md pitfalls)."""
 
     timestep_s: float = _f(0.001, range=(0.0001, 0.005))
     gravity: bool = _f(True, doc="world gravity (the liver is always gravity-compensated)")
@@ -132,7 +132,7 @@ class PhysicsSection:
 @section
 @dataclass(frozen=True)
 class BreathingSection:
-    """[breathing]: cos^4 motion of the pinned liver base (PARAMETERS.md)."""
+    """[breathing]: cos^4 motion of the pinned liver base (docs/method.md parameters)."""
 
     enabled: bool = _f(False)
     amplitude_m: float = _f(0.010, range=(0.0, 0.04), doc="cranio-caudal peak-to-peak, 10 mm")

@@ -133,7 +133,7 @@ def triangle_areas_2d(xy: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
     Positive when the vertex order is clockwise on screen with y down, i.e. the shoelace sum
     ``(x1-x0)(y2-y0) - (x2-x0)(y1-y0)`` over 2 is positive (the image-frame convention of
-    CONVENTIONS.md).
+    docs/method.md conventions).
     """
     xy = np.asarray(xy, dtype=float)
     f = np.asarray(triangles)

@@ -17,7 +17,7 @@ Entity layout (all 3-D data in world coordinates, metres):
 Timelines: ``frame`` (sequence) and ``sim_time`` (seconds).
 
 The stream uses ``ChunkBatcherConfig.LOW_LATENCY()`` so that every finished frame is on disk even if
-the process is killed (DESIGN.md); ``rerun rrd merge`` adds a missing footer if needed.
+the process is killed (docs/method.md pitfalls); ``rerun rrd merge`` adds a missing footer if needed.
 This module is a side channel: no math module imports it.
 """
 
@@ -121,7 +121,7 @@ class RunRecorder:
         r.log(
             "world/camera",
             rr.Pinhole(
-                focal_length=float(f_px),  # a numpy scalar would be dropped (DESIGN.md)
+                focal_length=float(f_px),  # a numpy scalar would be dropped (docs/method.md pitfalls)
                 width=int(width),
                 height=int(height),
                 camera_xyz=rr.ViewCoordinates.RDF,  # OpenCV axes

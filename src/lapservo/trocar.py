@@ -4,7 +4,7 @@ The shaft passes through the trocar point ``c``; of the six camera motions it al
 rotations about ``c`` (pan, tilt about axes normal to the shaft, roll about the shaft) and
 insertion along the shaft. Twists are the camera's own velocity in its OpenCV frame,
 ``(vx, vy, vz [m/s], wx, wy, wz [rad/s])``, applied as ``T_world_cam <- T_world_cam @ exp(v dt)``
-(CONVENTIONS.md).
+(docs/method.md conventions).
 
 - :class:`ScopeSpeedCaps`: the scope speed caps (LapGym's values), the single source of them for
   the IK, the plan checks and the closed loop;

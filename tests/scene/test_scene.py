@@ -54,7 +54,7 @@ def test_liver_in_view_at_working_distance(breathing_scene):
     with sc.renderer(320, 240) as r:
         f = r.render(sc.data)
     assert f.seg_liver.mean() > 0.3
-    # the centre of the view is liver, 80-120 mm away (PARAMETERS.md)
+    # the centre of the view is liver, 80-120 mm away (docs/method.md parameters)
     assert f.seg_liver[120, 160]
     assert 0.08 <= f.depth_m[118:122, 158:162].mean() <= 0.12
     np.testing.assert_allclose(f.T_world_cam, sc.T_world_cam(), atol=1e-9)

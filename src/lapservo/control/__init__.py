@@ -1,7 +1,7 @@
 """Controllers: classic IBVS, multi-primitive fusion, weights, ch. 5 weighted least squares.
 
 Pure numpy. Errors are current minus desired (s - s*); twists are the camera's own velocity in its
-OpenCV frame; the control law is ``v = -lambda L^+ (s - s*)`` (CONVENTIONS.md).
+OpenCV frame; the control law is ``v = -lambda L^+ (s - s*)`` (docs/method.md conventions).
 """
 
 from lapservo.control.fusion import FusionResult, fuse_averaged, fuse_stacked

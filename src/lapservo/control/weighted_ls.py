@@ -2,7 +2,7 @@
 
 The thesis stacks ``W = [w_i dPi/dc]`` and ``IM - IM0 = [w_i (im_i - im0_i)]`` and writes
 ``c = gamma(s) + W^+ (IM - IM0)``. With the ViSP sign of the interaction matrix (ds/dt = L v,
-CONVENTIONS.md) the correction that brings the current features ``im`` to the reference ``im0`` is
+docs/method.md conventions) the correction that brings the current features ``im`` to the reference ``im0`` is
 
     dc = -W^+ (IM - IM0),      applied as  T_world_cam <- T_world_cam @ se3_exp(dc),
 

@@ -8,7 +8,7 @@ then ``a0 / (1 + a0) ~ 1`` for any visible triangle and ``w ~ |a0 - a|``, the ab
 in px^2. In normalized units the same formula gives ``w ~ a0 |a0 - a|``, which favours large
 triangles quadratically; both are available through ``area_scale``.
 
-Rigid drift (CONVENTIONS.md): eq. A.47 and the ch. 4 ratio are zero for undeformed triangles, so with
+Rigid drift (docs/method.md conventions): eq. A.47 and the ch. 4 ratio are zero for undeformed triangles, so with
 no deformation at all every weight is zero and camera drift is unobservable. lapservo keeps drift
 observable with a **weight floor**: ``w = visible * roi * (w_deform + floor)`` (:func:`combine_weights`).
 With no deformation all visible triangles get the floor and the solve is plain stacked IBVS on the

@@ -1,7 +1,7 @@
 """Visual features and their interaction matrices (pure numpy).
 
 All quantities use the OpenCV camera frame and normalized image coordinates; camera twists are
-(vx, vy, vz, wx, wy, wz) in the camera frame and ``ds/dt = L v`` (CONVENTIONS.md).
+(vx, vy, vz, wx, wy, wz) in the camera frame and ``ds/dt = L v`` (docs/method.md conventions).
 """
 
 from lapservo.features.lines import (

@@ -1,4 +1,4 @@
-"""Straight lines (rho, theta) as visual features (thesis ch. 2, verified forms of CONVENTIONS.md).
+"""Straight lines (rho, theta) as visual features (thesis ch. 2, verified forms of docs/method.md conventions).
 
 An image line is ``x cos(theta) + y sin(theta) = rho`` in normalized coordinates. ``(rho, theta)`` and
 ``(-rho, theta + pi)`` are the same line: :func:`line_error` wraps the theta error into [-pi, pi).

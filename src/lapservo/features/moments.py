@@ -1,6 +1,6 @@
 """Image moments of polygons and the triangle moment features (area, centroid, orientation).
 
-Thesis ch. 3, with the verified interaction matrices of CONVENTIONS.md (Chaumette, IEEE T-RO 2004).
+Thesis ch. 3, with the verified interaction matrices of docs/method.md conventions (Chaumette, IEEE T-RO 2004).
 Moments are of the region enclosed by the polygon in normalized image coordinates. They do not depend
 on the vertex order: a polygon whose shoelace area is negative is traversed in reverse, so callers
 may pass either order (the mesh convention is a positive shoelace area with y down, i.e. clockwise on

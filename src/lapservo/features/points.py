@@ -1,6 +1,6 @@
 """Image points and triangles of points as visual features (thesis ch. 2, 4, 5).
 
-Conventions (CONVENTIONS.md): normalized coordinates x = X/Z, y = Y/Z in the OpenCV camera frame,
+Conventions (docs/method.md conventions): normalized coordinates x = X/Z, y = Y/Z in the OpenCV camera frame,
 camera twist v = (vx, vy, vz, wx, wy, wz) in the camera frame, ds/dt = L v.
 """
 

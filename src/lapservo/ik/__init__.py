@@ -1,7 +1,7 @@
 """Differential IK of the arm-held laparoscope through a trocar (mink on the arm-only model).
 
 One control period: given the measured joint angles ``q`` and a commanded camera twist
-``twist_cam`` (OpenCV camera frame, CONVENTIONS.md: ``T_world_cam <- T_world_cam @ exp(v dt)``),
+``twist_cam`` (OpenCV camera frame, docs/method.md conventions: ``T_world_cam <- T_world_cam @ exp(v dt)``),
 :meth:`ScopeIK.step` solves one mink QP and returns joint targets plus the joint-speed
 feed-forward for the position + velocity actuators of :mod:`lapservo.scene.arm`.
 

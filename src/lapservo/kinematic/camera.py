@@ -2,7 +2,7 @@
 
 The pose ``T_world_cam`` (4, 4) uses OpenCV axes (x right, y down, z forward). A body twist
 ``v = (vx, vy, vz, wx, wy, wz)`` [m/s, rad/s] in the camera frame moves it by the SE(3)
-exponential: ``T_world_cam <- T_world_cam @ se3_exp(v * dt)`` (CONVENTIONS.md).
+exponential: ``T_world_cam <- T_world_cam @ se3_exp(v * dt)`` (docs/method.md conventions).
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ from lapservo.loop.record import STAGES, Episode, FrameRecord
 from lapservo.loop.shaping import LatencyBuffer, TwistShaper, depth_from_image
 from lapservo.loop.subset import select_tracked, subset_triangles
 from lapservo.loop.timing import StageTimer
-from lapservo.plugins import plugin_name
+from lapservo.plugins import is_import_path, load_object, plugin_name
 from lapservo.trocar import ScopeSpeedCaps, rcm_error_m, rcm_twist_basis
 
 
@@ -57,6 +57,11 @@ class ClosedLoop:
         if cfg.arm.kind != "jaco":
             raise ConfigError("the closed loop needs arm.kind = 'jaco' (the free camera has no IK)")
         self.cfg = cfg
+        # plug-ins first: a bad import path fails before the scene is built
+        self.controller = make_controller(controller, cfg.controller)
+        spec = cfg.tracker.kind if tracker is None else tracker
+        if isinstance(spec, str) and is_import_path(spec):
+            spec = load_object(spec, "tracker")
         self.scene = scene or build_scene(cfg)
         self.scene.reset()
         self.renderer = self.scene.renderer()
@@ -75,9 +80,8 @@ class ClosedLoop:
             self.traj = make_trajectory(self.scene, cfg.plan)
             self.camera = self.renderer.render(self.scene.data, index=0).camera
             check_plan(self.scene, self.traj, cfg.plan, self.camera, self.ik)
-            self.controller = make_controller(controller, cfg.controller)
             self.tracker = make_tracker(
-                tracker,
+                spec,
                 cfg.tracker,
                 scene=self.scene,
                 surface_offset_m=self.scene.liver_surface_offset_m,

@@ -113,7 +113,7 @@ class TriangleTask:
 
     Args:
         P_ref: (3, 3) world vertices [m] at rest. Their order is fixed once (``perm``) so the
-            image from the reference camera has positive shoelace area (CONVENTIONS.md); moved
+            image from the reference camera has positive shoelace area (docs/method.md conventions); moved
             or deformed copies passed to :func:`servo_triangles` use the same raw order.
         kind: ``"moments"`` (a, xg, yg, alpha) or ``"lines"`` (rho, theta of the 3 edges).
         T_ref: (4, 4) reference camera pose (default: identity).

@@ -4,7 +4,7 @@ For every sample gamma(s) of a reference camera path (10 Hz): the reference imag
 undeformed mesh seen from gamma(s), per-vertex interaction matrices there, triangle weights; then
 the servo loop (at most ``max_iter`` = 100 iterations): image of the deformed mesh from the current
 pose, weighted LS correction ``dc = -W^+ (IM - IM0)`` (eq. 5.20-5.22, 5.38-5.40, sign per
-CONVENTIONS.md), ``T <- T @ se3_exp(dc)``. Stop test (ours; the thesis's line 25 is the LS
+docs/method.md conventions), ``T <- T @ se3_exp(dc)``. Stop test (ours; the thesis's line 25 is the LS
 residual, which a deformation keeps away from zero): the correction moves the weighted image by
 less than ``eps_px`` = 0.01 px RMS. Each sample starts from gamma(s) (Algorithm 1, line 7).
 

@@ -24,7 +24,7 @@ dm_control's default; use :func:`arm_handles` to resolve them in any model):
 
 Control: each joint gets ``tau = kp (q_cmd - q) + kd (qd_cmd - qd)`` from a position actuator
 (``kp``) and a velocity actuator (``kd``); the IK sends both (position with velocity
-feed-forward, see DESIGN.md: position actuators alone let the trocar point drift by mm).
+feed-forward, see docs/method.md pitfalls: position actuators alone let the trocar point drift by mm).
 Gravity is compensated (body ``gravcomp``), so the actuators only fight friction and inertia.
 """
 

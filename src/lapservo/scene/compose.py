@@ -4,11 +4,11 @@
 ``lapservo.scene.arm.home_scope_pose``, the arm base at the world origin):
 
 - the trocar is the home trocar point on the shaft (``arm.home_insertion_depth_m`` before the
-  tip; PARAMETERS.md 10-150 mm) and the abdominal wall slab is centred on it, horizontal;
+  tip; docs/method.md parameters 10-150 mm) and the abdominal wall slab is centred on it, horizontal;
 - the liver lies supine (liver +z anterior = world +z), its cranial axis (+y) along the image's
   up direction projected on the horizontal, and the anterior surface point above the centre of
   ``placement.target_region`` sits on the optical axis at ``placement.working_distance_m``
-  (PARAMETERS.md: 80-120 mm);
+  (docs/method.md parameters: 80-120 mm);
 - the table and the posterior wall go under the liver (visual only).
 
 ``arm.kind = "free"`` replaces the robot by a mocap-held camera (body ``scope``, camera
@@ -379,7 +379,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     prefix = liver_flex.FLEX_NAME + "_"
     for b in spec.bodies:
         if b.name.startswith(prefix) and b.name != liver_flex.BASE_BODY:
-            b.gravcomp = 1.0  # the liver is carried by the viscera (PARAMETERS.md: no sag)
+            b.gravcomp = 1.0  # the liver is carried by the viscera (docs/method.md parameters: no sag)
     model = spec.compile()
     model.vis.quality.offsamples = int(cfg.render.msaa_samples)
     data = mujoco.MjData(model)

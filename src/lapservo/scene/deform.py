@@ -6,7 +6,7 @@ liver node bodies (the Scene zeroes those first).
 
 - :class:`Breathing`: the mocap ``liver_base`` (which carries the pinned posterior nodes and the
   node frames) follows ``A * (1 - cos^4(pi f t)) * d`` (Lujan's cos^{2n} model, n = 2; rest at
-  end-exhale, t = 0), with ``d`` mostly cranio-caudal (PARAMETERS.md: 10 mm peak-to-peak,
+  end-exhale, t = 0), with ``d`` mostly cranio-caudal (docs/method.md parameters: 10 mm peak-to-peak,
   0.2 Hz, lateral 0.5x, antero-posterior 0.4x).
 - :class:`Probe`: an instrument tip (mocap sphere) that approaches a region, pushes its central
   vertex by ``depth_m`` along a direction, holds and releases (thesis preset: 22 mm on the

@@ -3,7 +3,7 @@
 A vertex is visible when it is in front of the camera, inside the image, facing the camera (when
 normals are given) and, when a rendered depth image is given, not occluded: its depth along the
 optical axis is at most the rendered depth at its pixel plus a tolerance. The rendered flex
-surface sits about one flex radius in front of the flex vertices (DESIGN.md), so the tolerance
+surface sits about one flex radius in front of the flex vertices (docs/method.md pitfalls), so the tolerance
 is ``surface_offset_m + depth_tol_m + depth_tol_rel * Z``.
 """
 

@@ -14,7 +14,7 @@ relative to the scope frame is ``R_scope_cv = Rx(-oblique)``: a 0 deg scope look
 The MuJoCo camera and the ``camera_site`` carry MuJoCo camera axes (``R_mj = R_cv diag(1,-1,-1)``,
 through :mod:`lapservo.camera`, the only place that converts).
 
-Defaults (../shared/PARAMETERS.md, "Laparoscope and trocar"): 10 mm diameter, 0.30-0.35 m long,
+Defaults (docs/method.md, parameters, "Laparoscope and trocar"): 10 mm diameter, 0.30-0.35 m long,
 0 or 30 deg optics, MuJoCo fovy about 45 deg at 4:3 (about 70 deg diagonal).
 
 Stable local names (prefix ``laparoscope/`` after attach, see :mod:`lapservo.scene.arm`):

@@ -11,7 +11,7 @@ Shape: the unit sphere is mapped by a triangular (hence injective, orientation-p
 ``(a, b, c) -> (x(a), y(a, b), z(a, b, c))``: the cross-section shrinks from the blunt right lobe
 to the thin left-lobe tip, the inferior border is a sharp edge, the anterior/superior
 (diaphragmatic) surface is a smooth convex dome and the posterior/inferior (visceral) surface is
-concave. Default dimensions are those of an adult liver (../shared/PARAMETERS.md: 20-22.5 cm
+concave. Default dimensions are those of an adult liver (docs/method.md, parameters: 20-22.5 cm
 transverse, 15-17.5 cm cranio-caudal, 10-12.5 cm antero-posterior; PMC6925591).
 
 Resolution: exactly ``target_vertices`` vertices, placed as a Fibonacci lattice on the sphere and
@@ -27,7 +27,7 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 #: Default overall size (transverse, cranio-caudal, antero-posterior) in metres
-#: (PARAMETERS.md: 20-22.5 x 15-17.5 x 10-12.5 cm).
+#: (docs/method.md parameters: 20-22.5 x 15-17.5 x 10-12.5 cm).
 DEFAULT_SIZE_M = (0.21, 0.16, 0.11)
 
 #: Region names every LiverMesh provides (vertex id arrays).

@@ -3,7 +3,7 @@
 Build path: the surface :class:`~lapservo.scene.liver.LiverMesh` is written as an OBJ with ``vt``
 lines (faces ``f a/a b/b c/c``), so the flex carries the texture coordinates; the flexcomp
 connects each surface triangle to an interior ``origin`` to make tetrahedra (dim 3), and its
-motion is parametrised by ``dof="trilinear"`` on a ``cellcount`` grid of nodes (DESIGN.md). Nodes on the posterior face (node z index 0), except the
+motion is parametrised by ``dof="trilinear"`` on a ``cellcount`` grid of nodes (docs/method.md pitfalls). Nodes on the posterior face (node z index 0), except the
 cranial row, are pinned to the parent body ``liver_base`` (the "lower posterior segment fixed" of
 the thesis); ``liver_base`` is a mocap body, moved by the breathing driver.
 
@@ -14,7 +14,7 @@ MuJoCo facts this module relies on (checked with MuJoCo 4.0.1):
 - ``body_gravcomp`` must be set before compiling (``model.ngravcomp`` is fixed at compile time),
   so the builder sets it on the MjSpec (the liver is carried by the surrounding viscera in vivo).
 
-Stiffness defaults come from ../shared/PARAMETERS.md (E = 5 kPa, nu = 0.4, 1060 kg/m^3).
+Stiffness defaults come from docs/method.md, parameters (E = 5 kPa, nu = 0.4, 1060 kg/m^3).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ MESH_FILE = "liver_surface.obj"
 class FlexParams:
     """Physical parameters of the liver flex (SI units).
 
-    young_pa, poisson: elasticity (PARAMETERS.md: E 5 kPa default, 2-10 kPa; nu 0.3-0.45).
+    young_pa, poisson: elasticity (docs/method.md parameters: E 5 kPa default, 2-10 kPa; nu 0.3-0.45).
     density_kg_m3: for the total mass from the mesh volume (1060 kg/m^3).
     damping: MuJoCo elasticity damping (s, Rayleigh-like, on the elastic forces); see
         lapservo.config.LiverSection for why 0.05 and cells (3, 3, 2).
@@ -155,7 +155,7 @@ def standalone_xml(
     (r,) = pin_grid_ranges(p.cellcount)
     return f"""<mujoco model="lapservo_liver_flex">
   <!-- The liver soft body alone (written by lapservo.scene.liver_flex.standalone_xml).
-       Posterior-inferior nodes pinned to the mocap body liver_base; E, nu from PARAMETERS.md.
+       Posterior-inferior nodes pinned to the mocap body liver_base; E, nu from docs/method.md parameters.
        Flex elasticity needs the Euler (or discrete) integrator. -->
   <option timestep="0.001" integrator="Euler" gravity="0 0 0"/>
   <asset>

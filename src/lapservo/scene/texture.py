@@ -4,7 +4,7 @@ The texture is what the KLT tracker follows, so it must carry texture at every s
 blotches (capsule colour variation, a few centimetres), branching vessels (millimetres), and a
 fine speckle (sub-millimetre, a few texels). Colours are a glossy liver red-brown.
 
-Seen at the default 100 mm working distance (PARAMETERS.md) with fovy 45 deg at 320x240,
+Seen at the default 100 mm working distance (docs/method.md parameters) with fovy 45 deg at 320x240,
 1 mm is about 2.9 px; a 1024^2 texture over the 21 cm liver gives 0.2 mm per texel.
 """
 
