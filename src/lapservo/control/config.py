@@ -73,10 +73,12 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        if not (self.name in BUILTIN_CONTROLLERS or is_import_path(self.name)):
+        from lapservo.control.controllers import CONTROLLERS  # the registry (built-ins + users')
+
+        if not (self.name in CONTROLLERS or is_import_path(self.name)):
             raise ValueError(
                 f"key 'name' = {self.name!r} is not a controller; choose one of "
-                f"{BUILTIN_CONTROLLERS} or an import path 'package.module:ClassName'"
+                f"{CONTROLLERS.names()} or an import path 'package.module:ClassName'"
             )
 
 

@@ -31,6 +31,7 @@ from lapservo.loop.shaping import LatencyBuffer, TwistShaper, depth_from_image
 from lapservo.loop.subset import select_tracked, subset_triangles
 from lapservo.loop.timing import StageTimer
 from lapservo.plugins import is_import_path, load_object, plugin_name
+from lapservo.tracking.noise import NoisyTracker
 from lapservo.trocar import ScopeSpeedCaps, rcm_error_m, rcm_twist_basis
 
 
@@ -159,7 +160,9 @@ class ClosedLoop:
         return {
             "scene": cfg.name,
             "controller": plugin_name(self.controller),
-            "tracker": plugin_name(getattr(self.tracker, "inner", self.tracker)),
+            "tracker": plugin_name(
+                self.tracker.inner if isinstance(self.tracker, NoisyTracker) else self.tracker
+            ),
             "seed": seed,
             "plan": cfg.plan.kind,
             "seconds": cfg.run.seconds,
@@ -297,8 +300,8 @@ class ClosedLoop:
         (objects with optional ``on_start(loop)``, ``on_frame(loop, rec)``,
         ``on_end(loop, error)``; a plain callable is called as ``f(rec)``).
 
-        Returns the :class:`lapservo.loop.observers.RunResult` of the first observer that
-        has ``result()``, else the list of records' count. A failing frame still ends every
+        Returns the number of frames stepped (results live in the observers, e.g.
+        :meth:`lapservo.loop.observers.MetricsWriter.result`). A failing frame still ends every
         observer (``on_end`` with the error) and re-raises.
         """
         from lapservo.loop.observers import as_observer

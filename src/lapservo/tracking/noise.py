@@ -73,6 +73,13 @@ class NoisyTracker:
         self.config = config or NoiseConfig()
         self._rng = np.random.default_rng(self.config.seed)
 
+    def set_seed(self, seed: int) -> None:
+        """Seed of the noise stream from the next :meth:`register` on (one per episode)."""
+        self.config = replace(self.config, seed=int(seed))
+        inner_set = getattr(self.inner, "set_seed", None)
+        if callable(inner_set):
+            inner_set(seed)
+
     def register(
         self,
         frame: Any,
