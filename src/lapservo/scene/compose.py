@@ -269,6 +269,10 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     # --- MJCF
     root = mjcf.from_path(str(ARENA_XML))
     root.option.timestep = cfg.physics.timestep_s
+    # the off-screen buffer holds the largest image [render] may ask for
+    vis_global = getattr(root.visual, "global")
+    vis_global.offwidth = max(int(vis_global.offwidth), cfg.render.width)
+    vis_global.offheight = max(int(vis_global.offheight), cfg.render.height)
     if not cfg.physics.gravity:
         root.option.gravity = [0.0, 0.0, 0.0]
     zmin = mesh_w.vertices[:, 2].min()
