@@ -114,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--out", type=Path, default=None,
                        help="output folder (default: runs/<scene name>)")
         p.add_argument("--no-record", action="store_true", help="skip the Rerun recording")
+        p.add_argument("--overwrite", action="store_true",
+                       help="reuse a non-empty output folder (its old run files are removed first)")
         p.add_argument("--quiet", action="store_true", help="no progress output")
 
     p = sub.add_parser("run", allow_abbrev=False, help="run one closed-loop scene", formatter_class=fmt,
@@ -167,68 +169,220 @@ def load_cli_config(scene: str | None, sets: list[str], ns=None):
 
 
 def _print_summary(m: dict) -> None:
+    n = m.get("frames") or 0
     print(
         f"scene {m.get('scene')} | controller {m.get('controller')} | tracker {m.get('tracker')}"
-        f" | {m.get('frames')} frames, {m.get('sim_time_s', 0):.1f} s sim in "
+        f" | {n} frames, {m.get('sim_time_s', 0):.1f} s sim in "
         f"{m.get('wall_time_s', 0):.1f} s (RTF {m.get('real_time_factor') or 0:.2f})"
     )
     for k in SUMMARY_KEYS:
         v = m.get(k) or {}
         if v.get("mean") is not None:
-            print(f"  {k:<26} mean {v['mean']:8.3f}  p95 {v['p95']:8.3f}  max {v['max']:8.3f}")
+            cover = "" if v.get("n") == n else f"  (over {v.get('n')} of {n} frames)"
+            print(
+                f"  {k:<26} mean {v['mean']:8.3f}  p95 {v['p95']:8.3f}  max {v['max']:8.3f}{cover}"
+            )
+        else:
+            print(f"  {k:<26} undefined in every frame")
     clear = m.get("min_scope_liver_clearance_mm")
     print(
         f"  controller fallbacks {m.get('controller_fallbacks')}, joint-limit violations "
         f"{m.get('joint_limit_violations')}, min scope-liver clearance "
         f"{clear if clear is not None else float('nan'):.1f} mm"
     )
+    print(f"  status: {m.get('status')}" + (f" ({m.get('signal')})" if m.get("signal") else ""))
+    for w in m.get("warnings") or []:
+        print(f"  warning: {w}")
 
 
-def _run(cfg, out: Path, quiet: bool) -> dict:
+#: Files a run writes into its folder (removed first by --overwrite).
+RUN_FILES = ("metrics.json", "summary.png", "recording.rrd", "traceback.txt",
+             "comparison.json", "comparison.md")
+
+
+class BadInput(Exception):
+    """Bad input found before any expensive work: exit code 2, one line, no traceback."""
+
+
+def check_out_dir(out: Path, overwrite: bool) -> None:
+    """Refuse an output path that is a file, or a non-empty folder without ``--overwrite``
+    (nothing is created here)."""
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise BadInput(
+            f"--out {out}: the folder is not empty (an earlier run?); choose another folder or "
+            "pass --overwrite to replace its run files"
+        )
+
+
+def prepare_out_dir(out: Path, overwrite: bool) -> None:
+    """Create ``out`` and check that it is writable; with ``overwrite``, remove the old run's
+    files first (so no stale recording sits beside new metrics)."""
+    import shutil
+    import tempfile
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if overwrite:
+            for name in RUN_FILES:
+                (out / name).unlink(missing_ok=True)
+            for sub in out.iterdir():  # compare: one folder per controller
+                if sub.is_dir() and (sub / "metrics.json").exists():
+                    shutil.rmtree(sub)
+        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test."):
+            pass
+    except OSError as e:
+        raise BadInput(f"--out {out}: cannot write there ({e.strerror or e})") from e
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """SIGTERM / SIGHUP, handled like Ctrl-C: the run stops at the current frame, the recording
+    is finalised and metrics.json says ``status: interrupted`` and the signal."""
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        self.signum = signum
+        self.signal_name = signal.Signals(signum).name
+        super().__init__(self.signal_name)
+
+
+def _install_signal_handlers() -> None:
+    import signal
+
+    def handler(signum, frame):
+        for s in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, signal.SIG_IGN)  # one interruption; let the outputs be finalised
+        raise RunInterrupted(signum)
+
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, handler)
+
+
+def _build_loop(cfg):
+    """The closed loop, built before any output is written; bad plans, plug-ins or meshes are
+    bad input (exit 2)."""
+    from lapservo.loop import ClosedLoop
+
+    try:
+        return ClosedLoop(cfg)
+    except (ValueError, ImportError) as e:  # PlanError, PluginError, OrganMeshError, ...
+        raise BadInput(str(e)) from e
+
+
+def _prepare_and_build(cfg, out: Path, overwrite: bool):
+    """Output folder checked writable first (cheap), then the loop built; a build refused as bad
+    input leaves no folder behind that this call created."""
+    import shutil
+
+    created = not out.exists()
+    prepare_out_dir(out, overwrite)
+    try:
+        return _build_loop(cfg)
+    except BaseException:
+        if created and out.is_dir() and not any(out.iterdir()):
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
+def _run(cfg, out: Path, quiet: bool, loop) -> tuple[dict, int]:
+    """Run with the standard observers; (metrics, exit code)."""
+    import traceback
+
     from lapservo.loop import run_closed_loop
+    from lapservo.loop.health import EXIT_FAILED, exit_code
 
-    res = run_closed_loop(cfg, out, progress=not quiet)
-    return res.metrics
+    try:
+        res = run_closed_loop(cfg, out, progress=not quiet, loop=loop)
+    except KeyboardInterrupt as e:
+        m = json.loads((out / "metrics.json").read_text()) if (out / "metrics.json").exists() else {}
+        sig = getattr(e, "signal_name", "SIGINT")
+        print(f"lapservo: interrupted by {sig} after {m.get('frames', 0)} frames; "
+              f"{out}/metrics.json and the recording hold them", file=sys.stderr)
+        return m, exit_code("interrupted", getattr(e, "signum", 2))
+    except Exception as e:  # noqa: BLE001 - a failed run: one line here, the traceback in a file
+        (out / "traceback.txt").write_text(traceback.format_exc())
+        m = json.loads((out / "metrics.json").read_text()) if (out / "metrics.json").exists() else {}
+        print(f"lapservo: error: the run failed after {m.get('frames', 0)} frames: "
+              f"{type(e).__name__}: {e} (metrics.json has the error, traceback.txt the trace)",
+              file=sys.stderr)
+        return m, EXIT_FAILED
+    return res.metrics, exit_code(res.metrics.get("status", "failed"))
 
 
 def cmd_run(ns) -> int:
     cfg = load_cli_config(None if ns.command == "demo" else ns.scene, ns.sets, ns)
     out = ns.out or Path("runs") / cfg.name
-    m = _run(cfg, out, ns.quiet)
-    _print_summary(m)
-    files = "metrics.json, summary.png" + (", recording.rrd" if cfg.recording.enabled else "")
-    print(f"wrote {out}/: {files}")
-    return 0
+    check_out_dir(out, ns.overwrite)
+    if ns.seed is not None:
+        note = _seed_note(cfg)
+        if note:
+            print(note, file=sys.stderr)
+    loop = _prepare_and_build(cfg, out, ns.overwrite)
+    try:
+        m, code = _run(cfg, out, ns.quiet, loop)
+    finally:
+        loop.close()
+    if m:
+        _print_summary(m)
+        files = "metrics.json, summary.png" + (", recording.rrd" if cfg.recording.enabled else "")
+        print(f"wrote {out}/: {files}")
+    return code
+
+
+def _seed_note(cfg) -> str | None:
+    """A note when --seed cannot change the scenario (no [randomize] in the scene)."""
+    rnd = getattr(cfg, "randomize", None)
+    if rnd is not None and getattr(rnd, "enabled", False):
+        return None
+    return ("lapservo: note: this scene has no [randomize] section; --seed only changes the "
+            "tracker noise and dropout streams")
 
 
 def cmd_compare(ns) -> int:
     import dataclasses
 
+    from lapservo.config import with_overrides
+
     names = [c.strip() for c in ns.controllers.split(",") if c.strip()]
     if not names:
-        raise SystemExit("lapservo compare: --controllers is empty")
+        raise BadInput("--controllers is empty")
     base = load_cli_config(ns.scene, ns.sets, ns)
     out = ns.out or Path("runs") / base.name
-    table = {}
-    for name in names:
-        from lapservo.config import with_overrides
-
+    check_out_dir(out, ns.overwrite)
+    cfgs = {}
+    for name in names:  # every controller spec checked before anything runs
         cfg = with_overrides(base, [f"controller.name={json.dumps(name)}"])
-        cfg = dataclasses.replace(cfg, name=base.name)
+        cfgs[name] = dataclasses.replace(cfg, name=base.name)
+    prepare_out_dir(out, ns.overwrite)
+    table, worst = {}, 0
+    for name, cfg in cfgs.items():
         print(f"== {name}")
-        m = _run(cfg, out / name.replace(":", "_"), ns.quiet)
-        _print_summary(m)
-        table[name] = m
+        sub = out / name.replace(":", "_")
+        loop = _prepare_and_build(cfg, sub, True)
+        try:
+            m, code = _run(cfg, sub, ns.quiet, loop)
+        finally:
+            loop.close()
+        if m:
+            _print_summary(m)
+            table[name] = m
+        worst = max(worst, code)
+        if code > 3:  # interrupted: stop the comparison
+            break
     write_comparison(out, table)
     print(f"wrote {out / 'comparison.md'} and {out / 'comparison.json'}")
-    return 0
+    return worst
 
 
 def write_comparison(out: Path, table: dict) -> None:
     """``comparison.json`` as ``{"controllers": {NAME: metrics}}`` and a markdown table."""
     out.mkdir(parents=True, exist_ok=True)
     slim = {k: {kk: vv for kk, vv in v.items() if kk != "series"} for k, v in table.items()}
-    (out / "comparison.json").write_text(json.dumps({"controllers": slim}, indent=1))
+    from lapservo.metrics import atomic_write_text
+
+    atomic_write_text(out / "comparison.json", json.dumps({"controllers": slim}, indent=1))
     cols = SUMMARY_KEYS
     lines = [
         "| controller | " + " | ".join(f"{c} mean / p95" for c in cols) + " | fallbacks |",
@@ -240,7 +394,7 @@ def write_comparison(out: Path, table: dict) -> None:
             v = m.get(c) or {}
             cells.append("n/a" if v.get("mean") is None else f"{v['mean']:.2f} / {v['p95']:.2f}")
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {m.get('controller_fallbacks')} |")
-    (out / "comparison.md").write_text("\n".join(lines) + "\n")
+    atomic_write_text(out / "comparison.md", "\n".join(lines) + "\n")
 
 
 def cmd_config(ns) -> int:
@@ -282,18 +436,24 @@ _COMMANDS = {
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; returns the exit code (README, "Exit codes"): 0 completed and healthy,
+    1 failed, 2 bad input, 3 completed but degraded, 128 + N interrupted by signal N."""
     argv = list(sys.argv[1:] if argv is None else argv)
     ns = build_parser().parse_args(argv)
     choose_gl_backend()
     from lapservo.config import ConfigError
-    from lapservo.loop.plan import PlanError
     from lapservo.plugins import PluginError
 
+    if ns.command in ("run", "demo", "compare"):
+        _install_signal_handlers()
     try:
         return _COMMANDS[ns.command](ns)
-    except (ConfigError, PlanError, PluginError, FileNotFoundError) as e:
-        print(f"lapservo {ns.command}: {e}", file=sys.stderr)
+    except (BadInput, ConfigError, PluginError, FileNotFoundError) as e:
+        print(f"lapservo: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as e:  # before the run started (e.g. while the scene was built)
+        print("lapservo: interrupted before the run started; nothing written", file=sys.stderr)
+        return 128 + getattr(e, "signum", 2)
 
 
 if __name__ == "__main__":

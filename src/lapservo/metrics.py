@@ -61,8 +61,24 @@ class MetricsLog:
             doc["series"] = {
                 k: [None if not math.isfinite(x) else x for x in v] for k, v in self.series.items()
             }
-        path = Path(path)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(doc, indent=1))
-        os.replace(tmp, path)
+        atomic_write_text(Path(path), json.dumps(doc, indent=1))
         return doc
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``path`` through a uniquely named temp file in the same folder and an atomic
+    rename: readers see the old file or the new one, never a part; two writers never share a
+    temp file. On an error (disk full) the temp file is removed and the old file stays."""
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise

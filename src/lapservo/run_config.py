@@ -69,3 +69,43 @@ class RecordingSection:
     enabled: bool = param(True, doc="write recording.rrd")
     image_every: int = param(1, range=(1, 1000), doc="log every k-th camera image")
     jpeg_quality: int = param(80, range=(10, 100), doc="JPEG quality of the logged images")
+
+
+@dataclass(frozen=True)
+class HealthSection:
+    """[health]: when a completed run is flagged as degraded (exit code 3, ``status:
+    degraded`` and a warning per broken bound in metrics.json)."""
+
+    max_rcm_error_mm: float = param(1.0, range=(0.0, 100.0), doc="trocar (RCM) error bound")
+    min_roi_visible_fraction: float = param(
+        0.3, range=(0.0, 1.0), doc="a frame with less of the ROI in the image has lost the view"
+    )
+    max_view_lost_s: float = param(
+        0.5, range=(0.0, 1e4), doc="longest total time the view of the ROI may be lost"
+    )
+    min_tracker_valid_fraction: float = param(
+        0.5, range=(0.0, 1.0), doc="smallest mean share of tracked vertices reported valid"
+    )
+    max_fallback_fraction: float = param(
+        0.1, range=(0.0, 1.0), doc="largest share of frames where the controller fell back"
+    )
+    max_pose_deviation_mm: float = param(
+        30.0, range=(0.0, 1000.0), doc="largest camera deviation from the reference path"
+    )
+    max_roi_view_error_px: float = param(
+        40.0, range=(0.0, 1e4), doc="largest p95 of the ROI view error"
+    )
+    max_feedback_rms_mm_s: float = param(
+        10.0,
+        range=(0.0, 1e4),
+        doc="oscillation / gain too high: largest RMS of a linear feedback-twist component "
+        "(following breathing and a 22 mm retraction needs 1-5 mm/s)",
+    )
+    max_feedback_rms_deg_s: float = param(
+        6.0,
+        range=(0.0, 1e4),
+        doc="the same for the angular components (1-4 deg/s on the packaged scenes)",
+    )
+    max_joint_limit_violations: int = param(
+        0, range=(0, 1_000_000), doc="frames allowed with a joint outside its range"
+    )

@@ -64,7 +64,13 @@ class RunResult:
 class MetricsWriter(Observer):
     """Per-frame series and their summaries; ``metrics.json`` (and ``summary.png`` at the end)
     in ``out_dir``, rewritten every ``run.metrics_every_s`` of sim time so that a killed run
-    leaves what it did. ``out_dir`` None: in memory only (:meth:`result`)."""
+    leaves what it did. ``out_dir`` None: in memory only (:meth:`result`).
+
+    The final document has ``status`` (ok | degraded | failed | interrupted, see
+    :mod:`lapservo.loop.health`), ``warnings`` (one per broken ``[health]`` bound, plus any
+    observer's problem reported through :meth:`warn`) and, per metric, ``n``: the number of
+    frames it covers (a metric undefined in a frame, e.g. the ROI error with the ROI out of view,
+    is left out of its summary)."""
 
     def __init__(self, out_dir: Path | None, extra: dict | None = None) -> None:
         self.out_dir = Path(out_dir) if out_dir is not None else None
@@ -73,6 +79,14 @@ class MetricsWriter(Observer):
         self.doc: dict = {}
         self.completed = False
         self.error: str | None = None
+        self.status = "running"
+        self.notes: list[str] = []
+        self.signal: str | None = None
+
+    def warn(self, message: str) -> None:
+        """A problem an observer met (e.g. the recording could not be written)."""
+        if message not in self.notes:
+            self.notes.append(message)
 
     def on_start(self, loop) -> None:
         self.log = MetricsLog()
@@ -82,6 +96,7 @@ class MetricsWriter(Observer):
         self.next_write_t = loop.cfg.run.metrics_every_s
         self.frames = 0
         self.dt_frame = loop.dt_frame
+        self.status, self.error, self.completed = "running", None, False
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -94,12 +109,26 @@ class MetricsWriter(Observer):
             self.fallback_reasons[reason] = self.fallback_reasons.get(reason, 0) + 1
         if self.out_dir is not None and rec.t_s + loop.dt_frame >= self.next_write_t:
             self.next_write_t += loop.cfg.run.metrics_every_s
-            self._write(loop, final=False)
+            try:
+                self._write(loop, final=False)
+            except OSError as e:  # disk full: keep running, the last good file stays
+                self.warn(f"metrics.json could not be rewritten during the run: {e}")
 
     def on_end(self, loop, error: BaseException | None) -> None:
+        from lapservo.loop.health import assess, status_of
+
         self.completed = error is None and loop.done
-        self.error = None if error is None else f"{type(error).__name__}: {error}"
-        self.doc = self._write(loop, final=True)
+        self.error = None if error is None else f"{type(error).__name__}: {error}".rstrip(": ")
+        self.signal = getattr(error, "signal_name", None) or (
+            "SIGINT" if isinstance(error, KeyboardInterrupt) else None
+        )
+        self.health_warnings = assess(self.log.series, self.dt_frame, loop.cfg.health)
+        self.status = status_of(self.completed, error, self.health_warnings + self.notes)
+        try:
+            self.doc = self._write(loop, final=True)
+        except OSError as e:
+            self.doc = self._doc(loop, final=True)
+            raise OutputError(f"{self.out_dir / 'metrics.json'}: cannot be written: {e}") from e
         if self.out_dir is not None and self.frames > 1:
             try:
                 from lapservo.summary import summary_figure
@@ -109,14 +138,19 @@ class MetricsWriter(Observer):
                 sys.stderr.write(f"summary.png not written: {fig_err}\n")
 
     def _doc(self, loop, final: bool) -> dict:
-        wall = time.perf_counter() - self.wall0
+        # wall time of the stepping only: from after every observer's setup (the Rerun import
+        # and recorder start are not the loop's cost) to now
+        wall = time.perf_counter() - getattr(loop, "t_start", self.wall0)
         sim = self.frames * self.dt_frame
         s = self.log.series
         clear = [x for x in s.get("scope_liver_clearance_mm", []) if np.isfinite(x)]
         doc = dict(self.info)
         doc.update(
+            status=self.status if final else "running",
             completed=self.completed and final,
             error=self.error,
+            signal=self.signal if final else None,
+            warnings=(self.health_warnings + self.notes) if final else list(self.notes),
             frames=self.frames,
             sim_time_s=sim,
             wall_time_s=wall,
@@ -142,16 +176,39 @@ class MetricsWriter(Observer):
         )
 
 
+class OutputError(OSError):
+    """An output file cannot be written (disk full, read-only, not a folder)."""
+
+
 class RecordingObserver(Observer):
     """The Rerun recording ``path`` of the run: static scene data, then every frame."""
 
-    def __init__(self, path: Path, config_toml: str = "", provenance: dict | None = None) -> None:
+    def __init__(
+        self, path: Path, config_toml: str = "", provenance: dict | None = None, on_error=None
+    ) -> None:
         self.path = Path(path)
         self.config_toml = config_toml
         self.provenance = provenance or {}
         self.rec = None
+        self.on_error = on_error  # called with a message when the recording fails
+        self.failed = False
+
+    def _fail(self, what: str, e: BaseException) -> None:
+        """The recording failed: stop recording, report it; the run and its metrics go on."""
+        self.failed = True
+        msg = f"recording.rrd: {what} failed ({type(e).__name__}: {e}); the recording stops there"
+        if self.on_error is not None:
+            self.on_error(msg)
+        else:
+            sys.stderr.write(msg + "\n")
 
     def on_start(self, loop) -> None:
+        try:
+            self._start(loop)
+        except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
+            self._fail("starting the recording", e)
+
+    def _start(self, loop) -> None:
         from lapservo.recording import RunRecorder
 
         cfg, ep = loop.cfg, loop.episode
@@ -180,6 +237,14 @@ class RecordingObserver(Observer):
         self.image_every = loop.cfg.recording.image_every
 
     def on_frame(self, loop, rec: FrameRecord) -> None:
+        if self.failed or self.rec is None:
+            return
+        try:
+            self._log(loop, rec)
+        except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
+            self._fail(f"logging frame {rec.index}", e)
+
+    def _log(self, loop, rec: FrameRecord) -> None:
         out, m, T_cam = rec.control, rec.metrics, rec.T_world_cam
         shaft_axis = T_cam[:3, :3] @ loop.R_scope_cv.T[:, 2]
         used = out.used.any() if len(out.used) else False
@@ -214,7 +279,10 @@ class RecordingObserver(Observer):
 
     def on_end(self, loop, error: BaseException | None) -> None:
         if self.rec is not None:
-            self.rec.close()
+            try:
+                self.rec.close()  # flush and write the footer (rerun rrd verify)
+            except Exception as e:  # noqa: BLE001
+                self._fail("closing the recording", e)
 
 
 class Progress(Observer):

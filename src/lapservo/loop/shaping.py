@@ -65,6 +65,11 @@ class TwistShaper:
     def reset(self) -> None:
         self._prev = np.zeros(6)
 
+    @property
+    def last(self) -> np.ndarray:
+        """(6,) the feedback twist of the last call, as sent (m/s, rad/s)."""
+        return self._prev
+
     def __call__(self, v_fb: np.ndarray, B_rcm: np.ndarray) -> np.ndarray:
         v = cap_scope_speed(v_fb, B_rcm, self.caps)
         v = rate_limit(v, self._prev, self.max_change, self.dt)

@@ -1,0 +1,207 @@
+"""The exit-code and health contract of ``lapservo run`` (README, "Exit codes"), output safety
+and interruption: every case a new user hits, as the user hits it (a subprocess)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lapservo.loop.health import assess, status_of
+from lapservo.metrics import atomic_write_text
+from lapservo.run_config import HealthSection
+
+ENV = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+RERUN = Path(sys.executable).parent / "rerun"
+
+
+def cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "lapservo.cli", *args], cwd=cwd, env=ENV,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_healthy_run_exits_0_with_status_ok(tmp_path):
+    p = cli("run", "breathing", "--seconds", "1", "--no-record", "--quiet", "--out", "r",
+            cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["warnings"] == [] and m["completed"]
+    assert "status: ok" in p.stdout
+    assert m["roi_view_error_px"]["n"] == m["frames"]  # coverage per metric
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--set", "controller.gain=-1"], "controller.gain"),
+        (["--seconds", "nan"], "run.seconds"),
+        (["--seconds", "-1"], "run.seconds"),
+        (["--set", "plan.kind='sweep'", "--set", "plan.amplitude_m=0.09"], "infeasible plan"),
+        (["--controller", "nomod:X"], "cannot import module 'nomod'"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_no_folder(tmp_path, args, needle):
+    p = cli("run", "breathing", *args, "--out", "r", cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
+    assert needle in p.stderr and "Traceback" not in p.stderr
+    assert p.stderr.startswith("lapservo: error: ")
+    assert not (tmp_path / "r").exists()
+
+
+def test_bad_files_and_output_paths_exit_2(tmp_path):
+    (tmp_path / "empty.toml").write_text("")
+    p = cli("run", "empty.toml", "--out", "r", cwd=tmp_path)
+    assert p.returncode == 2 and "the file is empty" in p.stderr
+    (tmp_path / "bad.toml").write_text('name = "../../x"\n')
+    p = cli("run", "bad.toml", "--out", "r", cwd=tmp_path)
+    assert p.returncode == 2 and "key 'name'" in p.stderr
+    (tmp_path / "afile").write_text("x")
+    p = cli("run", "breathing", "--out", "afile", cwd=tmp_path)
+    assert p.returncode == 2 and "not a folder" in p.stderr
+    p = cli("run", "breathing", "--out", "/dev/null/x", cwd=tmp_path)
+    assert p.returncode == 2 and "cannot write there" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_reused_output_folder_is_refused_and_overwrite_clears_the_old_run(tmp_path):
+    p = cli("run", "breathing", "--seconds", "0.3", "--quiet", "--out", "r", cwd=tmp_path)
+    assert p.returncode == 0 and (tmp_path / "r" / "recording.rrd").exists()
+    p = cli("run", "breathing", "--seconds", "0.3", "--no-record", "--out", "r", cwd=tmp_path)
+    assert p.returncode == 2 and "not empty" in p.stderr and "--overwrite" in p.stderr
+    p = cli("run", "breathing", "--seconds", "0.3", "--no-record", "--quiet", "--overwrite",
+            "--out", "r", cwd=tmp_path)
+    assert p.returncode == 0
+    assert not (tmp_path / "r" / "recording.rrd").exists()  # no stale recording beside it
+    assert not list((tmp_path / "r").glob("*.tmp")) and not list((tmp_path / "r").glob(".*tmp"))
+
+
+_LOST = """name = "lost"
+[breathing]
+enabled = true
+[plan]
+kind = "hold"
+[[forces]]
+region = "superior_medial"
+force_n = [0.0, 100.0, 0.0]
+frame = "world"
+start_s = 0.3
+end_s = 3.0
+"""
+
+
+def test_a_run_that_loses_the_liver_exits_3_degraded_and_says_why(tmp_path):
+    (tmp_path / "lost.toml").write_text(_LOST)
+    p = cli("run", "lost.toml", "--seconds", "2.5", "--no-record", "--quiet", "--out", "r",
+            cwd=tmp_path)
+    assert p.returncode == 3, p.stderr[-2000:]
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["status"] == "degraded" and m["completed"]
+    assert any("view of the ROI lost" in w for w in m["warnings"])
+    assert any("controller fell back" in w for w in m["warnings"])
+    assert m["roi_view_error_px"]["n"] < m["frames"] / 2
+    assert "frames)" in p.stdout and "warning: view of the ROI lost" in p.stdout
+
+
+def test_sigterm_finalises_the_recording_and_marks_the_metrics_interrupted(tmp_path):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lapservo.cli", "run", "breathing", "--seconds", "60", "--quiet",
+         "--set", "run.metrics_every_s=0.2", "--out", "r"],
+        cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    mj = tmp_path / "r" / "metrics.json"
+    deadline = time.time() + 180
+    while time.time() < deadline:
+        if mj.exists() and json.loads(mj.read_text()).get("frames", 0) >= 10:
+            break
+        assert proc.poll() is None, proc.communicate()[1][-2000:]
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM, err[-2000:]
+    assert "interrupted by SIGTERM" in err and "Traceback" not in err
+    m = json.loads(mj.read_text())
+    assert m["status"] == "interrupted" and m["signal"] == "SIGTERM" and m["frames"] >= 10
+    assert len(m["series"]["t_s"]) == m["frames"]
+    v = subprocess.run([str(RERUN), "rrd", "verify", str(tmp_path / "r" / "recording.rrd")],
+                       capture_output=True, text=True, timeout=120)
+    assert v.returncode == 0, v.stdout + v.stderr
+
+
+def test_metrics_survive_a_failing_recording(monkeypatch, tmp_path):
+    from lapservo.config import config_from_dict
+    from lapservo.loop import run_closed_loop
+    from lapservo.recording import RunRecorder
+
+    def broken(self, *a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(RunRecorder, "log_frame", broken)
+    cfg = config_from_dict({"name": "rec_fail", "breathing": {"enabled": True},
+                            "plan": {"kind": "hold"}, "run": {"seconds": 0.3}})
+    res = run_closed_loop(cfg, tmp_path)
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert res.completed and m["frames"] == res.frames > 5
+    assert any("recording.rrd: logging frame 0 failed" in w for w in m["warnings"])
+    assert m["status"] == "degraded"
+
+
+def test_atomic_writes_from_two_writers_never_leave_a_partial_file(tmp_path):
+    path = tmp_path / "metrics.json"
+    errors = []
+
+    def writer(tag):
+        try:
+            for i in range(40):
+                atomic_write_text(path, json.dumps({"writer": tag, "i": i, "pad": "x" * 5000}))
+        except Exception as e:  # noqa: BLE001
+            errors.append(e)
+
+    ts = [threading.Thread(target=writer, args=(t,)) for t in ("a", "b")]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    assert not errors
+    assert json.loads(path.read_text())["i"] == 39
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.json"]
+
+
+def _series(n=100, **over):
+    s = {
+        "t_s": list(np.arange(n) / 30), "rcm_error_mm": [0.05] * n,
+        "roi_visible_fraction": [0.9] * n, "roi_view_error_px": [3.0] * n,
+        "tracker_valid_fraction": [0.95] * n, "controller_fallback": [0.0] * n,
+        "pose_deviation_mm": [2.0] * n, "joint_limit_violation": [0.0] * n,
+        **{k: list(np.sin(np.arange(n) / 10)) for k in (
+            "fb_vx_mm_s", "fb_vy_mm_s", "fb_vz_mm_s", "fb_wx_deg_s", "fb_wy_deg_s", "fb_wz_deg_s")},
+    }
+    s.update(over)
+    return s
+
+
+def test_health_bounds_each_give_their_warning():
+    h, dt = HealthSection(), 1 / 30
+    assert assess(_series(), dt, h) == []
+    cases = {
+        "RCM": {"rcm_error_mm": [0.05] * 99 + [1.5]},
+        "view of the ROI lost": {"roi_visible_fraction": [0.9] * 70 + [0.0] * 30},
+        "tracker reported only": {"tracker_valid_fraction": [0.3] * 100},
+        "fell back": {"controller_fallback": [1.0] * 20 + [0.0] * 80},
+        "deviated": {"pose_deviation_mm": [2.0] * 99 + [40.0]},
+        "ROI view error p95": {"roi_view_error_px": [60.0] * 100},
+        "oscillation": {"fb_wx_deg_s": list(12 * np.sin(np.arange(100) / 2))},
+        "joint was outside": {"joint_limit_violation": [1.0] + [0.0] * 99},
+    }
+    for needle, over in cases.items():
+        w = assess(_series(**over), dt, h)
+        assert len(w) == 1 and needle in w[0], (needle, w)
+    assert status_of(True, None, []) == "ok" and status_of(True, None, ["x"]) == "degraded"
+    assert status_of(False, RuntimeError("x"), []) == "failed"
+    assert status_of(False, KeyboardInterrupt(), []) == "interrupted"
