@@ -98,3 +98,14 @@ def test_cli_refuses_bad_options_and_values(tmp_path):
     assert p.returncode == 0 and "rcm_cost = 50.0" in p.stdout and "[tracker.klt]" in p.stdout
     p = cli("--version")
     assert p.returncode == 0 and p.stdout.startswith("lapservo ")
+
+
+def test_soak_handful_of_faulty_episodes(tmp_path):
+    """CI's handful of the soak: faults drawn across scenes and controllers, no crash, no NaN,
+    RCM < 1 mm, every episode that went badly flagged."""
+    out = tmp_path / "soak.json"
+    run([str(ROOT / "scripts/soak.py"), "--episodes", "4", "--seconds", "0.8", "--seed", "3",
+         "--out", str(out)], ROOT)
+    s = json.loads(out.read_text())["summary"]
+    assert s["episodes"] == 4 and s["crashes"] == 0 and s["nan_episodes"] == 0
+    assert s["rcm_violations"] == 0 and s["bad_but_not_flagged"] == 0

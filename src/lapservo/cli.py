@@ -302,8 +302,14 @@ def _run(cfg, out: Path, quiet: bool, loop) -> tuple[dict, int]:
               f"{out}/metrics.json and the recording hold them", file=sys.stderr)
         return m, exit_code("interrupted", getattr(e, "signum", 2))
     except Exception as e:  # noqa: BLE001 - a failed run: one line here, the traceback in a file
-        (out / "traceback.txt").write_text(traceback.format_exc())
-        m = json.loads((out / "metrics.json").read_text()) if (out / "metrics.json").exists() else {}
+        try:
+            (out / "traceback.txt").write_text(traceback.format_exc())
+        except OSError:
+            pass  # the disk that failed the run may not take the trace either
+        try:
+            m = json.loads((out / "metrics.json").read_text())
+        except (OSError, ValueError):
+            m = {}
         print(f"lapservo: error: the run failed after {m.get('frames', 0)} frames: "
               f"{type(e).__name__}: {e} (metrics.json has the error, traceback.txt the trace)",
               file=sys.stderr)
