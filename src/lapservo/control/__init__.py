@@ -2,14 +2,22 @@
 
 Pure numpy. Errors are current minus desired (s - s*); twists are the camera's own velocity in its
 OpenCV frame; the control law is ``v = -lambda L^+ (s - s*)`` (docs/method.md conventions).
+
+One pseudo-inverse and rank rule everywhere (ViSP's): singular values ``<= RANK_RTOL * s_max``
+(1e-6) are dropped by :func:`pinv` and do not count in :func:`matrix_rank`, in IBVS, fusion and
+the ch. 5 weighted least squares alike (docs/method.md, "Hardened math").
 """
 
 from lapservo.control.fusion import FusionResult, fuse_averaged, fuse_stacked
 from lapservo.control.ibvs import (
     INTERACTION_MODES,
+    RANK_RTOL,
     IBVSResult,
     ibvs_step,
     ibvs_twist,
+    matrix_rank,
+    pinv,
+    rank_of_singular_values,
     select_interaction,
 )
 from lapservo.control.weighted_ls import (
@@ -33,6 +41,7 @@ from lapservo.control.weights import (
 __all__ = [
     "INTERACTION_MODES",
     "RANK_CASES",
+    "RANK_RTOL",
     "FusionResult",
     "IBVSResult",
     "LSCorrection",
@@ -44,6 +53,9 @@ __all__ = [
     "fuse_stacked",
     "ibvs_step",
     "ibvs_twist",
+    "matrix_rank",
+    "pinv",
+    "rank_of_singular_values",
     "rcm_twist_basis",
     "roi_weights",
     "select_interaction",

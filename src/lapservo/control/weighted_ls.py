@@ -11,8 +11,11 @@ negated matrix 5.16.) Tested: a rigid translation of the object by d is compensa
 translation of d.
 
 Rank cases (eq. 5.38-5.40), decided on the singular values s of W with the relative tolerance
-``rank_tol`` (s_k counts when s_k > rank_tol * s_max; default 1e-6, i.e. a direction seen a million
-times weaker than the best one is treated as unobserved):
+``rank_tol`` (s_k counts when s_k > rank_tol * s_max; default :data:`lapservo.control.RANK_RTOL`
+= 1e-6, i.e. a direction seen a million times weaker than the best one is treated as unobserved).
+This is the rule of the IBVS pseudo-inverse (ViSP's svThreshold, :func:`lapservo.control.ibvs.pinv`):
+with the normal equations the singular values are ``sqrt`` of the eigenvalues of W^T W, compared
+the same way (:func:`lapservo.control.ibvs.rank_of_singular_values`).
 - ``full_column``: rank 6 -> dc = -(W^T W)^-1 W^T E
 - ``full_row``: fewer than 6 rows, all independent -> dc = -W^T (W W^T)^-1 E (minimum norm)
 - ``none``: otherwise, dc = 0 (keep the reference configuration).
@@ -27,6 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from lapservo.control.ibvs import RANK_RTOL, rank_of_singular_values
 
 # Defined in lapservo.trocar; re-exported because lapservo.control's __init__ imports it from here.
 from lapservo.trocar import rcm_twist_basis as rcm_twist_basis
@@ -64,9 +69,7 @@ def _solve_normal(
     k = Hr.shape[0]
     lam, Q = np.linalg.eigh(Hr)
     lam = np.clip(lam, 0.0, None)
-    s = np.sqrt(lam)
-    smax = float(s.max()) if s.size else 0.0
-    rank = int(np.sum(s > rank_tol * smax)) if smax > 0 else 0
+    rank = rank_of_singular_values(np.sqrt(lam), rank_tol)
     if rank == k:
         u = -(Q @ ((Q.T @ gr) / lam))
         dc = u if B is None else B @ u
@@ -79,7 +82,7 @@ def weighted_ls_correction(
     Ls: np.ndarray,
     errors: np.ndarray,
     weights: np.ndarray,
-    rank_tol: float = 1e-6,
+    rank_tol: float = RANK_RTOL,
     basis: np.ndarray | None = None,
 ) -> LSCorrection:
     """Weighted LS correction over P primitives with k features each.
@@ -88,7 +91,7 @@ def weighted_ls_correction(
         Ls: (P, k, 6) interaction matrices (at current, desired or mean state).
         errors: (P, k) feature errors im - im0 (current minus reference).
         weights: (P,) non-negative weights w_i.
-        rank_tol: relative singular-value tolerance of the rank test.
+        rank_tol: relative singular-value tolerance of the rank test (default RANK_RTOL).
         basis: optional (6, k) twist basis; the correction is restricted to its span
             (e.g. :func:`lapservo.trocar.rcm_twist_basis`), and the rank cases count k columns.
     """
@@ -120,8 +123,7 @@ def _finish(H, g, EtE, W_small, E_small, rank_tol, basis=None) -> LSCorrection:
     if n_rows == 0:
         return LSCorrection(np.zeros(6), "none", 0, 0, 0.0)
     Wb = W_small if basis is None else W_small @ np.asarray(basis, dtype=float)
-    s = np.linalg.svd(Wb, compute_uv=False)
-    rank = int(np.sum(s > rank_tol * s[0])) if s[0] > 0 else 0
+    rank = rank_of_singular_values(np.linalg.svd(Wb, compute_uv=False), rank_tol)
     if rank == n_rows:
         u = -Wb.T @ np.linalg.solve(Wb @ Wb.T, E_small)
         dc = u if basis is None else np.asarray(basis, dtype=float) @ u
@@ -136,7 +138,7 @@ def weighted_ls_correction_mesh(
     err_vertices: np.ndarray,
     faces: np.ndarray,
     weights: np.ndarray,
-    rank_tol: float = 1e-6,
+    rank_tol: float = RANK_RTOL,
 ) -> LSCorrection:
     """Same solve as :func:`weighted_ls_correction` on triangles' point features, in O(N).
 
@@ -232,7 +234,7 @@ def weighted_ls_correction_points(
     interaction: str = "current",
     xy_ref: np.ndarray | None = None,
     Z_ref: np.ndarray | None = None,
-    rank_tol: float = 1e-6,
+    rank_tol: float = RANK_RTOL,
     basis: np.ndarray | None = None,
 ) -> LSCorrection:
     """Fast path of :func:`weighted_ls_correction_mesh` for point features (no (N,2,6) array).
@@ -341,7 +343,7 @@ class MeshWeightedLS:
         Z: np.ndarray,
         err: np.ndarray,
         weights: np.ndarray,
-        rank_tol: float = 1e-6,
+        rank_tol: float = RANK_RTOL,
         basis: np.ndarray | None = None,
     ) -> LSCorrection:
         """Weighted LS correction with L at (xy, Z); vertices no weighted face uses are ignored

@@ -30,6 +30,16 @@ def _areas(a: np.ndarray, a0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, a0
 
 
+def _nonneg(v, name: str) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a finite number >= 0, got {v!r}") from exc
+    if not (np.isfinite(f) and f >= 0.0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    return f
+
+
 def uniform_weights(n_triangles: int) -> np.ndarray:
     """(T,) ones."""
     return np.ones(int(n_triangles))
@@ -43,7 +53,7 @@ def deformation_ratio_weights(a: np.ndarray, a0: np.ndarray, min_area: float = 1
     (degenerate or invisible in the reference) get weight 0.
     """
     a, a0 = _areas(a, a0)
-    ok = np.abs(a0) > min_area
+    ok = np.abs(a0) > _nonneg(min_area, "min_area")
     w = np.zeros_like(a)
     w[ok] = np.abs(a[ok] - a0[ok]) / np.abs(a0[ok])
     return w
@@ -59,8 +69,9 @@ def thesis_weights(a: np.ndarray, a0: np.ndarray, area_scale: float = 1.0) -> np
         area_scale: factor applied to both areas first (``f_px**2`` gives px^2, the default unit).
     """
     a, a0 = _areas(a, a0)
-    a = np.abs(a) * float(area_scale)
-    a0 = np.abs(a0) * float(area_scale)
+    scale = _nonneg(area_scale, "area_scale")
+    a = np.abs(a) * scale
+    a0 = np.abs(a0) * scale
     return a0 * np.abs(a0 - a) / (1.0 + a0)
 
 
@@ -82,9 +93,7 @@ def roi_weights(faces: np.ndarray, vertex_paint: np.ndarray) -> np.ndarray:
 
 def floor_weights(w: np.ndarray, floor: float) -> np.ndarray:
     """``max(w, floor)``: a lower bound so no visible triangle is ignored entirely."""
-    if floor < 0:
-        raise ValueError(f"weight floor must be >= 0, got {floor}")
-    return np.maximum(np.asarray(w, dtype=float), float(floor))
+    return np.maximum(np.asarray(w, dtype=float), _nonneg(floor, "weight floor"))
 
 
 def combine_weights(
@@ -102,7 +111,10 @@ def combine_weights(
         roi: (T,) region-of-interest multipliers (default 1).
         visible: (T,) bool, triangles with all three vertices validly tracked (default all).
     """
-    w = np.asarray(w_deform, dtype=float).reshape(-1) + float(floor)
+    w_deform = np.asarray(w_deform, dtype=float).reshape(-1)
+    if not np.isfinite(w_deform).all():
+        raise ValueError("w_deform must be finite (no NaN or inf)")
+    w = w_deform + _nonneg(floor, "floor")
     if roi is not None:
         w = w * np.asarray(roi, dtype=float).reshape(-1)
     if visible is not None:

@@ -2,6 +2,8 @@
 
 All quantities use the OpenCV camera frame and normalized image coordinates; camera twists are
 (vx, vy, vz, wx, wy, wz) in the camera frame and ``ds/dt = L v`` (docs/method.md conventions).
+Inputs are validated: non-finite values, zero areas, planes behind the camera and moment orders
+above MAX_ORDER are a ValueError naming the argument (docs/method.md, "Hardened math").
 """
 
 from lapservo.features.lines import (
@@ -12,11 +14,16 @@ from lapservo.features.lines import (
     wrap_angle,
 )
 from lapservo.features.moments import (
+    ISOTROPY_TOL,
+    MAX_ORDER,
+    MIN_AREA,
+    moment_anisotropy,
     moment_features_from_moments,
     moment_features_interaction_matrix,
     moment_interaction_matrix,
     plane_from_points,
     polygon_moments,
+    triangle_alpha_defined,
     triangle_moment_features,
     triangle_moment_interaction_matrix,
 )
@@ -28,9 +35,13 @@ from lapservo.features.points import (
 )
 
 __all__ = [
+    "ISOTROPY_TOL",
+    "MAX_ORDER",
+    "MIN_AREA",
     "line_error",
     "line_features",
     "line_interaction_matrix",
+    "moment_anisotropy",
     "moment_features_from_moments",
     "moment_features_interaction_matrix",
     "moment_interaction_matrix",
@@ -39,6 +50,7 @@ __all__ = [
     "point_interaction_matrices",
     "point_interaction_matrix",
     "polygon_moments",
+    "triangle_alpha_defined",
     "triangle_moment_features",
     "triangle_moment_interaction_matrix",
     "triangle_point_features",

@@ -43,3 +43,51 @@ def as_faces(faces: np.ndarray, n_vertices: int) -> np.ndarray:
             f"faces index vertices in [{f.min()}, {f.max()}], allowed [0, {n_vertices - 1}]"
         )
     return f
+
+
+def as_finite(a, name: str, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """``a`` as a finite float array (of ``shape`` if given); ValueError naming ``name``."""
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric array, got {a!r}") from exc
+    if shape is not None and arr.shape != shape:
+        # A vector given as a (1, n) or (n, 1) array is accepted, as numpy's reshape would.
+        if arr.size != int(np.prod(shape)):
+            raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+        arr = arr.reshape(shape)
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr.tolist()}")
+    return arr
+
+
+def as_inverse_depth_plane(plane, name: str = "plane") -> np.ndarray:
+    """(3,) finite (A, B, C) of ``1/Z = A x + B y + C`` that is not the plane at infinity."""
+    p = as_finite(plane, name, (3,))
+    if not p.any():
+        raise ValueError(
+            f"{name} = (0, 0, 0) is the plane at infinity (1/Z = 0 on every ray, no finite depth); "
+            f"allowed: (A, B, C) with 1/Z = A x + B y + C > 0 at every vertex of the region"
+        )
+    return p
+
+
+def check_plane_in_front(
+    plane: np.ndarray, xy: np.ndarray, name: str = "plane", where: str = "vertex"
+) -> np.ndarray:
+    """The plane's inverse depth ``1/Z = A x + B y + C`` (N,) on the rays ``(x, y, 1)`` of ``xy``;
+    ValueError unless it is > 0 on every ray (the region lies in front of the camera).
+
+    1/Z is affine in (x, y), so > 0 at the vertices means > 0 over their convex hull: the whole
+    region is in front of the camera.
+    """
+    iz = plane[0] * xy[:, 0] + plane[1] * xy[:, 1] + plane[2]
+    bad = ~(iz > 0.0)
+    if bad.any():
+        idx = np.flatnonzero(bad)
+        raise ValueError(
+            f"{name} (A, B, C) = {plane.tolist()} puts the region behind the camera or at "
+            f"infinity: 1/Z = A x + B y + C must be > 0 at every {where} (depth Z > 0 along its "
+            f"ray), got 1/Z = {iz[idx[:3]].tolist()} at {where} {idx[:10].tolist()}"
+        )
+    return iz

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lapservo.features._checks import as_finite
+
 
 def line_features(X1: np.ndarray, X2: np.ndarray) -> tuple[float, float]:
     """(rho, theta) of the image of the 3-D line through camera-frame points X1, X2 (metres).
@@ -20,10 +22,8 @@ def line_features(X1: np.ndarray, X2: np.ndarray) -> tuple[float, float]:
         ValueError: if a point is not in front of the camera, is not finite, or the two points
             project to the same image point (the line passes through the optical centre).
     """
-    X1 = np.asarray(X1, dtype=float).reshape(3)
-    X2 = np.asarray(X2, dtype=float).reshape(3)
-    if not (np.isfinite(X1).all() and np.isfinite(X2).all()):
-        raise ValueError(f"line points must be finite, got {X1}, {X2}")
+    X1 = as_finite(X1, "X1 (line point)", (3,))
+    X2 = as_finite(X2, "X2 (line point)", (3,))
     if X1[2] <= 0 or X2[2] <= 0:
         raise ValueError(
             f"line points must be in front of the camera (Z > 0), got Z = {X1[2]}, {X2[2]}"
@@ -45,14 +45,21 @@ def line_interaction_matrix(rho: float, theta: float, plane: np.ndarray) -> np.n
         rho, theta: the line's image parameters (normalized coordinates, radians).
         plane: (A, B, C, D) of any plane ``A X + B Y + C Z + D = 0`` (camera frame, metres) that
             contains the 3-D line and does not pass through the optical centre (D != 0).
+
+    Raises:
+        ValueError: non-finite rho, theta or plane, a plane of another shape, a zero normal
+            (A, B, C) or D = 0.
     """
-    A, B, C, D = (float(v) for v in np.asarray(plane, dtype=float).reshape(4))
-    if not np.isfinite([A, B, C, D, rho, theta]).all():
-        raise ValueError(
-            f"non-finite line/plane parameters: rho={rho}, theta={theta}, plane={plane}"
-        )
+    rho = float(as_finite(rho, "rho", (1,))[0])
+    theta = float(as_finite(theta, "theta", (1,))[0])
+    A, B, C, D = (float(v) for v in as_finite(plane, "plane (A, B, C, D)", (4,)))
+    if not (A or B or C):
+        raise ValueError("plane (A, B, C, D) has a zero normal (A, B, C) = 0: not a plane")
     if abs(D) < 1e-12:
-        raise ValueError("plane passes through the optical centre (D = 0): choose another plane")
+        raise ValueError(
+            "plane (A, B, C, D) passes through the optical centre (D = 0): choose another plane "
+            "containing the line (allowed: |D| >= 1e-12)"
+        )
     ct, st = np.cos(theta), np.sin(theta)
     lr = (C + rho * (A * ct + B * st)) / D
     lt = (A * st - B * ct) / D
@@ -72,8 +79,14 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
 
 def line_error(s: np.ndarray, s_star: np.ndarray) -> np.ndarray:
     """Error ``s - s*`` of stacked (rho, theta) features (2K,), theta differences wrapped."""
-    e = np.asarray(s, dtype=float) - np.asarray(s_star, dtype=float)
-    e = e.copy()
+    s = as_finite(s, "s (line features)")
+    s_star = as_finite(s_star, "s_star (desired line features)")
+    if s.ndim != 1 or s.shape != s_star.shape or s.size % 2:
+        raise ValueError(
+            f"s and s_star must be (2K,) stacked (rho, theta), same shape; got {s.shape} and "
+            f"{s_star.shape}"
+        )
+    e = s - s_star
     e[1::2] = wrap_angle(e[1::2])
     return e
 
@@ -85,7 +98,8 @@ def plane_through_points(P: np.ndarray) -> np.ndarray:
     """
     P = np.asarray(P, dtype=float)
     if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < 3:
-        raise ValueError(f"need (N>=3, 3) points for a plane, got {P.shape}")
+        raise ValueError(f"P: need (N>=3, 3) points for a plane, got {P.shape}")
+    P = as_finite(P, "P (plane points)")
     c = P.mean(axis=0)
     _, s, Vt = np.linalg.svd(P - c)
     if s[1] < 1e-12 * max(1.0, s[0]):
