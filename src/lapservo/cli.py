@@ -135,6 +135,23 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=fmt)
     p.add_argument("scene", help="scene TOML file, a packaged scene name, or 'demo'")
     config_opts(p)
+    p = sub.add_parser("sweep", allow_abbrev=False, formatter_class=fmt,
+                       help="run scenes x controllers x seeds x variants on Ray",
+                       description="A resumable study on Ray: every run in its own folder "
+                       "named by a hash of its resolved configuration, results.csv, summary.md "
+                       "(intervals over seeds, paired differences) and summary.png.")
+    p.add_argument("specs", nargs="+", metavar="SCENE_OR_SPEC",
+                   help="scene files or names, or one sweep spec TOML (studies/*.toml)")
+    p.add_argument("--controllers", default=None, help="comma-separated (default open_loop,stacked,thesis)")
+    p.add_argument("--seeds", default=None, help="e.g. 0-9 or 0,3,5 (default 0-9)")
+    p.add_argument("--variants", default=None, help="none,noise:3,latency:0.1,... (default none)")
+    config_opts(p)
+    p.add_argument("--seconds", type=float, default=None, help="sim time per run (default 10)")
+    p.add_argument("--record", action="store_true", help="write every run's Rerun recording")
+    p.add_argument("--out", type=Path, required=True, help="sweep folder (reused: resumes)")
+    p.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="parallel runs on the local Ray (default: the machine's cores)")
     p = sub.add_parser("replicate", help="replicate the thesis's experiments (free camera)",
                        add_help=False)
     p.add_argument("args", nargs=argparse.REMAINDER)
@@ -411,6 +428,61 @@ def cmd_config(ns) -> int:
     return 0
 
 
+def cmd_sweep(ns) -> int:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise BadInput("lapservo sweep needs Ray: pip install 'lapservo[sweep]'") from None
+    from lapservo.sweep import SweepSpec, expand, load_spec
+    from lapservo.sweep.report import write_reports
+    from lapservo.sweep.runner import run_sweep
+
+    given = {k: getattr(ns, k) for k in ("controllers", "seeds", "variants", "seconds")
+             if getattr(ns, k) is not None}
+    one = ns.specs[0]
+    if len(ns.specs) == 1 and one.endswith(".toml") and Path(one).is_file() and _is_spec(one):
+        if given or ns.sets or ns.record:
+            raise BadInput(f"{one} is a sweep spec: change it there, not with "
+                           f"{', '.join('--' + k for k in given) or '--set/--record'}")
+        spec = load_spec(one)
+    else:
+        try:
+            spec = SweepSpec(
+                scenes=list(ns.specs),
+                controllers=(given.get("controllers") or "open_loop,stacked,thesis").split(","),
+                seeds=given.get("seeds", "0-9"),
+                variants=(given.get("variants") or "none").split(","),
+                set=list(ns.sets),
+                seconds=given.get("seconds", 10.0),
+                record=ns.record,
+            )
+        except ValueError as e:
+            raise BadInput(f"sweep: {e}") from None
+    runs = expand(spec)
+    rows = []
+    try:
+        rows = run_sweep(runs, ns.out, address=ns.address, workers=ns.workers)
+    except KeyboardInterrupt:
+        from lapservo.sweep.runner import finished, result_row
+
+        rows = [result_row(m, r.labels, str(ns.out / "runs" / r.run_id)) for r in runs
+                if (m := finished(ns.out / "runs" / r.run_id)) is not None]
+        write_reports(rows, spec.controllers, ns.out)
+        print(f"wrote {ns.out}/results.csv, summary.md, summary.png ({len(rows)} runs)")
+        return 130
+    write_reports(rows, spec.controllers, ns.out)
+    failed = sum(r.get("status") == "failed" for r in rows)
+    print(f"wrote {ns.out}/results.csv, summary.md, summary.png ({len(rows)} runs, {failed} failed)")
+    return 1 if failed else 0
+
+
+def _is_spec(path: str) -> bool:
+    from lapservo.schema import read_toml
+
+    data, _ = read_toml(path)
+    return "sweep" in data
+
+
 def cmd_replicate(ns) -> int:
     from lapservo.replicate import main as replicate_main
 
@@ -437,6 +509,7 @@ _COMMANDS = {
     "compare": cmd_compare,
     "config": cmd_config,
     "replicate": cmd_replicate,
+    "sweep": cmd_sweep,
     "bench": cmd_bench,
 }
 

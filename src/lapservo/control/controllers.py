@@ -36,7 +36,7 @@ import numpy as np
 from lapservo.camera import PinholeCamera
 from lapservo.control.config import ControllerConfig
 from lapservo.control.fusion import fuse_averaged
-from lapservo.control.ibvs import select_interaction
+from lapservo.control.ibvs import pinv, select_interaction
 from lapservo.control.weighted_ls import weighted_ls_correction_points
 from lapservo.control.weights import combine_weights, deformation_ratio_weights, thesis_weights
 from lapservo.features.points import point_interaction_matrices
@@ -259,7 +259,7 @@ class _PerTriangle(BuiltinController):
         wu = self.triangle_weights(m, used, a)
         if m.basis is not None:
             B = np.asarray(m.basis, dtype=float)
-            u_i = -cfg.gain * np.einsum("pij,pj->pi", np.linalg.pinv(Ls @ B), es)
+            u_i = -cfg.gain * np.einsum("pij,pj->pi", pinv(Ls @ B), es)
             twist = B @ ((wu @ u_i) / wu.sum()) if wu.sum() > 0 else np.zeros(6)
         else:
             twist = fuse_averaged(es, Ls, cfg.gain, wu).twist

@@ -1,0 +1,170 @@
+"""Run a sweep on Ray: one task per run, resumable, retried once, interrupted cleanly.
+
+Local: ``ray.init(num_cpus=workers)`` (the machine's cores by default); a cluster: ``address``.
+Each task runs with one BLAS/OpenCV thread and ``MUJOCO_GL=egl``; a worker process keeps the
+scenes (and closed loops) it built, so runs of the same scene on one worker reuse them and only
+``reset`` between seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections import OrderedDict
+from pathlib import Path
+
+from lapservo.sweep.spec import RunSpec
+
+#: Environment of every task (one thread per task: the runs are the parallelism).
+TASK_ENV = {
+    "OPENBLAS_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENCV_FOR_THREADS_NUM": "1",
+    "MUJOCO_GL": "egl",
+    "PYOPENGL_PLATFORM": "egl",
+}
+
+_SCENE_KEYS = ("liver", "arm", "placement", "render", "physics", "breathing", "retraction",
+               "forces")
+_scenes: OrderedDict = OrderedDict()  # per worker process: scene-level config -> Scene
+_loops: OrderedDict = OrderedDict()  # config without the seed -> ClosedLoop
+
+
+def _cached(cache: OrderedDict, key: str, make, size: int = 3, close=None):
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    while len(cache) >= size:
+        _, old = cache.popitem(last=False)
+        if close is not None:
+            close(old)
+    cache[key] = make()
+    return cache[key]
+
+
+def run_one(config: dict, seed: int, run_dir: str, labels: dict) -> dict:
+    """One run (inside a Ray task or in-process): metrics.json etc. in ``run_dir``; returns
+    the row of results.csv."""
+    from lapservo.config import config_from_dict
+    from lapservo.loop import ClosedLoop, run_closed_loop
+    from lapservo.scene import build_scene
+
+    cfg = config_from_dict(config, f"<sweep run {labels.get('run_id')}>")
+    scene_key = json.dumps({k: config.get(k) for k in _SCENE_KEYS}, sort_keys=True)
+    loop_cfg = {k: v for k, v in config.items() if k != "run"}
+    loop_key = json.dumps({**loop_cfg, "run": {**config["run"], "seed": 0}}, sort_keys=True)
+    scene = _cached(_scenes, scene_key, lambda: build_scene(cfg))
+    loop = _cached(_loops, loop_key, lambda: ClosedLoop(cfg, scene=scene), close=lambda lp: lp.close())
+    out = Path(run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "run.json").write_text(json.dumps(labels, indent=1))
+    t0 = time.perf_counter()
+    res = run_closed_loop(cfg, out, loop=loop, seed=seed)
+    row = result_row(res.metrics, labels, str(out))
+    row["task_wall_s"] = time.perf_counter() - t0
+    row["worker_pid"] = os.getpid()
+    return row
+
+
+#: Metrics summarised in results.csv (mean, p95, max each).
+METRICS = (
+    "roi_view_error_px", "roi_tracked_view_error_px", "view_error_px", "pose_deviation_mm",
+    "pose_deviation_deg", "rcm_error_mm", "tracker_error_px", "tracker_valid_fraction",
+    "twist_lin_mm_s", "twist_ang_deg_s", "scope_liver_clearance_mm",
+)
+
+
+def result_row(m: dict, labels: dict, run_dir: str) -> dict:
+    row = {k: labels[k] for k in ("scene", "controller", "seed", "variant", "run_id")}
+    row["status"] = m.get("status")
+    for k in METRICS:
+        v = m.get(k) or {}
+        for stat in ("mean", "p95", "max"):
+            row[f"{k}_{stat}"] = v.get(stat)
+    row["real_time_factor"] = m.get("real_time_factor")
+    row["wall_time_s"] = m.get("wall_time_s")
+    row["warnings"] = len(m.get("warnings") or [])
+    row["run_dir"] = run_dir
+    return row
+
+
+def finished(run_dir: Path) -> dict | None:
+    """The metrics of a run that completed (status ok or degraded), else None."""
+    p = Path(run_dir) / "metrics.json"
+    if not p.exists():
+        return None
+    try:
+        m = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+    return m if m.get("completed") else None
+
+
+def run_sweep(
+    runs: list[RunSpec],
+    out: Path,
+    address: str | None = None,
+    workers: int | None = None,
+    log=print,
+) -> list[dict]:
+    """Run every run not finished yet; returns the rows of every finished run (old and new).
+
+    Ctrl-C cancels what is still running and keeps every finished run."""
+    import ray
+
+    out = Path(out)
+    rows, todo = [], []
+    for r in runs:
+        d = out / "runs" / r.run_id
+        m = finished(d)
+        if m is not None:
+            rows.append(result_row(m, r.labels, str(d)))
+        else:
+            todo.append(r)
+    log(f"sweep: {len(runs)} runs, {len(rows)} already finished (skipped), {len(todo)} to run")
+    if not todo:
+        return rows
+    started = not ray.is_initialized()
+    if started:
+        kw = {"address": address} if address else {"num_cpus": workers or os.cpu_count()}
+        ray.init(include_dashboard=False, log_to_driver=False,
+                 runtime_env={"env_vars": TASK_ENV}, **kw)
+    task = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=True)(run_one)
+    pending = {
+        task.remote(r.config, r.seed, str(out / "runs" / r.run_id), r.labels): r for r in todo
+    }
+    t0, n_done, n_fail = time.perf_counter(), 0, 0
+    try:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            ref = ready[0]
+            r = pending.pop(ref)
+            try:
+                row = ray.get(ref)
+                rows.append(row)
+                n_done += 1
+                what = (f"{row['status']:9s} roi {row['roi_view_error_px_mean'] or float('nan'):6.2f} px"
+                        f" rcm max {row['rcm_error_mm_max'] or float('nan'):.3f} mm")
+            except Exception as e:  # noqa: BLE001 - retried once by Ray already
+                n_fail += 1
+                what = f"FAILED ({type(e).__name__}: {str(e).splitlines()[-1][:120]})"
+                rows.append({**{k: r.labels[k] for k in ("scene", "controller", "seed",
+                                                        "variant", "run_id")},
+                             "status": "failed", "run_dir": str(out / "runs" / r.run_id)})
+            el = time.perf_counter() - t0
+            k = n_done + n_fail
+            eta = el / k * (len(todo) - k)
+            log(f"[{k}/{len(todo)}] {r.scene} {r.controller} seed {r.seed} {r.variant}: {what}"
+                f"  (elapsed {el:.0f} s, ETA {eta:.0f} s)")
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        log(f"sweep: interrupted; {n_done} runs finished and kept, {len(pending)} cancelled "
+            "(start the sweep again to run them)")
+        raise
+    finally:
+        if started:
+            ray.shutdown()
+    return rows

@@ -1,0 +1,154 @@
+"""A sweep: scenes x controllers x seeds x variants, each run a fully resolved configuration.
+
+A spec comes from the command line or a TOML file (``studies/*.toml``)::
+
+    [sweep]
+    scenes = ["breathing", "retraction", "combined"]
+    controllers = ["open_loop", "stacked", "thesis"]
+    seeds = "0-9"                       # or [0, 1, 2]
+    variants = ["none", "noise:3", "latency:0.1"]
+    set = ["randomize.enabled=true"]    # --set overrides for every run
+    seconds = 10.0
+
+Every run's directory is named by a hash of its resolved configuration (and seed), so a sweep
+started again finds the runs it already has.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lapservo.schema import ConfigError, check_fields, from_dict, param, read_toml
+
+#: Variant name -> ``--set`` overrides (``name:value``).
+VARIANTS = {
+    "none": lambda v: [],
+    "noise": lambda v: [f"tracker.pixel_noise_px={float(v)}"],
+    "dropout": lambda v: [f"tracker.dropout={float(v)}"],
+    "latency": lambda v: [f"controller.latency_s={float(v)}"],
+    "gain": lambda v: [f"controller.gain={float(v)}"],
+    "depth": lambda v: [f"controller.depth={json.dumps(v)}"],
+    "interaction": lambda v: [f"controller.interaction={json.dumps(v)}"],
+}
+
+
+def variant_sets(variant: str) -> list[str]:
+    """The overrides of a variant (``none``, ``noise:3``, ``latency:0.1``, ...)."""
+    kind, _, val = variant.partition(":")
+    if kind not in VARIANTS or (kind != "none" and not val):
+        raise ConfigError(
+            f"variant {variant!r}: use none or KIND:VALUE with KIND one of "
+            f"{', '.join(k for k in VARIANTS if k != 'none')}"
+        )
+    try:
+        return VARIANTS[kind](val)
+    except ValueError as e:
+        raise ConfigError(f"variant {variant!r}: {e}") from None
+
+
+def parse_seeds(spec) -> list[int]:
+    """``"0-9"``, ``"0,3,5"``, ``[0, 1]`` or an int -> sorted unique seeds."""
+    if isinstance(spec, int):
+        return [spec]
+    if isinstance(spec, (list, tuple)):
+        out = [int(s) for s in spec]
+    else:
+        out = []
+        for part in str(spec).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            lo, sep, hi = part.partition("-")
+            try:
+                out += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+            except ValueError:
+                raise ConfigError(f"seeds {spec!r}: use e.g. 0-9 or 0,3,5") from None
+    if not out or min(out) < 0:
+        raise ConfigError(f"seeds {spec!r}: need at least one seed >= 0")
+    return sorted(set(out))
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """[sweep]: what to run."""
+
+    scenes: list[str] = param([], doc="scene files or packaged scene names")
+    controllers: list[str] = param(["open_loop", "stacked", "thesis"], doc="controller specs")
+    seeds: str = param("0-9", doc="seeds: 0-9, or 0,3,5")
+    variants: list[str] = param(["none"], doc="none | noise:PX | latency:S | gain:G | ...")
+    set: list[str] = param([], doc="--set overrides applied to every run")
+    seconds: float = param(10.0, range=(0.1, 3600.0), doc="sim time of each run")
+    record: bool = param(False, doc="write each run's Rerun recording")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        if not self.scenes:
+            raise ValueError("key 'scenes' is empty: give at least one scene")
+        if not self.controllers:
+            raise ValueError("key 'controllers' is empty")
+        parse_seeds(self.seeds)
+        for v in self.variants:
+            variant_sets(v)
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    data, src = read_toml(path)
+    if set(data) - {"sweep"}:
+        raise ConfigError(f"{src}: unknown sections {sorted(set(data) - {'sweep'})}; use [sweep]")
+    table = dict(data.get("sweep", {}))
+    if isinstance(table.get("seeds"), (list, int)):
+        table["seeds"] = ",".join(str(s) for s in parse_seeds(table["seeds"]))
+    base = Path(path).resolve().parent
+    table["scenes"] = [
+        str((base / s).resolve()) if s.endswith(".toml") and not Path(s).is_absolute() else s
+        for s in table.get("scenes", [])
+    ]
+    return from_dict(SweepSpec, table, src=src, prefix="sweep")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: labels, the resolved configuration (as a table) and its id."""
+
+    scene: str
+    controller: str
+    seed: int
+    variant: str
+    config: dict = field(repr=False)
+    run_id: str = ""
+
+    @property
+    def labels(self) -> dict:
+        return {"scene": self.scene, "controller": self.controller, "seed": self.seed,
+                "variant": self.variant, "run_id": self.run_id}
+
+
+def config_hash(config: dict, seed: int) -> str:
+    """12 hex digits of the SHA-256 of the resolved configuration and seed."""
+    blob = json.dumps({"config": config, "seed": seed}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def expand(spec: SweepSpec) -> list[RunSpec]:
+    """Every run of the sweep, resolved and validated (a bad scene, key or controller fails
+    here, before anything runs)."""
+    from lapservo.config import config_to_dict, load_config
+    from lapservo.resources import scene_path
+
+    runs = []
+    for scene in spec.scenes:
+        path = scene_path(scene)
+        for variant in spec.variants:
+            for ctrl in spec.controllers:
+                for seed in parse_seeds(spec.seeds):
+                    sets = [*spec.set, *variant_sets(variant),
+                            f"controller.name={json.dumps(ctrl)}", f"run.seed={seed}",
+                            f"run.seconds={spec.seconds}",
+                            f"recording.enabled={'true' if spec.record else 'false'}"]
+                    cfg = config_to_dict(load_config(path, sets))
+                    label = Path(scene).stem if scene.endswith(".toml") else scene
+                    runs.append(RunSpec(label, ctrl, seed, variant, cfg, config_hash(cfg, seed)))
+    return runs
