@@ -29,6 +29,7 @@ from typing import Any
 from lapservo.control.config import ControllerConfig
 from lapservo.ik.config import IKConfig
 from lapservo.run_config import PlanSection, RecordingSection, RunSection
+from lapservo.scenario import RandomizeSection
 from lapservo.scene.arm_config import ArmConfig
 from lapservo.schema import (  # noqa: F401 - re-exported: the mechanism's public names
     ConfigError,
@@ -207,6 +208,7 @@ class SceneConfig:
     ik: IKConfig = field(default_factory=IKConfig)
     run: RunSection = field(default_factory=RunSection)
     recording: RecordingSection = field(default_factory=RecordingSection)
+    randomize: RandomizeSection = field(default_factory=RandomizeSection)
     #: Directory relative paths in the file are resolved against (set by the loader).
     base_dir: str = _f(".")
 

@@ -139,3 +139,100 @@ def test_reset_restores_rest_and_runs_are_deterministic():
     V2, p2 = run()
     np.testing.assert_array_equal(V1, V2)
     np.testing.assert_array_equal(p1, p2)
+
+
+# ----------------------------------------------------------------------------- configure()
+
+
+def _free_force_scene(young_pa):
+    cfg = replace(SceneConfig(), arm=ArmSection(kind="free"),
+                  forces=[ForceItem(region="left_lobe", force_n=(0.0, 0.0, -0.5), start_s=0.0,
+                                    end_s=1.0)])
+    cfg = replace(cfg, liver=replace(cfg.liver, young_pa=young_pa))
+    return build_scene(cfg)
+
+
+def _pushed(sc, t_end=0.4):
+    sc.reset()
+    _run(sc, t_end, every_s=0.1, fn=lambda s: 0)
+    return sc.liver_surface_vertices_liver() - sc.liver_local.vertices
+
+
+def test_flex_stiffness_carries_youngs_modulus_in_the_compiled_model():
+    """Scaling mjModel.flex_stiffness by E'/E gives the deformation of a liver compiled with E'
+    (what ClosedLoop.reset does for randomize.liver_young_pa), and the liver really is softer."""
+    sc = _free_force_scene(5000.0)
+    soft = _free_force_scene(3000.0)
+    K0 = sc.model.flex_stiffness.copy()
+    np.testing.assert_allclose(soft.model.flex_stiffness, K0 * 0.6, rtol=1e-12, atol=0)
+    d_stiff = _pushed(sc)
+    sc.model.flex_stiffness[:] = K0 * (3000.0 / 5000.0)
+    d_scaled = _pushed(sc)
+    d_soft = _pushed(soft)
+    np.testing.assert_allclose(d_scaled, d_soft, atol=1e-9)
+    left = sc.liver.regions["left_lobe"]
+    assert abs(d_scaled[left, 2].mean()) > 1.3 * abs(d_stiff[left, 2].mean())
+    sc.model.flex_stiffness[:] = K0
+    np.testing.assert_array_equal(_pushed(sc), d_stiff)
+
+
+def test_breathing_configure_and_phase():
+    from lapservo.scene.deform import Breathing
+
+    class H:
+        R_world_liver = np.eye(3)
+        p_world_liver = np.zeros(3)
+
+    a = Breathing(H, amplitude_m=0.01, rate_hz=0.25, lateral_ratio=0.5, ap_ratio=0.4)
+    b = Breathing(H, amplitude_m=0.02, rate_hz=0.2, lateral_ratio=1.0, ap_ratio=0.1, start_s=1.0)
+    b.configure(amplitude_m=0.01, rate_hz=0.25, lateral_ratio=0.5, ap_ratio=0.4, start_s=0.0)
+    for t in (0.0, 0.3, 1.7, 3.1):
+        np.testing.assert_array_equal(a.offset_liver(t), b.offset_liver(t))
+    b.configure(phase=0.5)  # full inhale at t = 0, a quarter period later end-exhale again
+    assert b.phase(0.0) == pytest.approx(1.0)
+    assert b.phase(2.0) == pytest.approx(0.0, abs=1e-12)
+    assert b.phase(1.0) == pytest.approx(a.phase(3.0))
+    b.configure(amplitude_m=0.0)
+    assert not b.offset_liver(0.0).any()
+
+
+def test_probe_configure_equals_a_probe_built_for_the_new_region(breathing_scene):
+    from lapservo.scene.compose import make_drivers
+
+    sc = breathing_scene
+    cfg = sc.cfg
+    park = sc.model.body_pos[sc.model.body("probe").id].copy()
+
+    def probe(region, depth, start):
+        r = replace(cfg.retraction, enabled=True, region=region, depth_m=depth, start_s=start)
+        ds = make_drivers(replace(cfg, retraction=r), sc.handles, sc.liver_local, sc.probe_mocap,
+                          park)
+        return next(d for d in ds if isinstance(d, Probe))
+
+    p = probe("superior_medial", 0.022, 1.0)
+    want = probe("left_lobe", 0.015, 0.4)
+    mesh = sc.liver_local
+    ids = mesh.regions["left_lobe"]
+    from lapservo.scene.deform import region_centre_vertex
+
+    p.configure(depth_m=0.015, start_s=0.4, region_ids=ids,
+                direction_liver=-mesh.vertex_normals()[region_centre_vertex(mesh.vertices, ids)])
+    assert p.target_vertex == want.target_vertex and p.clearance_m == want.clearance_m
+    for t in (0.0, 0.5, 1.2, 2.0, 3.0):
+        np.testing.assert_array_equal(p.tip_center_liver(t), want.tip_center_liver(t))
+    assert p.active(0.5) and not p.active(0.3)
+
+
+def test_region_force_configure_scales_the_node_forces(breathing_scene):
+    from lapservo.scene.deform import RegionForce
+
+    sc = breathing_scene
+    ids = sc.liver_local.regions["left_lobe"]
+    f = RegionForce(sc.handles, ids, (0.0, 0.0, -0.5))
+    g = RegionForce(sc.handles, ids, (0.0, 0.0, -1.0))
+    half = f.node_force_world.copy()
+    f.configure(force_n=(0.0, 0.0, -1.0))
+    np.testing.assert_array_equal(f.node_force_world, g.node_force_world)
+    np.testing.assert_allclose(f.node_force_world, 2.0 * half, rtol=1e-15)
+    f.configure(start_s=2.0, end_s=3.0)
+    assert (f.start_s, f.end_s) == (2.0, 3.0)

@@ -119,20 +119,34 @@ class ClosedLoop:
         rebuilding the model; choose the tracked vertices and register the tracker.
 
         ``seed`` (None: ``cfg.run.seed``) seeds the run's random streams (tracker noise and
-        dropout)."""
+        dropout). With ``[randomize] enabled`` it also draws the episode's scenario
+        (:func:`lapservo.scenario.draw`) and applies it to the built model, still without
+        rebuilding it: the drivers' parameters (breathing amplitude, rate and phase; retraction
+        on/off, onset, depth and region; region forces), the liver's stiffness in the compiled
+        flex, the tracker's noise and dropout, the reference plan (rebuilt and checked when it
+        changes) and the camera's start pose about the trocar (the arm's joints through the
+        IK). The drawn values are in ``episode.info["scenario"]`` (and so in metrics.json);
+        :attr:`scenario` and :attr:`episode_cfg` (the tree with the drawn values) hold them
+        until the next reset."""
         cfg = self.cfg
         seed = cfg.run.seed if seed is None else int(seed)
+        scenario = self._apply_scenario(seed)  # sets self.episode_cfg; before the IK reset
         self.scene.reset()
         self.ik.reset()
+        moved = self._start_pose(scenario)  # True: the liver is off its rest (breathing phase)
         self.controller.reset()
         self.shaper.reset()
         self.latency.clear()
         self.timer.reset()
+        self._sensed = self._meas = None
         self.renderer.do_seg = True  # segmentation only to choose the vertices
         frame0 = self.renderer.render(self.scene.data, index=0)
         self.renderer.do_seg = False
+        V_sel, V_surf = self.scene.liver.vertices, self.V_rest
+        if moved:  # the liver base starts off its rest pose (breathing phase)
+            V_sel, V_surf = self._surface_now()
         ids = select_tracked(
-            self.scene.liver.vertices,
+            V_sel,
             self.scene.liver.faces,
             frame0,
             self.scene.region(cfg.plan.roi_region),
@@ -142,7 +156,7 @@ class ClosedLoop:
         )
         if len(ids) < 6:
             raise PlanError(f"only {len(ids)} liver vertices are trackable in the home view (need >= 6)")
-        uv0 = self.camera.project(world_to_camera(frame0.T_world_cam, self.V_rest[ids]))
+        uv0 = self.camera.project(world_to_camera(frame0.T_world_cam, V_surf[ids]))
         faces = subset_triangles(ids, uv0, self.V_rest)
         roi_tracked = self.roi_mask_all[ids]
         paint = np.where(roi_tracked, cfg.plan.roi_weight, 1.0)
@@ -151,9 +165,157 @@ class ClosedLoop:
         self.tracker.register(frame0, ids, uv0, mesh_faces=self.scene.liver.faces)
         self._frame0 = frame0
         self.k = 0
-        self.episode = Episode(ids, faces, paint[faces].mean(axis=1), roi_tracked, uv0, seed,
-                               self._describe(ids, faces, seed))
+        info = self._describe(ids, faces, seed)
+        if scenario is not None:
+            info["plan"] = self.episode_cfg.plan.kind
+            info["scenario"] = scenario.as_dict()
+        self.episode = Episode(ids, faces, paint[faces].mean(axis=1), roi_tracked, uv0, seed, info)
         return self.episode
+
+    # ------------------------------------------------------------------ scenarios (reset)
+
+    def _apply_scenario(self, seed: int):
+        """Draw this episode's scenario from ``[randomize]`` and set it on the built model
+        (drivers, stiffness, tracker noise, plan). None, and nothing touched, without one."""
+        from lapservo.scenario import apply, draw
+
+        rnd = getattr(self.cfg, "randomize", None)
+        self.scenario, self.episode_cfg = None, self.cfg
+        if rnd is None or not rnd.enabled:
+            return None
+        sc = draw(rnd, self.cfg, seed)
+        ecfg = apply(sc, self.cfg)
+        self._configure_drivers(ecfg, sc)
+        self._set_liver_young(ecfg.liver.young_pa)
+        if sc.tracker_pixel_noise_px is not None or sc.tracker_dropout is not None:
+            self._set_tracker_noise(ecfg.tracker)
+        try:
+            self._set_plan(ecfg.plan)
+        except PlanError as e:
+            raise PlanError(f"scenario of seed {seed} ({sc.as_dict()}): {e}") from None
+        self.scenario, self.episode_cfg = sc, ecfg
+        return sc
+
+    def _configure_drivers(self, ecfg, sc) -> None:
+        """The scene's drivers set from the episode's tree (every parameter, so that an episode
+        does not inherit the previous one's) and the drawn breathing phase."""
+        from lapservo.scene import deform
+
+        mesh = self.scene.liver_local
+        forces = iter(ecfg.forces)
+        for d in self.scene.drivers:
+            if isinstance(d, deform.Breathing):
+                b = ecfg.breathing
+                if b.enabled:
+                    d.configure(b.amplitude_m, b.rate_hz, b.lateral_ratio, b.ap_ratio, b.start_s,
+                                phase=sc.breathing_phase or 0.0)
+            elif isinstance(d, deform.Probe):
+                r = ecfg.retraction
+                ids = mesh.regions[r.region]
+                direction = r.direction_liver
+                if r.along_normal:
+                    direction = -mesh.vertex_normals()[deform.region_centre_vertex(mesh.vertices, ids)]
+                d.configure(
+                    depth_m=r.depth_m if r.enabled else 0.0,
+                    start_s=r.start_s if r.enabled else 1e9,  # never: as a disabled retraction
+                    region_ids=ids,
+                    direction_liver=direction,
+                )
+            elif isinstance(d, deform.RegionForce):
+                d.configure(force_n=next(forces).force_n)
+
+    def _set_liver_young(self, young_pa: float) -> None:
+        """Young's modulus of the compiled liver flex: MuJoCo's ``flex_stiffness`` (the
+        compiled elastic stiffness, linear in E at a fixed Poisson ratio; checked by rebuilding,
+        tests/scene/test_deform.py) scaled from the file's ``liver.young_pa``."""
+        m, fid = self.scene.model, self.scene.flex_id
+        adr = int(m.flex_stiffnessadr[fid])
+        ends = [int(a) for a in m.flex_stiffnessadr if a > adr] + [m.flex_stiffness.size]
+        sl = slice(adr, min(ends))
+        if not hasattr(self, "_stiffness0"):
+            self._stiffness0 = m.flex_stiffness[sl].copy()
+        E0 = self.cfg.liver.young_pa
+        m.flex_stiffness[sl] = self._stiffness0 if young_pa == E0 else self._stiffness0 * (young_pa / E0)
+
+    def _set_tracker_noise(self, tcfg) -> None:
+        """Wrap the tracker in (or free it from) the noise wrapper for this episode's noise."""
+        from dataclasses import replace
+
+        from lapservo.tracking.noise import NoiseConfig
+
+        if not hasattr(self, "_tracker_inner"):
+            t = self.tracker
+            self._tracker_inner = t.inner if isinstance(t, NoisyTracker) else t
+        if tcfg.pixel_noise_px > 0 or tcfg.dropout > 0:
+            if not isinstance(self.tracker, NoisyTracker):
+                self.tracker = NoisyTracker(self._tracker_inner, NoiseConfig())
+            self.tracker.config = replace(
+                self.tracker.config, sigma_px=tcfg.pixel_noise_px, dropout_prob=tcfg.dropout
+            )
+        else:
+            self.tracker = self._tracker_inner
+
+    def _set_plan(self, plan) -> None:
+        """gamma(t) of this episode's plan: rebuilt and checked (:func:`check_plan`, with the IK
+        dry run) the first time a plan is seen, then reused."""
+        if not hasattr(self, "_plans"):
+            self._plans = {repr(self.cfg.plan): self.traj}
+        key = repr(plan)
+        if key not in self._plans:
+            traj = make_trajectory(self.scene, plan)
+            check_plan(self.scene, traj, plan, self.camera, self.ik)
+            if len(self._plans) > 64:  # continuous draws rarely repeat: keep the file's plan
+                self._plans = {repr(self.cfg.plan): self._plans[repr(self.cfg.plan)]}
+            self._plans[key] = traj
+        self.traj = self._plans[key]
+
+    def _start_pose(self, sc) -> bool:
+        """Put the arm at the scenario's start offset about the trocar (pan, tilt, roll deg,
+        insertion mm from the home pose), solved with the IK. Returns True when the liver does
+        not start at rest (the liver base moved by the breathing phase)."""
+        if sc is None:
+            return False
+        from lapservo.geometry import pose_error
+        from lapservo.loop.plan import pose_twist
+        from lapservo.trajectory import RCMPose
+
+        moved = bool(sc.breathing_phase) and self.episode_cfg.breathing.enabled
+        pan, tilt, roll, dd_mm = sc.start_offset
+        if not any((pan, tilt, roll, dd_mm)):
+            return moved
+        home = self.scene.home_pose
+        goal = self.traj.frame.T_world_cam(
+            RCMPose(*np.radians([pan, tilt, roll]), home["insertion_depth_m"] + dd_mm * 1e-3)
+        )
+        q, dt = self.scene.home_q.copy(), 0.1
+        for _ in range(300):
+            T = self.ik.camera_pose(q)
+            d_m, d_rad = pose_error(T, goal)
+            if d_m < 2e-5 and d_rad < 2e-5:
+                break
+            self.ik.reset()
+            q = self.ik.step(q, pose_twist(T, goal) / dt, dt).q_cmd
+        else:
+            raise PlanError(
+                f"the arm cannot reach the start offset pan {pan:.1f} deg, tilt {tilt:.1f} deg, "
+                f"roll {roll:.1f} deg, insertion {dd_mm:+.1f} mm: {d_m * 1e3:.2f} mm / "
+                f"{np.degrees(d_rad):.2f} deg short"
+            )
+        self.ik.reset()
+        self.scene.arm.set_q(self.scene.data, q)
+        import mujoco
+
+        mujoco.mj_forward(self.scene.model, self.scene.data)
+        return moved
+
+    def _surface_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices, rendered surface points) of the liver as it is now (world)."""
+        from lapservo.scene.liver import vertex_normals
+        from lapservo.tracking.oracle import surface_points
+
+        V = self.scene.liver_surface_vertices_world()
+        F = self.scene.liver.faces
+        return V, surface_points(V, vertex_normals(V, F), self.scene.liver_surface_offset_m)
 
     def _describe(self, ids, faces, seed) -> dict:
         cfg = self.cfg
@@ -181,21 +343,56 @@ class ClosedLoop:
 
     # ------------------------------------------------------------------ one frame
 
-    def step(self) -> FrameRecord:
-        """One camera frame: every stage in order, then the physics up to the next frame."""
+    def sense(self):
+        """Render and track frame ``k`` (the stages ``render`` and ``track``) before
+        :meth:`step` acts on it: what an external agent observes first (the Gymnasium
+        environment, :mod:`lapservo.env`). Cached: a second call, and the following
+        :meth:`step`, use the same frame. Returns (Frame, TrackResult after the latency
+        buffer)."""
+        if self.episode is None:
+            raise RuntimeError("ClosedLoop.sense() before reset()")
+        k = self.k
+        if self._sensed is None or self._sensed[0] != k:
+            timer = self.timer
+            timer.start_frame()
+            with timer("render"):
+                frame = self._frame0 if k == 0 else self.renderer.render(self.scene.data, index=k)
+            with timer("track"):
+                track = self.latency.push(self.tracker.update(frame))
+            self._sensed, self._meas = (k, frame, track), None
+        return self._sensed[1], self._sensed[2]
+
+    def measurement(self) -> Measurement:
+        """The controller's :class:`Measurement` of frame ``k`` (calls :meth:`sense`), what a
+        policy acting through ``step(action_twist=...)`` sees; cached for that step."""
+        frame, track = self.sense()
+        if self._meas is None:
+            t = self.k * self.dt_frame
+            T_cam, T_ref = self.scene.T_world_cam(), self.traj.T_world_cam(t)
+            self._meas = (T_cam, T_ref, *self._measure(t, frame, track, T_cam, T_ref))
+        return self._meas[2]
+
+    def step(self, action_twist: Any = None) -> FrameRecord:
+        """One camera frame: every stage in order, then the physics up to the next frame.
+
+        ``action_twist``: None (the controller acts), or an external feedback for this frame
+        instead of the controller's output: a (6,) camera twist (m/s, rad/s, camera frame) or a
+        :class:`ControlOutput`. The loop treats it as the controller's twist (speed caps, rate
+        limit, plus the reference feed-forward). Decide it from :meth:`sense` /
+        :meth:`measurement` of this frame (the Gymnasium environment does)."""
         if self.episode is None:
             raise RuntimeError("ClosedLoop.step() before reset()")
         _ep, k, timer = self.episode, self.k, self.timer
         t = k * self.dt_frame
-        timer.start_frame()
-        with timer("render"):
-            frame = self._frame0 if k == 0 else self.renderer.render(self.scene.data, index=k)
-        with timer("track"):
-            track = self.latency.push(self.tracker.update(frame))
+        frame, track = self.sense()
         with timer("control"):
-            T_cam, T_ref = self.scene.T_world_cam(), self.traj.T_world_cam(t)
-            meas, B_rcm = self._measure(t, frame, track, T_cam, T_ref)
-            out = self._control(meas)
+            if self._meas is None:
+                T_cam, T_ref = self.scene.T_world_cam(), self.traj.T_world_cam(t)
+                meas, B_rcm = self._measure(t, frame, track, T_cam, T_ref)
+            else:
+                T_cam, T_ref, meas, B_rcm = self._meas
+            self._sensed = self._meas = None
+            out = self._control(meas) if action_twist is None else self._external(action_twist, meas)
             twist = feedforward_twist(self.traj, t, self.dt_frame, T_cam) + self.shaper(
                 out.twist, B_rcm
             )
@@ -238,6 +435,18 @@ class ClosedLoop:
             dt_s=self.dt_frame,
         )
         return meas, B_rcm
+
+    def _external(self, action: Any, meas: Measurement) -> ControlOutput:
+        """An external feedback for this frame (``step(action_twist=...)``) as a ControlOutput
+        (case ``external`` for a bare twist)."""
+        v = action.twist if isinstance(action, ControlOutput) else np.asarray(action, float)
+        if v.shape != (6,) or not np.isfinite(v).all():
+            raise ValueError(
+                f"the external feedback twist must be 6 finite numbers (m/s, rad/s), got {v!r}"
+            )
+        if isinstance(action, ControlOutput):
+            return action
+        return ControlOutput.from_twist(v, len(meas.faces), case="external")
 
     def _control(self, meas: Measurement) -> ControlOutput:
         out = self.controller.compute(meas)

@@ -13,6 +13,10 @@ liver node bodies (the Scene zeroes those first).
   superior medial region). It rides with the liver base, so it composes with breathing.
 - :class:`RegionForce`: a constant force spread over a region's vertices, mapped to the
   trilinear nodes by the interpolation weights (a vertex force f adds w_k f on node k).
+
+Every driver has ``configure(...)``: new parameters for the next episode without rebuilding the
+model (a seeded scenario, :mod:`lapservo.scenario`). A parameter left out keeps its value; the
+drivers built with the same values as the configured ones behave identically.
 """
 
 from __future__ import annotations
@@ -58,6 +62,8 @@ class Breathing:
         rate_hz: breaths per second.
         lateral_ratio, ap_ratio: left-right and antero-posterior amplitude ratios.
         start_s: time the motion starts (rest before).
+        phase: fraction of a breath already done when the motion starts (0 = end-exhale,
+            0.5 = full inhale; the liver base starts there and stays there before ``start_s``).
     Inhalation moves the liver caudally (-y), to the patient's right (-x) and anteriorly (+z).
     """
 
@@ -69,17 +75,44 @@ class Breathing:
         lateral_ratio=0.5,
         ap_ratio=0.4,
         start_s=0.0,
+        phase=0.0,
     ) -> None:
         self.h = handles
         self.amplitude_m = float(amplitude_m)
         self.rate_hz = float(rate_hz)
         self.start_s = float(start_s)
+        self.phase0 = float(phase)
         self.dir_liver = np.array([-lateral_ratio, -1.0, ap_ratio], dtype=float)
 
+    def configure(
+        self,
+        amplitude_m=None,
+        rate_hz=None,
+        lateral_ratio=None,
+        ap_ratio=None,
+        start_s=None,
+        phase=None,
+    ) -> None:
+        """New parameters (None: keep); see the class docstring."""
+        if amplitude_m is not None:
+            self.amplitude_m = float(amplitude_m)
+        if rate_hz is not None:
+            self.rate_hz = float(rate_hz)
+        if start_s is not None:
+            self.start_s = float(start_s)
+        if phase is not None:
+            self.phase0 = float(phase)
+        if lateral_ratio is not None:
+            self.dir_liver[0] = -float(lateral_ratio)
+        if ap_ratio is not None:
+            self.dir_liver[2] = float(ap_ratio)
+
     def phase(self, t_s: float) -> float:
-        """Inhalation fraction in [0, 1]: 1 - cos^4(pi f (t - start))."""
+        """Inhalation fraction in [0, 1]: 1 - cos^4(pi (f (t - start) + phase))."""
         tt = max(t_s - self.start_s, 0.0)
-        return float(1.0 - np.cos(np.pi * self.rate_hz * tt) ** 4)
+        if self.phase0 == 0.0:  # the same float operations as before the phase existed
+            return float(1.0 - np.cos(np.pi * self.rate_hz * tt) ** 4)
+        return float(1.0 - np.cos(np.pi * (self.rate_hz * tt + self.phase0)) ** 4)
 
     def offset_liver(self, t_s: float) -> np.ndarray:
         """(3,) displacement of the liver base at t, liver frame (m)."""
@@ -122,15 +155,19 @@ class Probe:
         #: world orientation of the probe body (paddle normal = -z body = push direction)
         self.quat_world: np.ndarray | None = None
         self.probe_mocap = int(probe_mocap)
-        d = np.asarray(direction_liver, dtype=float)
-        self.dir_liver = d / np.linalg.norm(d)
         self.depth_m = float(depth_m)
         self.start_s, self.ramp_s = float(start_s), float(ramp_s)
         self.hold_s, self.release_s = float(hold_s), float(release_s)
         self.standoff_m, self.tip_half_thickness_m = float(standoff_m), float(tip_half_thickness_m)
         self.paddle_radius_m = float(paddle_radius_m)
+        self._aim(region_ids, direction_liver)
+
+    def _aim(self, region_ids, direction_liver) -> None:
+        """Target vertex, push axis and start clearance for a region and a push direction."""
+        d = np.asarray(direction_liver, dtype=float)
+        self.dir_liver = d / np.linalg.norm(d)
         ids = np.asarray(region_ids)
-        V_all = handles.rest_vertices_liver
+        V_all = self.h.rest_vertices_liver
 
         def across(P, o):
             r = P - o
@@ -148,6 +185,33 @@ class Probe:
         self.axis_point_liver = centre.copy()
         self.target_rest_liver = centre.copy()
         self.region_ids = ids
+
+    def configure(
+        self,
+        depth_m=None,
+        start_s=None,
+        region_ids=None,
+        direction_liver=None,
+        ramp_s=None,
+        hold_s=None,
+        release_s=None,
+    ) -> None:
+        """New parameters (None: keep). A new region or direction re-aims the paddle (target
+        vertex, clearance) and turns its body to face the push (when ``quat_world`` is set)."""
+        if depth_m is not None:
+            self.depth_m = float(depth_m)
+        if start_s is not None:
+            self.start_s = float(start_s)
+        for name, v in (("ramp_s", ramp_s), ("hold_s", hold_s), ("release_s", release_s)):
+            if v is not None:
+                setattr(self, name, float(v))
+        if region_ids is not None or direction_liver is not None:
+            self._aim(
+                self.region_ids if region_ids is None else region_ids,
+                self.dir_liver if direction_liver is None else direction_liver,
+            )
+            if self.quat_world is not None:
+                self.quat_world = paddle_quat_world(self.h.R_world_liver @ self.dir_liver)
 
     @property
     def end_s(self) -> float:
@@ -191,6 +255,19 @@ class Probe:
             data.mocap_quat[self.probe_mocap] = self.quat_world
 
 
+def paddle_quat_world(push_world: np.ndarray) -> np.ndarray:
+    """(4,) wxyz quaternion of the probe body whose -z (the paddle normal) points along the push
+    direction ``push_world`` (the construction of :func:`lapservo.scene.compose.build_scene`)."""
+    from lapservo.scene.laparoscope import mat_to_quat_wxyz
+
+    z = -np.asarray(push_world, dtype=float)
+    z = z / np.linalg.norm(z)
+    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    return mat_to_quat_wxyz(np.column_stack([x, np.cross(z, x), z]))
+
+
 def region_centre_vertex(vertices: np.ndarray, region_ids: np.ndarray) -> int:
     """Id of the region vertex nearest to the region's centroid (a vertex on the surface)."""
     ids = np.asarray(region_ids)
@@ -214,11 +291,28 @@ class RegionForce:
         end_s=1.0,
     ) -> None:
         self.h = handles
-        f = np.asarray(force_n, dtype=float)
-        self.force_world = handles.R_world_liver @ f if frame == "liver" else f
         self.start_s, self.end_s = float(start_s), float(end_s)
-        w = handles.vertex_node_weights[np.asarray(region_ids)].sum(axis=0) / len(region_ids)
-        self.node_force_world = np.outer(w, self.force_world)  # (K, 3), sums to force_world
+        self.configure(region_ids=region_ids, force_n=force_n, frame=frame)
+
+    def configure(
+        self, force_n=None, frame=None, start_s=None, end_s=None, region_ids=None
+    ) -> None:
+        """New parameters (None: keep); ``force_n`` is read in ``frame`` (default: the last)."""
+        if start_s is not None:
+            self.start_s = float(start_s)
+        if end_s is not None:
+            self.end_s = float(end_s)
+        if region_ids is not None:
+            ids = np.asarray(region_ids)
+            self.region_ids = ids
+            self.node_weights = self.h.vertex_node_weights[ids].sum(axis=0) / len(ids)
+        if frame is not None:
+            self.frame = frame
+        if force_n is not None:
+            self.force_n = np.asarray(force_n, dtype=float)
+        f = self.force_n
+        self.force_world = self.h.R_world_liver @ f if self.frame == "liver" else f
+        self.node_force_world = np.outer(self.node_weights, self.force_world)  # (K, 3)
 
     def apply(self, model, data, t_s: float) -> None:
         if self.start_s <= t_s < self.end_s:
