@@ -9,7 +9,7 @@ each a frozen dataclass defined once with its defaults, ranges, allowed values a
     [ik]           lapservo.ik.config.IKConfig
     [tracker]      lapservo.tracking.config.TrackerConfig, with [tracker.klt] (KLTConfig)
     [controller]   lapservo.control.config.ControllerConfig
-    [plan] [run] [recording]   lapservo.run_config
+    [plan] [run] [recording] [health]   lapservo.run_config
 
 :func:`load_config` validates every section of a file; an unknown section or key is a
 :class:`ConfigError` naming the file, the key and what is allowed. ``overrides`` (the CLI's
@@ -28,7 +28,7 @@ from typing import Any
 
 from lapservo.control.config import ControllerConfig
 from lapservo.ik.config import IKConfig
-from lapservo.run_config import PlanSection, RecordingSection, RunSection
+from lapservo.run_config import HealthSection, PlanSection, RecordingSection, RunSection
 from lapservo.scenario import RandomizeSection
 from lapservo.scene.arm_config import ArmConfig
 from lapservo.schema import (  # noqa: F401 - re-exported: the mechanism's public names
@@ -209,6 +209,7 @@ class SceneConfig:
     run: RunSection = field(default_factory=RunSection)
     recording: RecordingSection = field(default_factory=RecordingSection)
     randomize: RandomizeSection = field(default_factory=RandomizeSection)
+    health: HealthSection = field(default_factory=HealthSection)
     #: Directory relative paths in the file are resolved against (set by the loader).
     base_dir: str = _f(".")
 
@@ -262,9 +263,12 @@ def config_from_dict(
     cfg = from_dict(SceneConfig, data, src=src)
     overrides = list(overrides)
     if overrides:
-        for item in overrides:  # each alone first, so that an error names the culprit
-            from_dict(SceneConfig, apply_overrides(data, [item]), src=f"--set {item}")
-        cfg = from_dict(SceneConfig, apply_overrides(data, overrides), src=f"{src} with --set")
+        try:
+            cfg = from_dict(SceneConfig, apply_overrides(data, overrides), src=f"{src} with --set")
+        except ConfigError:
+            for item in overrides:  # name the culprit when one override alone is wrong
+                from_dict(SceneConfig, apply_overrides(data, [item]), src=f"--set {item}")
+            raise
     cfg = dataclasses.replace(cfg, base_dir=str(Path(base_dir).resolve()))
     cfg = _resolve_paths(cfg)
     validate_scene_config(cfg, src)
@@ -274,6 +278,11 @@ def config_from_dict(
 def load_config(path: str | Path, overrides: typing.Iterable[str] = ()) -> SceneConfig:
     """Load and validate a scene file (every section) plus ``--set`` overrides."""
     data, src = read_toml(path)
+    if not data:
+        raise ConfigError(
+            f"{src}: the file is empty; a scene file needs at least name = \"...\" (every "
+            "other key has a default: see `lapservo config demo`)"
+        )
     return config_from_dict(data, src, Path(path).resolve().parent, overrides)
 
 

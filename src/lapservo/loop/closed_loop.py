@@ -16,6 +16,7 @@ Metrics files, the Rerun recording, progress and user callbacks are observers of
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,15 @@ from lapservo.loop.timing import StageTimer
 from lapservo.plugins import is_import_path, load_object, plugin_name
 from lapservo.tracking.noise import NoisyTracker
 from lapservo.trocar import ScopeSpeedCaps, rcm_error_m, rcm_twist_basis
+
+#: Per-frame series of the shaped feedback twist (oscillation check in lapservo.loop.health).
+FEEDBACK_SERIES = ("fb_vx_mm_s", "fb_vy_mm_s", "fb_vz_mm_s", "fb_wx_deg_s", "fb_wy_deg_s",
+                   "fb_wz_deg_s")
+
+
+def _feedback_series(v: np.ndarray) -> dict:
+    vals = np.concatenate([v[:3] * 1e3, np.degrees(v[3:])])
+    return {k: float(x) for k, x in zip(FEEDBACK_SERIES, vals, strict=True)}
 
 
 class ClosedLoop:
@@ -475,7 +485,8 @@ class ClosedLoop:
         view = view_metrics(uv_gt, vis_gt, uv_r, vis_r, self.roi_mask_all)
         ids = ep.vertex_ids
         m = {"t_s": meas.t_s, "view_error_px": view["view_error_px"],
-             "roi_view_error_px": view["roi_view_error_px"]}
+             "roi_view_error_px": view["roi_view_error_px"],
+             "roi_visible_fraction": float(np.mean(vis_gt[self.roi_mask_all]))}
         m.update(tracked_metrics(track.uv_px, track.valid, uv_gt[ids], vis_gt[ids],
                                  meas.uv_ref_px, view["_both"][ids], ep.roi_tracked))
         m.update(pose_metrics(T_cam, T_ref, rcm_error_m(T_cam, self.R_scope_cv, self.trocar_world)))
@@ -484,6 +495,7 @@ class ClosedLoop:
         m.update(
             triangles_used=out.n_triangles,
             controller_fallback=float(out.case == "fallback"),
+            **_feedback_series(self.shaper.last),
             joint_speed_max_rad_s=float(np.abs(qd).max()),
             joint_limit_violation=float(
                 np.any(q < self.ik.q_lower - 1e-3) or np.any(q > self.ik.q_upper + 1e-3)
@@ -519,6 +531,7 @@ class ClosedLoop:
         self.reset(seed)
         for o in obs:
             o.on_start(self)
+        self.t_start = time.perf_counter()  # wall clock of the stepping (observers set up)
         error: BaseException | None = None
         try:
             while not self.done:
@@ -530,8 +543,14 @@ class ClosedLoop:
             error = e
             raise
         finally:
-            for o in obs:
-                o.on_end(self, error)
+            end_error: BaseException | None = None
+            for o in obs:  # every observer is ended (the recording finalised) whatever fails
+                try:
+                    o.on_end(self, error)
+                except Exception as e:  # noqa: BLE001 - re-raised below unless the run failed
+                    end_error = end_error or e
+            if end_error is not None and error is None:
+                raise end_error
         return self.k
 
     def close(self) -> None:
