@@ -356,6 +356,13 @@ def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
     for i, f in enumerate(cfg.forces):
         if f.end_s < f.start_s:
             raise ConfigError(f"{src}: key 'forces[{i}].end_s' = {f.end_s} must be >= start_s")
+    if cfg.randomize.enabled:  # ranges that need a part of the scene it does not have
+        from lapservo.scenario import check_randomize
+
+        try:
+            check_randomize(cfg.randomize, cfg)
+        except ConfigError as e:
+            raise ConfigError(f"{src}: {e}") from None
 
 
 def resolve_liver_source(cfg: SceneConfig) -> Path | None:

@@ -10,6 +10,9 @@ A spec comes from the command line or a TOML file (``studies/*.toml``)::
     set = ["randomize.enabled=true"]    # --set overrides for every run
     seconds = 10.0
 
+    [sweep.scene_set]                   # more overrides for one scene's runs
+    breathing = ["randomize.breathing_phase=[0.0, 1.0]"]
+
 Every run's directory is named by a hash of its resolved configuration (and seed), so a sweep
 started again finds the runs it already has.
 """
@@ -80,6 +83,7 @@ class SweepSpec:
     seeds: str = param("0-9", doc="seeds: 0-9, or 0,3,5")
     variants: list[str] = param(["none"], doc="none | noise:PX | latency:S | gain:G | ...")
     set: list[str] = param([], doc="--set overrides applied to every run")
+    scene_set: dict = param({}, doc="scene name -> more --set overrides for that scene's runs")
     seconds: float = param(10.0, range=(0.1, 3600.0), doc="sim time of each run")
     record: bool = param(False, doc="write each run's Rerun recording")
 
@@ -92,6 +96,12 @@ class SweepSpec:
         parse_seeds(self.seeds)
         for v in self.variants:
             variant_sets(v)
+        for k, v in self.scene_set.items():
+            if k not in self.scenes or not isinstance(v, list):
+                raise ValueError(
+                    f"key 'scene_set.{k}': must name one of the scenes {self.scenes} and be a "
+                    "list of KEY=VALUE overrides"
+                )
 
 
 def load_spec(path: str | Path) -> SweepSpec:
@@ -144,7 +154,7 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
         for variant in spec.variants:
             for ctrl in spec.controllers:
                 for seed in parse_seeds(spec.seeds):
-                    sets = [*spec.set, *variant_sets(variant),
+                    sets = [*spec.set, *spec.scene_set.get(scene, []), *variant_sets(variant),
                             f"controller.name={json.dumps(ctrl)}", f"run.seed={seed}",
                             f"run.seconds={spec.seconds}",
                             f"recording.enabled={'true' if spec.record else 'false'}"]
