@@ -8,7 +8,9 @@ scenes/randomized.toml (one scenario per seed: breathing, retraction, forces, st
 noise, start offset, plan); the episodes are paired across controllers. Printed per controller:
 the mean and 95 % t-interval over seeds of the episode return (minus the summed ROI view error
 of the frames after each action, px) and of the episode's mean ROI view error (px, the
-metrics.json metric), the worst RCM error and how many episodes terminated early.
+metrics.json metric), the paired difference of that error to the thesis controller's on the
+same seeds (mean and 95 % t-interval: the scenario spread cancels), the worst RCM error and how
+many episodes terminated early.
 """
 
 from __future__ import annotations
@@ -87,11 +89,14 @@ def main(argv=None) -> int:
         print(f"{name}: {len(seeds)} episodes done ({time.perf_counter() - t0:.0f} s)", flush=True)
     env.close()
 
+    ref = "thesis" if "thesis" in episodes else names[0]
     rows = {}
     for name, eps in episodes.items():
+        diff = [e["roi_view_error_px"] - r["roi_view_error_px"] for e, r in zip(eps, episodes[ref], strict=True)]
         rows[name] = {
             "return": interval95([e["return"] for e in eps]),
             "roi_view_error_px": interval95([e["roi_view_error_px"] for e in eps]),
+            f"roi_view_error_px_minus_{ref}": interval95(diff),
             "rcm_error_mm_max": max(e["rcm_error_mm_max"] for e in eps),
             "terminated": sum(e["end"] != "truncated" for e in eps),
             "n": len(eps),
@@ -99,11 +104,13 @@ def main(argv=None) -> int:
     print(f"\n{args.scene}, {len(seeds)} seeds ({seeds[0]}-{seeds[-1]}), {args.seconds:g} s episodes, "
           f"tracker {env.cfg.tracker.kind if args.tracker is None else args.tracker}")
     print("| controller | episode return (mean +- 95 %) | ROI view error px (mean +- 95 %) "
-          "| max RCM error mm | terminated early |")
-    print("|---|---|---|---|---|")
+          f"| minus {ref}'s, paired (px) | max RCM error mm | terminated early |")
+    print("|---|---|---|---|---|---|")
     for name, r in rows.items():
         (rm, rh), (em, eh) = r["return"], r["roi_view_error_px"]
-        print(f"| {name} | {rm:.0f} +- {rh:.0f} | {em:.2f} +- {eh:.2f} | "
+        dm, dh = r[f"roi_view_error_px_minus_{ref}"]
+        paired = "-" if name == ref else f"{dm:+.2f} +- {dh:.2f}"
+        print(f"| {name} | {rm:.0f} +- {rh:.0f} | {em:.2f} +- {eh:.2f} | {paired} | "
               f"{r['rcm_error_mm_max']:.3f} | {r['terminated']} of {r['n']} |")
     resets = [e["reset_s"] for eps in episodes.values() for e in eps]
     print(f"reset (scenario applied, no rebuild): median {np.median(resets) * 1e3:.0f} ms, "

@@ -71,12 +71,16 @@ def test_bad_randomize_sections_are_config_errors():
         config_from_dict({"randomize": {"retraction_regions": ["spleen"]}}, "t.toml")
     with pytest.raises(ConfigError, match="plan_kinds"):
         config_from_dict({"randomize": {"plan_kinds": ["waypoints"]}}, "t.toml")
-    cfg = config_from_dict({"randomize": {"enabled": True, "retraction_depth_m": [0.01, 0.02]}})
-    with pytest.raises(ConfigError, match=r"randomize.retraction_depth_m.*\[retraction\] enabled"):
-        draw(cfg.randomize, cfg, 0)
-    cfg = config_from_dict({"randomize": {"enabled": True, "start_insertion_mm": [-80.0, 0.0]}})
-    with pytest.raises(ConfigError, match="start_insertion_mm.*insertion_range_m"):
-        draw(cfg.randomize, cfg, 0)
+    # cross-section checks: when the file loads (randomize enabled) and again when drawing
+    bad = [({"retraction_depth_m": [0.01, 0.02]}, r"randomize.retraction_depth_m.*\[retraction\] enabled"),
+           ({"start_insertion_mm": [-80.0, 0.0]}, "start_insertion_mm.*insertion_range_m"),
+           ({"force_scale": [0.5, 1.0]}, "force_scale.*forces")]
+    for table, msg in bad:
+        with pytest.raises(ConfigError, match=msg):
+            config_from_dict({"randomize": {"enabled": True, **table}}, "t.toml")
+        cfg = config_from_dict({"randomize": table}, "t.toml")  # not enabled: not checked
+        with pytest.raises(ConfigError, match=msg):
+            draw(cfg.randomize, cfg, 0)
     assert not RandomizeSection().randomizes_anything
 
 
