@@ -1,9 +1,19 @@
 """Off-screen rendering from a named MuJoCo camera: RGB, metric depth and segmentation.
 
-``SceneRenderer(model, width, height, camera_name).render(data) -> Frame``. One
-``mujoco.Renderer`` draws the same scene three times (RGB, depth, segmentation). The intrinsics
-come from the camera's ``fovy`` (``lapservo.camera.PinholeCamera``) and the pose is converted to
-OpenCV axes by ``lapservo.camera.T_world_cam_from_mujoco`` (the only axis conversion).
+``SceneRenderer(model, width, height, camera_name).render(data) -> Frame``. RGB and depth come
+from ONE pass: ``mjr_render`` once, then ``mjr_readPixels`` into both buffers, the depth
+linearised from the z-buffer with the model's clip planes (``vis.map.znear/zfar *
+stat.extent``, the same formula as ``mujoco.Renderer``): the same pixels as the former
+separate RGB and depth passes (bit-identical RGB, depth within 1e-5). With multisampling
+(``vis.quality.offsamples`` > 0, ``[render] msaa_samples``) the RGB pass's resolved z-buffer
+holds one sample's depth, not the pixel centre's (0.3 % off on slanted surfaces, another
+surface at silhouettes), so the depth is then drawn in its own pass as before. The depth is
+read only when asked (``depth=True``); segmentation is another pass (ID colours), drawn only
+when ``segmentation``/``do_seg`` is set (the closed loop sets it for the vertex selection at
+reset).
+The intrinsics come from the camera's ``fovy`` (``lapservo.camera.PinholeCamera``) and the pose
+is converted to OpenCV axes by ``lapservo.camera.T_world_cam_from_mujoco`` (the only axis
+conversion).
 
 ``Frame.seg_liver`` marks pixels of the flex named ``liver_flex_name`` (default "liver").
 """
@@ -24,7 +34,8 @@ class Frame:
 
     Attributes:
         rgb: (H, W, 3) uint8.
-        depth_m: (H, W) float32, metric depth along the optical axis (metres).
+        depth_m: (H, W) float32, metric depth along the optical axis (metres); zeros when the
+            renderer does not read depth.
         seg_liver: (H, W) bool, pixels showing the liver.
         seg: (H, W, 2) int32, MuJoCo segmentation (object id, object type); -1 for background.
         camera: intrinsics.
@@ -45,6 +56,23 @@ class Frame:
     index: int
 
 
+def linear_depth(zbuf: np.ndarray, model: mujoco.MjModel, orthographic: bool = False) -> np.ndarray:
+    """(H, W) float32 z-buffer values (``mjDEPTH_ZEROFAR``: 1 at the near plane, 0 at the far
+    plane) -> metric depth along the optical axis (float32 metres). The formula of
+    ``mujoco.Renderer``'s depth pass, evaluated in float32 (within 1e-5 relative of its float64
+    evaluation; a quarter of the time)."""
+    extent = model.stat.extent
+    near = np.float32(model.vis.map.znear * extent)
+    far = np.float32(model.vis.map.zfar * extent)
+    z = np.asarray(zbuf, np.float32)
+    if orthographic:
+        return far - z * (far - near)
+    c = np.float32(-0.5) * (-(far + near) / (far - near)) - np.float32(0.5)
+    d = np.float32(-0.5) * (-(np.float32(2) * far * near) / (far - near))
+    out = np.add(z, c, dtype=np.float32)
+    return np.divide(d, out, out=out)
+
+
 class SceneRenderer:
     """Render RGB + depth + segmentation Frames from one camera of ``model``.
 
@@ -54,7 +82,9 @@ class SceneRenderer:
         width, height: image size (pixels).
         camera_name: MuJoCo camera name (full, with any attach prefix).
         liver_flex_name: flex whose pixels form ``Frame.seg_liver``.
-        depth / segmentation: set False to skip those passes (their arrays are then zeros).
+        depth: read the depth (from the same pass as RGB); False: ``depth_m`` is zeros.
+        segmentation: draw the segmentation pass; False: ``seg`` is -1 and ``seg_liver`` False.
+            Both can be switched per frame through ``do_depth`` / ``do_seg``.
     """
 
     def __init__(
@@ -66,6 +96,7 @@ class SceneRenderer:
         liver_flex_name: str = "liver",
         depth: bool = True,
         segmentation: bool = True,
+        max_geom: int = 10000,
     ) -> None:
         self.model = model
         self.width, self.height = int(width), int(height)
@@ -83,27 +114,56 @@ class SceneRenderer:
         self.camera = PinholeCamera(self.width, self.height, float(model.cam_fovy[self.cam_id]))
         self.liver_flex_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, liver_flex_name)
         self.do_depth, self.do_seg = bool(depth), bool(segmentation)
-        self._r = mujoco.Renderer(model, self.height, self.width)
+        #: depth from the RGB pass (no multisampling), else a pass of its own
+        self.one_pass = int(model.vis.quality.offsamples) == 0
+        self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self._opt = mujoco.MjvOption()
+        self._cam = mujoco.MjvCamera()
+        self._cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self._cam.fixedcamid = self.cam_id
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._gl = mujoco.GLContext(self.width, self.height) if hasattr(mujoco, "GLContext") else None
+        self._ctx = None
+        try:
+            if self._gl is not None:
+                self._gl.make_current()
+            self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._ctx)
+            self._ctx.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+        except BaseException:
+            self.close()
+            raise
+        # flipped (OpenGL rows run bottom-up) into these on every frame
+        self._rgb_gl = np.empty((self.height, self.width, 3), np.uint8)
+        self._z_gl = np.empty((self.height, self.width), np.float32)
 
     def render(self, data: mujoco.MjData, index: int = 0) -> Frame:
         """Render the current state of ``data`` (call after mj_step/mj_forward)."""
-        r = self._r
-        r.update_scene(data, camera=self.cam_id)
-        rgb = r.render().copy()
-        H, W = self.height, self.width
+        if self._ctx is None:
+            raise RuntimeError("SceneRenderer.render() after close()")
+        if self._gl is not None:
+            self._gl.make_current()
+        H, W, scn = self.height, self.width, self._scene
+        mujoco.mjv_updateScene(
+            self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL.value, scn
+        )
+        mujoco.mjr_render(self._rect, scn, self._ctx)
+        if self.do_depth and self.one_pass:
+            mujoco.mjr_readPixels(self._rgb_gl, self._z_gl, self._rect, self._ctx)
+        else:
+            mujoco.mjr_readPixels(self._rgb_gl, None, self._rect, self._ctx)
+        rgb = self._rgb_gl[::-1].copy()
         if self.do_depth:
-            r.enable_depth_rendering()
-            depth = r.render().astype(np.float32, copy=True)
-            r.disable_depth_rendering()
+            if not self.one_pass:
+                self._flat_pass(self._z_gl, depth=True)
+            depth = linear_depth(self._z_gl[::-1], self.model, bool(scn.camera[0].orthographic))
         else:
             depth = np.zeros((H, W), np.float32)
         if self.do_seg:
-            r.enable_segmentation_rendering()
-            seg = r.render().astype(np.int32, copy=True)
-            r.disable_segmentation_rendering()
+            seg = self._segmentation()
         else:
             seg = np.full((H, W, 2), -1, np.int32)
-        if self.liver_flex_id >= 0:
+        if self.liver_flex_id >= 0 and self.do_seg:
             seg_liver = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_FLEX)) & (
                 seg[..., 0] == self.liver_flex_id
             )
@@ -122,10 +182,46 @@ class SceneRenderer:
             index=int(index),
         )
 
+    def _flat_pass(self, out: np.ndarray, depth: bool) -> None:
+        """Draw the scene already updated with flat ID colours (no multisampling, no lighting)
+        and read the z-buffer (``depth``) or the colours into ``out``."""
+        scn = self._scene
+        flags = scn.flags.copy()
+        try:
+            scn.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+            scn.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+            mujoco.mjr_render(self._rect, scn, self._ctx)
+            if depth:
+                mujoco.mjr_readPixels(None, out, self._rect, self._ctx)
+            else:
+                mujoco.mjr_readPixels(out, None, self._rect, self._ctx)
+        finally:
+            np.copyto(scn.flags, flags)
+
+    def _segmentation(self) -> np.ndarray:
+        """The ID-colour pass of the scene already updated: (H, W, 2) int32 (object id, type)."""
+        scn = self._scene
+        ids = np.empty((self.height, self.width, 3), np.uint8)
+        self._flat_pass(ids, depth=False)
+        ids = ids[::-1].astype(np.uint32)
+        segid = ids[..., 0] + (ids[..., 1] << 8) + (ids[..., 2] << 16)
+        table = np.full((scn.ngeom + 1, 2), -1, np.int32)  # segid 0: background
+        for g in scn.geoms[: scn.ngeom]:
+            if g.segid != -1:
+                table[g.segid + 1] = (g.objid, g.objtype)
+        return table[segid]
+
     def close(self) -> None:
-        if self._r is not None:
-            self._r.close()
-            self._r = None
+        ctx, gl = getattr(self, "_ctx", None), getattr(self, "_gl", None)
+        self._ctx = self._gl = None
+        if ctx is not None:
+            if gl is not None:
+                with gl.as_current():
+                    ctx.free()
+            else:
+                ctx.free()
+        if gl is not None:
+            gl.free()
 
     def __enter__(self) -> SceneRenderer:
         return self

@@ -68,7 +68,22 @@ class RecordingSection:
 
     enabled: bool = param(True, doc="write recording.rrd")
     image_every: int = param(1, range=(1, 1000), doc="log every k-th camera image")
-    jpeg_quality: int = param(80, range=(10, 100), doc="JPEG quality of the logged images")
+    jpeg_quality: int = param(50, range=(10, 100), doc="JPEG quality of the logged images")
+    overlay_every: int = param(
+        3, range=(1, 1000),
+        doc="log the image's 2-D overlays (tracked, reference, truth, triangles) every k-th frame",
+    )
+    mesh_every: int = param(
+        30, range=(1, 1000),
+        doc="log the liver mesh (positions, normals) every k-th frame, its rigid motion between",
+    )
+    flush_every_s: float = param(
+        1.0, range=(0.0, 60.0),
+        doc="transforms, point sets and series written every this much sim time (0: each frame)",
+    )
+    texture_px: int = param(
+        256, range=(0, 4096), doc="side of the liver texture in the 3-D view (0: untextured)"
+    )
 
 
 @dataclass(frozen=True)

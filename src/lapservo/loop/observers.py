@@ -181,7 +181,11 @@ class OutputError(OSError):
 
 
 class RecordingObserver(Observer):
-    """The Rerun recording ``path`` of the run: static scene data, then every frame."""
+    """The Rerun recording ``path`` of the run: static scene data (the liver's topology and
+    texture, the arm's link meshes), then every frame (the liver mesh every
+    ``recording.mesh_every``-th frame and its rigid motion in between, the image every
+    ``recording.image_every``-th and its 2-D overlays every ``recording.overlay_every``-th
+    frame)."""
 
     def __init__(
         self, path: Path, config_toml: str = "", provenance: dict | None = None, on_error=None
@@ -209,19 +213,33 @@ class RecordingObserver(Observer):
             self._fail("starting the recording", e)
 
     def _start(self, loop) -> None:
-        from lapservo.recording import RunRecorder
+        import mujoco
 
-        cfg, ep = loop.cfg, loop.episode
+        from lapservo.recording import RunRecorder, arm_parts, liver_texture
+
+        cfg, ep, scene = loop.cfg, loop.episode, loop.scene
+        rc = cfg.recording
         self.rec = RunRecorder(
             self.path,
             f"{cfg.name}-{ep.info['controller']}-seed{ep.seed}",
-            jpeg_quality=cfg.recording.jpeg_quality,
+            jpeg_quality=rc.jpeg_quality,
+            flush_every_s=rc.flush_every_s,
+            mesh_every=rc.mesh_every,
         )
         traj = loop.traj
         ref_path = np.array([traj.T_world_cam(t)[:3, 3] for t in np.arange(0, traj.duration_s, 0.05)])
         cam = loop.camera
-        self.rec.log_static(loop.scene.liver.faces, loop.trocar_world, ref_path, cam.width,
-                            cam.height, cam.fx)
+        texcoords, texture = liver_texture(
+            scene.model, scene.vert_offset, scene.liver.n_vertices, rc.texture_px
+        )
+        self.rec.log_static(scene.liver.faces, loop.trocar_world, ref_path, cam.width,
+                            cam.height, cam.fx, liver_texcoords=texcoords, liver_texture=texture,
+                            liver_center=scene.liver_surface_vertices_world().mean(axis=0))
+        self.arm = scene.arm
+        # the arm's bodies at the frame time (the record's joints; the live data is one frame on)
+        self.kin_data = mujoco.MjData(scene.model)
+        poses = self._body_poses(loop, scene.arm.q(scene.data))
+        self.rec.log_arm(arm_parts(scene.model, scene.arm.prefix), poses)
         self.rec.log_series_names(
             {
                 "twist": ["vx mm/s", "vy mm/s", "vz mm/s", "wx deg/s", "wy deg/s", "wz deg/s"],
@@ -233,8 +251,9 @@ class RecordingObserver(Observer):
             self.rec.log_text("run/config", self.config_toml)
         if self.provenance:
             self.rec.log_text("run/provenance", json.dumps(self.provenance, indent=1))
-        self.scope_len = loop.cfg.arm.scope_length_m
-        self.image_every = loop.cfg.recording.image_every
+        self.scope_len = cfg.arm.scope_length_m
+        self.image_every = rc.image_every
+        self.overlay_every = rc.overlay_every
 
     def on_frame(self, loop, rec: FrameRecord) -> None:
         if self.failed or self.rec is None:
@@ -244,20 +263,30 @@ class RecordingObserver(Observer):
         except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
             self._fail(f"logging frame {rec.index}", e)
 
+    def _body_poses(self, loop, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        import mujoco
+
+        d = self.kin_data
+        d.qpos[self.arm.qpos_adr] = q
+        mujoco.mj_kinematics(loop.scene.model, d)
+        return d.xpos, d.xquat
+
     def _log(self, loop, rec: FrameRecord) -> None:
         out, m, T_cam = rec.control, rec.metrics, rec.T_world_cam
         shaft_axis = T_cam[:3, :3] @ loop.R_scope_cv.T[:, 2]
         used = out.used.any() if len(out.used) else False
+        ov = rec.index % self.overlay_every == 0  # the 2-D overlays of the image this frame
+        used = used and ov
         self.rec.log_frame(
             rec.index,
             rec.t_s,
-            rec.liver_vertices_world,
+            rec.liver_vertices_world,  # the mesh every recording.mesh_every-th frame
             T_cam,
             rec.frame.rgb if rec.index % self.image_every == 0 else None,
-            rec.uv_tracked_px,
-            rec.valid,
-            rec.uv_ref_px,
-            rec.uv_true_px,
+            rec.uv_tracked_px if ov else None,
+            rec.valid if ov else None,
+            rec.uv_ref_px if ov else None,
+            rec.uv_true_px if ov else None,
             rec.uv_tracked_px[loop.episode.faces[out.used]] if used else None,
             out.weights[out.used] if used else None,
             {
@@ -275,12 +304,15 @@ class RecordingObserver(Observer):
             },
             shaft_world=np.array([T_cam[:3, 3], T_cam[:3, 3] - self.scope_len * shaft_axis]),
             T_world_ref=rec.T_world_ref,
+            body_poses=self._body_poses(loop, rec.ik.q_start),
         )
 
     def on_end(self, loop, error: BaseException | None) -> None:
         if self.rec is not None:
             try:
-                self.rec.close()  # flush and write the footer (rerun rrd verify)
+                # the buffered rows, then flush and the footer (rerun rrd verify); also after a
+                # failed frame, Ctrl-C or SIGTERM
+                self.rec.close()
             except Exception as e:  # noqa: BLE001
                 self._fail("closing the recording", e)
 
