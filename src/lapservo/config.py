@@ -72,9 +72,16 @@ class LiverSection:
         "15-17.5, 10-12.5 cm)",
     )
     mesh_unit_m: float = _f(
-        0.0, range=(0.0, 1.0), doc="user mesh: metres per file unit (0 = guess from the size)"
+        0.0,
+        range=(0.0, 1.0),
+        doc="user mesh: metres per file unit, e.g. 0.001 for mm (0 = guess m/cm/mm from the size)",
     )
-    decimate_to_faces: int = _f(0, range=(0, 1_000_000), doc="user mesh: 0 = keep")
+    decimate_to_faces: int = _f(
+        0,
+        range=(0, 100_000),
+        doc="user mesh: decimate to this many faces (0 = automatic: above the 25,000-face "
+        "budget, to 25,000)",
+    )
     young_pa: float = _f(5000.0, range=(500.0, 100_000.0), doc="docs/method.md parameters: 5 kPa (2-10)")
     poisson: float = _f(0.4, range=(0.0, 0.45), doc="docs/method.md parameters: 0.3-0.45 is stable")
     density_kg_m3: float = _f(1060.0, range=(500.0, 2000.0))

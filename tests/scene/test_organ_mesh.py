@@ -93,3 +93,66 @@ def test_user_mesh_scene_builds_and_renders(tmp_path):
     for _ in range(200):
         sc.step()
     assert np.isfinite(sc.liver_surface_vertices_world()).all()
+
+
+def test_large_mesh_is_decimated_to_the_budget_with_progress_lines(tmp_path):
+    """The 200k-face case of the issue: fast-simplification to MAX_FACES (0.8 s here for the
+    decimation itself on 2 shared cores; the pure-Python edge collapse took 319 s)."""
+    import time
+
+    from lapservo.scene.organ_mesh import MAX_FACES
+
+    src = generate_liver_mesh(100_000)  # 199,996 faces
+    p = _export(tmp_path, "big.ply", src.vertices * 1000.0, src.faces)
+    lines: list[str] = []
+    t0 = time.perf_counter()
+    m = load_organ_mesh(p, log=lines.append)
+    print(f"load + decimate {src.n_faces} faces: {time.perf_counter() - t0:.1f} s", lines)
+    assert 0.9 * MAX_FACES <= m.n_faces <= MAX_FACES
+    assert any("decimating 199996 -> 25000 faces (fast-simplification" in s for s in lines)
+    assert any("decimated 199996 -> " in s and " s" in s for s in lines)
+    tm = trimesh.Trimesh(m.vertices, m.faces, process=False)
+    assert tm.is_watertight and tm.volume > 0
+    assert abs(tm.volume - 1.25e-3) / 1.25e-3 < 0.05
+    with pytest.raises(OrganMeshError, match=r"decimate_to_faces = 500000 is not allowed; allowed 0"):
+        load_organ_mesh(p, decimate_to_faces=500_000)
+
+
+def test_units_guess_is_printed_and_an_unlikely_liver_size_warned(tmp_path, capsys):
+    from lapservo.config import ArmSection, LiverSection, SceneConfig
+    from lapservo.scene.compose import load_liver_mesh
+
+    src = generate_liver_mesh(400)
+    p = _export(tmp_path, "small_liver.stl", src.vertices * 500.0, src.faces)  # half size, mm
+    cfg = replace(SceneConfig(), arm=ArmSection(kind="free"), liver=LiverSection(source=str(p)))
+    m = load_liver_mesh(cfg)  # the scene builder's call: notes on stderr
+    err = capsys.readouterr().err
+    assert "lapservo: organ mesh: small_liver.stl: units guessed as mm" in err
+    assert "set liver.mesh_unit_m" in err
+    assert "warning: organ size 10.5 x 8.0 x 5.5 cm" in err and "implausible for an adult liver" in err
+    np.testing.assert_allclose(m.extent_m(), src.extent_m() / 2, rtol=1e-4)
+    notes: list[str] = []
+    load_organ_mesh(p, unit_m=0.002, notes=notes)  # explicit: no guess, no warning
+    assert notes[0] == "units: 0.002 m per file unit (liver.mesh_unit_m)"
+    assert not any(n.startswith("warning") for n in notes)
+
+
+def test_self_intersecting_mesh_is_refused_before_the_build(tmp_path, monkeypatch):
+    from lapservo.config import ArmSection, LiverSection, SceneConfig
+    from lapservo.scene import build_scene, compose
+
+    src = generate_liver_mesh(600)
+    V = src.vertices.copy()
+    top = np.argmax(V[:, 2])
+    V[top, 2] -= 0.2  # one anterior vertex pulled through the posterior face: a fold
+    p = _export(tmp_path, "folded.obj", V, src.faces)
+    with pytest.raises(OrganMeshError, match=r"folded.obj: the surface intersects itself"):
+        load_organ_mesh(p)
+
+    def no_build(*a, **k):
+        raise AssertionError("the scene build started")
+
+    monkeypatch.setattr(compose.mjcf, "from_path", no_build)
+    cfg = replace(SceneConfig(), arm=ArmSection(kind="jaco"), liver=LiverSection(source=str(p)))
+    with pytest.raises(OrganMeshError, match="intersects itself.*repair the surface"):
+        build_scene(cfg)

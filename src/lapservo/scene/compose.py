@@ -22,6 +22,7 @@ Stable names: bodies ``liver_base`` (mocap), ``probe`` (mocap), ``abdominal_wall
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -223,19 +224,28 @@ def liver_pose_for_view(
     return T
 
 
-def load_liver_mesh(cfg: SceneConfig) -> LiverMesh:
-    """The liver surface in the liver frame: generated, or the user's organ mesh."""
+def load_liver_mesh(cfg: SceneConfig, log=None) -> LiverMesh:
+    """The liver surface in the liver frame: generated, or the user's organ mesh.
+
+    A user mesh goes through every check the soft-body build needs first
+    (:func:`lapservo.scene.organ_mesh.load_organ_mesh`: an :class:`OrganMeshError` names the
+    file, the problem and what is allowed); its notes (units guessed, repairs, decimation
+    progress, warnings) go to ``log``, by default one ``lapservo: organ mesh ...`` line each on
+    stderr.
+    """
     src = resolve_liver_source(cfg)
     if src is None:
         return generate_liver_mesh(
             cfg.liver.target_vertices, cfg.liver.seed, size_m=cfg.liver.size_m
         )
-    from lapservo.scene.organ_mesh import load_organ_mesh
+    from lapservo.scene.organ_mesh import load_organ_mesh, stderr_log
 
     return load_organ_mesh(
         src,
         unit_m=cfg.liver.mesh_unit_m or None,
         decimate_to_faces=cfg.liver.decimate_to_faces or None,
+        cellcount=tuple(cfg.liver.cellcount),
+        log=stderr_log if log is None else log,
     )
 
 
@@ -245,6 +255,9 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         cfg = SceneConfig()
     elif isinstance(cfg, (str, Path)):
         cfg = load_scene_config(cfg)
+
+    # --- the organ first: a user mesh that cannot work is refused before anything is built
+    mesh_l = load_liver_mesh(cfg)
 
     # --- home pose of the scope
     arm_root = None
@@ -260,7 +273,6 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     trocar = np.asarray(home["trocar_world"], dtype=float)
 
     # --- liver placement
-    mesh_l = load_liver_mesh(cfg)
     T_wl = liver_pose_for_view(
         mesh_l, T_world_cam, cfg.placement.working_distance_m, cfg.placement.target_region
     )
@@ -384,7 +396,11 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     for b in spec.bodies:
         if b.name.startswith(prefix) and b.name != liver_flex.BASE_BODY:
             b.gravcomp = 1.0  # the liver is carried by the viscera (docs/method.md parameters: no sag)
-    model = spec.compile()
+    liver_flex.add_collision_flex(spec, mesh_l, params)  # contacts, on the same nodes
+    with warnings.catch_warnings():
+        # the contact flex has no elasticity of its own, by design (the liver flex's cells)
+        warnings.filterwarnings("ignore", message=".*liver_collision.* is not rigid")
+        model = spec.compile()
     model.vis.quality.offsamples = int(cfg.render.msaa_samples)
     data = mujoco.MjData(model)
 
@@ -402,6 +418,8 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     mujoco.mj_forward(model, data)
 
     flex_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, liver_flex.FLEX_NAME)
+    organ = str(resolve_liver_source(cfg) or "the generated liver")
+    liver_flex.check_stability(model, flex_id, params, cfg.physics.timestep_s, organ)
     off = liver_flex.surface_vertex_offset(data.flexvert_xpos, mesh_w.vertices)
     node_ids, W = deform.vertex_node_weights(model, data, flex_id, off, mesh_w.n_vertices)
     handles = deform.LiverHandles(

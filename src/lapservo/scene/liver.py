@@ -114,8 +114,13 @@ def _smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
-def _liver_map(S: np.ndarray) -> np.ndarray:
+def _liver_map(S: np.ndarray, notch: float = 0.18, notch_width: float = 0.1) -> np.ndarray:
     """Map unit-sphere points (a, b, c) to a unit-less liver shape, roughly in [-1, 1]^3.
+
+    ``notch``: depth of the umbilical notch in the inferior border (unit-less; 0.18 is the
+    generated liver's shallow notch, up to ~1.5 cuts a deep fissure between the lobes that makes
+    the surface non-star-shaped; must stay below 2 * hy = 1.64 at the notch for injectivity);
+    ``notch_width``: its half-width in the sphere's polar coordinate.
 
     Triangular map: x depends on a, y on (a, b) and is increasing in b, z on (a, b, c) and is
     increasing in c, so the surface stays embedded (no self-intersection) and keeps orientation.
@@ -130,8 +135,8 @@ def _liver_map(S: np.ndarray) -> np.ndarray:
     cy = 0.25 * _smoothstep(0.3, 1.0, s)
     y = cy + hy * b
     # Umbilical notch (ligamentum teres) in the inferior border, between the lobes; dy/db stays
-    # positive (0.18 / 2 < hy), so the map stays injective.
-    y = y + 0.18 * np.exp(-(((a - 0.2) / 0.1) ** 2)) * (1.0 - b) / 2.0
+    # positive (notch / 2 < hy), so the map stays injective.
+    y = y + notch * np.exp(-(((a - 0.2) / notch_width) ** 2)) * (1.0 - b) / 2.0
     # Antero-posterior half-thickness: thick right lobe, thin left lobe.
     hz = 1.0 - 0.8 * _smoothstep(0.25, 0.95, s)
     # Sharp inferior border: thickness falls towards the caudal edge (b -> -1).
@@ -153,6 +158,9 @@ def generate_liver_mesh(
     seed: int = 0,
     size_m: tuple[float, float, float] = DEFAULT_SIZE_M,
     shape_noise: float = 0.01,
+    *,
+    notch: float = 0.18,
+    notch_width: float = 0.1,
 ) -> LiverMesh:
     """Generate a closed, outward-oriented liver surface with exactly ``target_vertices`` vertices.
 
@@ -161,6 +169,11 @@ def generate_liver_mesh(
         seed: seed of the small smooth shape perturbation (deterministic given the seed).
         size_m: bounding-box size (transverse, cranio-caudal, antero-posterior) in metres.
         shape_noise: amplitude of a smooth radial perturbation, as a fraction of the size.
+        notch, notch_width: depth and width of the umbilical notch in the inferior border (see
+            ``_liver_map``); the defaults give the generated liver, ``notch=1.2,
+            notch_width=0.2`` a deep fissure that makes the surface concave and not star-shaped
+            (:func:`lapservo.scene.organ_shapes.notched_liver_mesh`; it needs ~2000 vertices to
+            be resolved without self-intersections).
 
     Returns:
         LiverMesh in the liver frame (module docstring), bounding box centred on the origin.
@@ -175,6 +188,10 @@ def generate_liver_mesh(
         raise ValueError(f"size_m must be 3 sizes in (0.01, 1.0) m, got {size_m}")
     if not 0.0 <= shape_noise <= 0.05:
         raise ValueError(f"shape_noise must be in [0, 0.05], got {shape_noise}")
+    if not 0.0 <= notch <= 1.5 or not 0.02 <= notch_width <= 0.5:
+        raise ValueError(
+            f"notch must be in [0, 1.5] and notch_width in [0.02, 0.5], got {notch}, {notch_width}"
+        )
 
     S = fibonacci_sphere(n)
     hull = ConvexHull(S)
@@ -192,7 +209,7 @@ def generate_liver_mesh(
     ph = rng.uniform(0, 2 * np.pi, size=6)
     bump = sum(np.sin(3.0 * S @ k[i] + ph[i]) for i in range(6)) / 6.0
     S_pert = S * (1.0 + shape_noise * bump)[:, None]
-    P = _liver_map(S_pert)
+    P = _liver_map(S_pert, notch, notch_width)
     lo, hi = P.min(axis=0), P.max(axis=0)
     V = (P - (lo + hi) / 2.0) / (hi - lo) * size
 

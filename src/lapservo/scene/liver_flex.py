@@ -1,16 +1,44 @@
-"""The liver as a MuJoCo flexcomp soft body (dim 3, trilinear dofs on a cell grid), textured.
+"""The liver as a MuJoCo soft body: a trilinear volume grid carrying the textured surface.
 
-Build path: the surface :class:`~lapservo.scene.liver.LiverMesh` is written as an OBJ with ``vt``
-lines (faces ``f a/a b/b c/c``), so the flex carries the texture coordinates; the flexcomp
-connects each surface triangle to an interior ``origin`` to make tetrahedra (dim 3), and its
-motion is parametrised by ``dof="trilinear"`` on a ``cellcount`` grid of nodes (docs/method.md pitfalls). Nodes on the posterior face (node z index 0), except the
-cranial row, are pinned to the parent body ``liver_base`` (the "lower posterior segment fixed" of
-the thesis); ``liver_base`` is a mocap body, moved by the breathing driver.
+The elastic model is the same for every organ: ``dof="trilinear"`` on a ``cellcount`` grid of
+nodes, the grid's cells being the elastic elements (E, nu) integrated over the organ's volume,
+with the node masses lumped over that volume (MuJoCo's Finite Cell quadrature), and the surface
+:class:`~lapservo.scene.liver.LiverMesh` embedded in that field: each vertex moves with the
+nodes of its cell. The surface is written as an OBJ with ``vt`` lines (faces ``f a/a b/b c/c``)
+so the flex carries the texture coordinates. Every surface vertex is a flex vertex, in order
+(found and checked at build time, :func:`surface_vertex_offset`): the renderer, the tracker and
+the metrics see the same points, so the ground truth is exact for every rendered vertex. Which
+MuJoCo construction holds the volume depends on the surface (:func:`add_liver_flex`):
 
-MuJoCo facts this module relies on (checked with MuJoCo 4.0.1):
-- the flex has one extra vertex, index 0, at ``origin``; surface vertex ``i`` of the OBJ is flex
-  vertex ``i + 1`` (found and checked at build time, see :func:`surface_vertex_offset`);
-- node bodies are named ``{name}_{ix}_{iy}_{iz}``; nodes are ordered z fastest, then y, x;
+- **star-shaped** from :func:`interior_origin` (the generated liver; exact test
+  :func:`lapservo.scene.volume.is_star_shaped_from`): ``flexcomp type="mesh" dim="3"``, which
+  joins every triangle to that origin. The tetrahedra tile the volume; they carry the contacts.
+  Flex vertex 0 is the origin, surface vertex ``i`` is flex vertex ``i + 1``.
+- **any other closed surface** (concave, not star-shaped: real livers): there MuJoCo's
+  construction drops the tetrahedra of triangles facing away from the origin, and with them
+  every vertex hidden from it (a public liver lost 385 of its 2194 vertices and the build
+  failed). Instead the surface is a ``flexcomp type="mesh" dim="2"`` with
+  ``elastic2d="none"``, MuJoCo's volume mode for interpolated flexes (inside is tested against
+  the closed surface itself), rendered, without contacts; :func:`add_collision_flex` adds
+  ``liver_collision``, a hidden ``dim="3"`` flex on the same nodes whose tetrahedra, one under
+  each face (:func:`lapservo.scene.volume.contact_tetrahedra`), make the contacts. Surface
+  vertex ``i`` is flex vertex ``i``.
+
+For the generated liver both constructions give the same stiffness matrices, node masses and
+interpolation weights (to 1e-14), and with the origin's tetrahedra as contact elements the same
+trajectories; the star construction is kept there because it steps ~1.7x faster (docs/scene.md,
+"User organ meshes").
+
+Nodes on the posterior face (node z index 0), except the cranial row, are pinned to the parent
+body ``liver_base`` (the "lower posterior segment fixed" of the thesis); ``liver_base`` is a mocap
+body, moved by the breathing driver.
+
+MuJoCo facts this module relies on (checked with MuJoCo 4.1.0):
+- a mesh flexcomp keeps the file's vertices in order, after the origin in ``dim="3"``;
+- node bodies are named ``{name}_{ix}_{iy}_{iz}``; nodes are ordered z fastest, then y, x; a
+  ``dim="2"`` flexcomp's pins take linear node ids (``gridrange`` wants 2 * dim values there);
+  pinned nodes are the parent body with a node offset (``mjsFlex.nodebody`` / ``node``), which a
+  second flex can reference to share the field;
 - ``body_gravcomp`` must be set before compiling (``model.ngravcomp`` is fixed at compile time),
   so the builder sets it on the MjSpec (the liver is carried by the surrounding viscera in vivo).
 
@@ -23,10 +51,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lapservo.scene import volume
 from lapservo.scene.liver import LiverMesh
 
 #: Name of the flexcomp (and prefix of its node bodies).
 FLEX_NAME = "liver"
+#: The contact tetrahedra of a non-star-shaped organ, on the same nodes (hidden, no elasticity).
+COLLISION_FLEX_NAME = "liver_collision"
+#: Visual group of the contact flex (groups 3-5 are not rendered by default).
+COLLISION_FLEX_GROUP = 3
 #: Mocap body carrying the liver (pinned nodes live in it).
 BASE_BODY = "liver_base"
 TEXTURE_FILE = "liver_texture.png"
@@ -64,17 +97,13 @@ def mesh_to_obj_bytes(mesh: LiverMesh) -> bytes:
 
 
 def interior_origin(mesh: LiverMesh) -> np.ndarray:
-    """(3,) a point well inside the mesh, from which the flexcomp builds its tetrahedra.
+    """(3,) the point a star-shaped liver's tetrahedra share (:func:`volume.interior_origin`)."""
+    return volume.interior_origin(mesh.vertices)
 
-    Uses the vertex mean, moved to the middle of the inside chord along z (the thickest part of
-    the liver is the right lobe, where the mean sits), so that tetrahedra are well shaped.
-    """
-    V = mesh.vertices
-    c = V.mean(axis=0)
-    near = np.linalg.norm(V[:, :2] - c[:2], axis=1) < 0.15 * np.ptp(V[:, 0])
-    if near.sum() >= 2:
-        c[2] = 0.5 * (V[near, 2].min() + V[near, 2].max())
-    return c
+
+def is_star_shaped(mesh: LiverMesh) -> bool:
+    """True when the one-origin ``dim="3"`` construction keeps every face and vertex."""
+    return volume.is_star_shaped_from(mesh.vertices, mesh.faces, interior_origin(mesh))
 
 
 def pin_grid_ranges(cellcount: tuple[int, int, int]) -> list[tuple[int, ...]]:
@@ -84,10 +113,30 @@ def pin_grid_ranges(cellcount: tuple[int, int, int]) -> list[tuple[int, ...]]:
     return [(0, 0, 0, nx - 1, max(ny - 2, 0), 0)]
 
 
+def node_index(ix: int, iy: int, iz: int, cellcount: tuple[int, int, int]) -> int:
+    """Linear id of trilinear node (ix, iy, iz): z fastest, then y, then x."""
+    _, ny, nz = (int(c) + 1 for c in cellcount)
+    return (int(ix) * ny + int(iy)) * nz + int(iz)
+
+
+def pinned_node_ids(cellcount: tuple[int, int, int]) -> list[int]:
+    """Linear ids of the nodes in :func:`pin_grid_ranges` (what a dim 2 flexcomp's pin takes)."""
+    out: set[int] = set()
+    for x0, y0, z0, x1, y1, z1 in pin_grid_ranges(cellcount):
+        for ix in range(x0, x1 + 1):
+            for iy in range(y0, y1 + 1):
+                for iz in range(z0, z1 + 1):
+                    out.add(node_index(ix, iy, iz, cellcount))
+    return sorted(out)
+
+
 def add_liver_flex(
     body, mesh: LiverMesh, params: FlexParams, material: str, mesh_asset, total_mass_kg: float
 ):
     """Add the liver flexcomp to an ``mjcf`` body (the mocap ``liver_base``).
+
+    ``dim="3"`` with one interior origin when :func:`is_star_shaped`, else the ``dim="2"``
+    volume-mode surface without contacts (then call :func:`add_collision_flex` on the MjSpec).
 
     Args:
         body: dm_control ``mjcf`` body element; the mesh vertices are in its frame.
@@ -95,40 +144,175 @@ def add_liver_flex(
         params: :class:`FlexParams`.
         material: name of the textured material.
         mesh_asset: a ``dm_control.mjcf.Asset`` holding :func:`mesh_to_obj_bytes` output.
-        total_mass_kg: flex mass (distributed by MuJoCo over the points).
+        total_mass_kg: flex mass (lumped by MuJoCo over the volume onto the nodes).
 
     Returns the flexcomp element.
     """
+    star = is_star_shaped(mesh)
+    kw = {"dim": 3, "origin": interior_origin(mesh).tolist()} if star else {"dim": 2}
     fc = body.add(
         "flexcomp",
         name=FLEX_NAME,
         type="mesh",
         file=mesh_asset,
-        dim=3,
         dof="trilinear",
         cellcount=list(params.cellcount),
-        origin=interior_origin(mesh).tolist(),
         radius=params.radius_m,
         mass=total_mass_kg,
         material=material,
+        **kw,
     )
-    # contype 1 | conaffinity 3: collides with the scope (1) and the instrument probe (2).
-    fc.contact.contype = 1
-    fc.contact.conaffinity = 3
-    fc.contact.selfcollide = "none"
-    fc.contact.solref = [0.004, 1.0]
+    if star:
+        _contacts(fc.contact)
+    else:
+        fc.contact.contype = 0  # the contacts are liver_collision's (add_collision_flex)
+        fc.contact.conaffinity = 0
+        fc.contact.selfcollide = "none"
+        fc.elasticity.elastic2d = "none"  # volume mode: the grid cells are the elastic elements
     fc.elasticity.young = params.young_pa
     fc.elasticity.poisson = params.poisson
     fc.elasticity.damping = params.damping
-    for r in pin_grid_ranges(params.cellcount):
-        fc.add("pin", gridrange=list(r))
+    if star:
+        for r in pin_grid_ranges(params.cellcount):
+            fc.add("pin", gridrange=list(r))
+    else:
+        fc.add("pin", id=pinned_node_ids(params.cellcount))
     return fc
 
 
-def surface_vertex_offset(flexvert_xpos: np.ndarray, surface_world: np.ndarray) -> int:
-    """Index of the first surface vertex in the flex vertex array (1: the origin comes first).
+def _contacts(c, selfcollide="none") -> None:
+    """contype 1 | conaffinity 3: collides with the scope (1) and the instrument probe (2)."""
+    c.contype = 1
+    c.conaffinity = 3
+    c.selfcollide = selfcollide
+    c.solref = [0.004, 1.0]
 
-    Raises RuntimeError when the flex vertices do not reproduce the surface mesh (to 0.1 mm).
+
+def add_collision_flex(spec, mesh: LiverMesh, params: FlexParams) -> str | None:
+    """Add ``liver_collision`` to an ``MjSpec`` whose ``liver`` flexcomp is the ``dim="2"``
+    surface; nothing for the star-shaped ``dim="3"`` one (its tetrahedra make the contacts).
+
+    Its vertices are :func:`lapservo.scene.volume.contact_tetrahedra`'s apexes and the surface
+    vertices (liver frame, in ``liver_base``); it references the ``liver`` flex's nodes, so the
+    contact forces act on the same trilinear field. Returns the flex name, or None.
+    """
+    import mujoco
+
+    src = next(f for f in spec.flexes if f.name == FLEX_NAME)
+    if src.dim == 3:
+        return None
+    apex, tets = volume.contact_tetrahedra(mesh.vertices, mesh.faces)
+    P = np.vstack([apex, mesh.vertices])
+    f = spec.add_flex()
+    f.name = COLLISION_FLEX_NAME
+    f.dim = 3
+    f.radius = params.radius_m
+    f.vertbody = [BASE_BODY] * len(P)
+    f.vert = P.ravel().tolist()
+    f.elem = tets.ravel().tolist()
+    f.nodebody = list(src.nodebody)
+    f.node = list(src.node)
+    f.cellcount = list(src.cellcount)
+    f.order = src.order
+    f.young = 0.0  # contacts only: the elastic model is the liver flex's cell grid
+    _contacts(f, selfcollide=mujoco.mjtFlexSelf.mjFLEXSELF_NONE)
+    f.group = COLLISION_FLEX_GROUP
+    return f.name
+
+
+class SoftBodyError(ValueError):
+    """The compiled soft body cannot be simulated with these settings (says which and why)."""
+
+
+#: Refuse when the explicit-step stability number reaches this: the bound for MuJoCo's
+#: semi-implicit Euler with stiffness-proportional damping is 2, and it is sharp (the generated
+#: liver at dt 2 ms: S = 1.97 (E 6.4 kPa) stays at rest, S = 2.06 (6.7 kPa) has nodes at m/s
+#: within 0.5 s; MuJoCo flags nothing below S ~ 3, it only resets on huge accelerations). The
+#: suggested settings aim at 80 % of it.
+STABILITY_LIMIT = 2.0
+
+
+def stability_number(model, flex_id: int, cellcount, timestep_s: float, damping: float):
+    """``(S, omega_max)`` of the compiled liver: ``S = dt beta w^2 + (dt w)^2 / 2``, where ``w`` is
+    the highest natural frequency of the free trilinear nodes (the cells' stiffness
+    ``flex_stiffness`` and the lumped node masses) and ``beta`` the elasticity damping. The
+    semi-implicit Euler step with that damping is stable for S < 2. None when the stiffness
+    layout is not the one read here (then nothing is checked).
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import eigsh
+
+    cc = tuple(int(c) for c in cellcount)
+    ncell = int(np.prod(cc))
+    adr = int(model.flex_stiffnessadr[flex_id])
+    if adr < 0:
+        return None
+    K = np.asarray(model.flex_stiffness[adr : adr + ncell * 576])
+    if K.size != ncell * 576:
+        return None
+    K = -K.reshape(ncell, 24, 24)  # MuJoCo stores the force Jacobian (negative stiffness)
+    ny, nz = cc[1] + 1, cc[2] + 1
+    nodes = model.flex_nodebodyid[
+        model.flex_nodeadr[flex_id] : model.flex_nodeadr[flex_id] + model.flex_nodenum[flex_id]
+    ]
+    if len(nodes) != (cc[0] + 1) * ny * nz:
+        return None
+    rows, cols, vals = [], [], []
+    for fe in range(ncell):
+        ci, cj, ck = fe // (cc[1] * cc[2]), (fe // cc[2]) % cc[1], fe % cc[2]
+        g = [((ci + i) * ny + (cj + j)) * nz + (ck + k) for i in (0, 1) for j in (0, 1)
+             for k in (0, 1)]
+        d = (3 * np.asarray(g)[:, None] + np.arange(3)).ravel()  # node-major dofs
+        rows.append(np.repeat(d, 24))
+        cols.append(np.tile(d, 24))
+        vals.append(K[fe].ravel())
+    n = 3 * len(nodes)
+    Kg = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                       shape=(n, n))
+    free = np.flatnonzero(model.body_jntnum[nodes] > 0)
+    dofs = (3 * free[:, None] + np.arange(3)).ravel()
+    m = np.repeat(model.body_mass[nodes[free]], 3)
+    if len(dofs) == 0 or (m <= 0).any():
+        return None
+    s = 1.0 / np.sqrt(m)
+    A = sp.diags(s) @ Kg[dofs][:, dofs] @ sp.diags(s)
+    if A.shape[0] <= 600:
+        lam = float(np.linalg.eigvalsh(A.toarray())[-1])
+    else:
+        lam = float(eigsh(A, k=1, which="LA", return_eigenvectors=False)[0])
+    lam = max(lam, 0.0)
+    dt = float(timestep_s)
+    return dt * float(damping) * lam + 0.5 * dt * dt * lam, float(np.sqrt(lam))
+
+
+def check_stability(model, flex_id: int, params: FlexParams, timestep_s: float, organ: str):
+    """Raise :class:`SoftBodyError` when :func:`stability_number` reaches
+    :data:`STABILITY_LIMIT`, naming the settings that would work; returns S (or None)."""
+    out = stability_number(model, flex_id, params.cellcount, timestep_s, params.damping)
+    if out is None or out[0] < STABILITY_LIMIT:
+        return None if out is None else out[0]
+    S, w = out
+    lam = w * w
+    target = 0.8 * STABILITY_LIMIT
+    beta = params.damping
+    dt_ok = (-beta + np.sqrt(beta * beta + 2.0 * target / lam)) if lam > 0 else timestep_s
+    damp_ok = max((target - 0.5 * timestep_s**2 * lam) / (timestep_s * lam), 0.0)
+    raise SoftBodyError(
+        f"{organ}: the soft body would diverge at physics.timestep_s = {timestep_s:g} s: its "
+        f"stiffest mode ({w:.0f} rad/s, from liver.cellcount = {tuple(params.cellcount)}, "
+        f"liver.young_pa = {params.young_pa:g} and the organ's size) with liver.damping = {beta:g} s "
+        f"gives a step stability number {S:.2f} (it must stay below {STABILITY_LIMIT:g}); "
+        f"use physics.timestep_s <= {dt_ok:.2g}, or liver.damping <= {damp_ok:.2g}, or fewer "
+        "cells along the organ's thinnest axis (liver.cellcount)"
+    )
+
+
+def surface_vertex_offset(flexvert_xpos: np.ndarray, surface_world: np.ndarray) -> int:
+    """Index of the first surface vertex in the flex vertex array (1 for the ``dim="3"``
+    flexcomp, whose origin comes first; 0 for the ``dim="2"`` surface).
+
+    Raises RuntimeError when the flex vertices do not reproduce the surface mesh (to 0.1 mm):
+    every mesh vertex must be a flex vertex, in order.
     """
     n = len(surface_world)
     for off in (1, 0):
@@ -150,7 +334,11 @@ def standalone_xml(
     params: FlexParams | None = None,
     mass_kg: float = 1.3,
 ) -> str:
-    """A self-contained MJCF of the liver flex alone (for ``models/liver_flex.xml``)."""
+    """A self-contained MJCF of the generated liver's soft body alone (``models/liver_flex.xml``).
+
+    The generated liver is star-shaped from :func:`interior_origin`: this is the scene's
+    ``dim="3"`` construction.
+    """
     p = params or FlexParams()
     (r,) = pin_grid_ranges(p.cellcount)
     return f"""<mujoco model="lapservo_liver_flex">

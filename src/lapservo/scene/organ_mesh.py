@@ -1,35 +1,64 @@
 """A user's own organ surface mesh (OBJ, STL or PLY, e.g. from a CT segmentation).
 
-``load_organ_mesh(path) -> LiverMesh``, usable everywhere the generated liver is:
+``load_organ_mesh(path) -> LiverMesh``, usable everywhere the generated liver is. Everything the
+soft-body build needs is checked here, before anything is built; a mesh that cannot work raises
+:class:`OrganMeshError` with the file, what is wrong and what is allowed:
 
 1. read with trimesh (a multi-body file keeps its largest connected component);
 2. repair where that is safe: merge duplicate vertices, drop degenerate/duplicate faces and
    unreferenced vertices, fill small holes, make the winding consistent and outward;
-3. check: watertight, edge-manifold (every edge in exactly two faces), positive volume, a
-   plausible organ size; units are metres, centimetres or millimetres (guessed from the size
-   unless ``unit_m`` is given);
-4. optionally decimate (trimesh's quadric decimation when ``fast_simplification`` is installed,
-   else a manifold-preserving shortest-edge collapse; kept only if still a closed manifold);
-5. centre on the bounding box, add planar UVs (anterior view) and the liver regions.
+3. check: watertight, edge-manifold (every edge in exactly two faces), positive volume;
+4. units: metres, centimetres or millimetres, guessed from the size (the guess is a note) unless
+   ``unit_m`` (``liver.mesh_unit_m``) is given; an organ size outside 3-60 cm is refused, a size
+   implausible for an adult liver is a warning;
+5. face budget: above :data:`MAX_FACES` faces (or ``decimate_to_faces``) the mesh is decimated
+   with fast-simplification (quadric edge collapse), with a progress note, and checked again;
+6. no self-intersections (the enclosed volume, hence the mass and the stiffness of the cells,
+   would be undefined);
+7. centre on the bounding box, add planar UVs (anterior view) and the liver regions, which must
+   all be non-empty.
+
+Concave surfaces that are not star-shaped (real livers) are fine: the soft body embeds the
+surface in a trilinear volume grid (:mod:`lapservo.scene.liver_flex`), every vertex kept. The
+last check needs the compiled stiffness: the scene builder refuses a soft body the explicit step
+cannot integrate (:func:`lapservo.scene.liver_flex.check_stability`) before any step.
 
 Frame: the file's axes are taken as the liver frame of :mod:`lapservo.scene.liver` (x towards
-the patient's left, y cranial, z anterior). Every failure raises :class:`OrganMeshError` naming the
-file and what is wrong.
+the patient's left, y cranial, z anterior). Notes (one line per repair or decision) go to
+``notes`` and, as they happen, to ``log`` (the scene builder prints them on stderr).
 """
 
 from __future__ import annotations
 
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from lapservo.scene import volume
 from lapservo.scene.liver import LiverMesh, liver_regions, vertex_normals
 
-#: Plausible organ bounding-box diagonal range (m) after unit conversion.
+#: Plausible organ bounding-box diagonal range (m) after unit conversion; outside it the mesh is
+#: refused (the units are wrong).
 SIZE_RANGE_M = (0.03, 0.6)
+#: Bounding-box diagonal range (m) of an adult liver (the generated one: 21 x 16 x 11 cm, 0.29 m;
+#: docs/method.md parameters: 20-22.5 x 15-17.5 x 10-12.5 cm); outside it a warning.
+LIVER_DIAG_RANGE_M = (0.18, 0.42)
 #: Units tried when guessing (metres per file unit), in order.
 UNIT_GUESSES = ((1.0, "m"), (0.01, "cm"), (0.001, "mm"))
+#: Face budget: a mesh with more faces is decimated to this many (fast-simplification). About
+#: the thesis-scale liver (12,226 vertices, 24,448 faces: build 1.0 s, step 1.9 ms on 2 cores);
+#: 50,000 faces step at 5.3 ms, 200,000 exhaust MuJoCo's arena (docs/scene.md, "User organ
+#: meshes").
+MAX_FACES = 25_000
+#: The most faces an explicit ``liver.decimate_to_faces`` may keep (100,000 faces: build 3.9 s,
+#: step 12 ms; MuJoCo's default arena runs out at 200,000).
+MAX_FACES_HARD = 100_000
+#: Fewer vertices than this (the generated liver's minimum) is a warning: KLT tracking picks
+#: ~120 vertices in view.
+MIN_VERTICES = 100
 
 
 #: Holes with at most this many boundary edges are filled (a fan around their centroid).
@@ -37,7 +66,13 @@ MAX_HOLE_EDGES = 24
 
 
 class OrganMeshError(ValueError):
-    """A user mesh that cannot be used; the message names the file and the problem."""
+    """A user mesh that cannot be used; the message names the file, the problem and what is
+    allowed."""
+
+
+def stderr_log(line: str) -> None:
+    """The scene builder's ``log``: one ``lapservo: organ mesh: ...`` line on stderr."""
+    print(f"lapservo: organ mesh: {line}", file=sys.stderr, flush=True)
 
 
 def _largest_component(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, int]:
@@ -134,99 +169,42 @@ def fill_small_holes(mesh: trimesh.Trimesh, max_edges: int) -> trimesh.Trimesh:
     return trimesh.Trimesh(np.vstack(V), np.vstack([F, np.asarray(new_faces)]), process=False)
 
 
-def decimate_edge_collapse(
-    V: np.ndarray, F: np.ndarray, target_faces: int, max_normal_turn_deg: float = 60.0
-) -> tuple[np.ndarray, np.ndarray]:
-    """Shortest-edge-first collapse to the edge midpoint, keeping a closed 2-manifold.
+def _closed_manifold(mesh: trimesh.Trimesh) -> str | None:
+    """None for a closed, edge-manifold, consistently outward surface, else what is wrong."""
+    manifold, n_boundary, n_over = _edge_manifold(mesh)
+    if n_over:
+        return (f"not manifold: {n_over} edges are shared by more than two faces (every edge "
+                "must be in exactly two faces)")
+    if not mesh.is_watertight or not manifold:
+        return f"not watertight: {n_boundary} boundary edges (the soft body needs a closed surface)"
+    if not mesh.is_winding_consistent or mesh.volume <= 0:
+        return "face winding cannot be made consistent and outward"
+    return None
 
-    An edge (a, b) is collapsed only if the link condition holds (a and b share exactly the two
-    opposite vertices of their two faces) and no surrounding face turns by more than
-    ``max_normal_turn_deg``. Returns compacted (V, F). Pure numpy/python; used when trimesh's
-    quadric decimation (``fast_simplification``) is not installed.
+
+def decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
+    """Quadric edge-collapse decimation to about ``target_faces`` (fast-simplification).
+
+    Raises ImportError naming the package when it is missing (it is a declared dependency).
     """
-    import heapq
-
-    V = np.asarray(V, float).copy()
-    F = np.asarray(F, np.int64).copy()
-    alive = np.ones(len(F), bool)
-    vf: list[set[int]] = [set() for _ in range(len(V))]
-    for fi, f in enumerate(F):
-        for v in f:
-            vf[v].add(fi)
-    cos_max = np.cos(np.radians(max_normal_turn_deg))
-
-    def nbrs(v: int) -> set[int]:
-        return {int(u) for fi in vf[v] for u in F[fi]} - {v}
-
-    def normal(f):
-        return np.cross(V[f[1]] - V[f[0]], V[f[2]] - V[f[0]])
-
-    heap = []
-    for f in F:
-        for a, b in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])):
-            if a < b:
-                heap.append((float(np.linalg.norm(V[a] - V[b])), int(a), int(b)))
-    heapq.heapify(heap)
-    n_alive = len(F)
-    while n_alive > target_faces and heap:
-        length, a, b = heapq.heappop(heap)
-        if not vf[a] or not vf[b]:
-            continue
-        if abs(np.linalg.norm(V[a] - V[b]) - length) > 1e-12:
-            continue
-        shared = vf[a] & vf[b]
-        if len(shared) != 2:
-            continue
-        opp = {int(u) for fi in shared for u in F[fi]} - {a, b}
-        if nbrs(a) & nbrs(b) != opp:
-            continue
-        mid = 0.5 * (V[a] + V[b])
-        ok = True
-        for v in (a, b):
-            for fi in vf[v] - shared:
-                f = F[fi].copy()
-                n0 = normal(f)
-                f[f == b] = a
-                old = V[a].copy()
-                V[a] = mid
-                n1 = normal(f)
-                V[a] = old
-                den = np.linalg.norm(n0) * np.linalg.norm(n1)
-                if den <= 0 or n0 @ n1 / den < cos_max:
-                    ok = False
-                    break
-            if not ok:
-                break
-        if not ok:
-            continue
-        for fi in shared:
-            alive[fi] = False
-            for v in F[fi]:
-                vf[v].discard(fi)
-        n_alive -= 2
-        for fi in vf[b]:
-            F[fi][F[fi] == b] = a
-            vf[a].add(fi)
-        vf[b] = set()
-        V[a] = mid
-        for u in nbrs(a):
-            heapq.heappush(heap, (float(np.linalg.norm(V[a] - V[u])), min(a, u), max(a, u)))
-    F = F[alive]
-    used = np.unique(F)
-    remap = -np.ones(len(V), np.int64)
-    remap[used] = np.arange(len(used))
-    return V[used], remap[F]
-
-
-def _decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh | None:
-    """Decimate to about ``target_faces``; None when the result is not a closed manifold."""
     try:
-        out = mesh.simplify_quadric_decimation(face_count=int(target_faces))
-    except Exception:  # fast_simplification missing: our own edge collapse
-        V, F = decimate_edge_collapse(mesh.vertices, mesh.faces, target_faces)
-        out = trimesh.Trimesh(V, F, process=False)
-    if not (_edge_manifold(out)[0] and out.is_winding_consistent and out.volume > 0):
-        return None
+        import fast_simplification
+    except ImportError as e:  # declared in pyproject.toml; a broken install
+        raise ImportError(
+            "decimating an organ mesh needs the fast-simplification package "
+            "(pip install fast-simplification)"
+        ) from e
+    V2, F2 = fast_simplification.simplify(
+        np.asarray(mesh.vertices, np.float64),
+        np.asarray(mesh.faces, np.int32),
+        target_count=int(target_faces),
+    )
+    out = trimesh.Trimesh(V2, F2, process=False)
+    out.merge_vertices()
+    out.update_faces(out.nondegenerate_faces())
+    out.remove_unreferenced_vertices()
+    trimesh.repair.fix_winding(out)
+    trimesh.repair.fix_inversion(out)
     return out
 
 
@@ -235,21 +213,36 @@ def load_organ_mesh(
     unit_m: float | None = None,
     decimate_to_faces: int | None = None,
     notes: list | None = None,
+    cellcount: tuple[int, int, int] = (3, 3, 2),
+    log=None,
+    max_faces: int = MAX_FACES,
 ) -> LiverMesh:
     """Load, check, repair, (decimate), centre and UV-map a user organ surface mesh.
 
     Args:
         path: .obj, .stl or .ply file.
-        unit_m: metres per file unit (e.g. 0.001 for millimetres); None guesses m/cm/mm.
-        decimate_to_faces: reduce to about this many faces where that keeps a closed manifold.
-        notes: if given, a list that receives one line per repair/decision.
+        unit_m: metres per file unit (e.g. 0.001 for millimetres; ``liver.mesh_unit_m``); None
+            guesses m/cm/mm from the size.
+        decimate_to_faces: reduce to about this many faces (``liver.decimate_to_faces``, at most
+            :data:`MAX_FACES_HARD`); None decimates only above ``max_faces``, to ``max_faces``.
+        notes: if given, a list that receives one line per repair/decision; warnings start
+            with ``"warning: "``.
+        cellcount: the soft body's trilinear cells (``liver.cellcount``), for the embedding note.
+        log: callable receiving each note as it happens (progress), e.g. :func:`stderr_log`.
+        max_faces: the face budget (:data:`MAX_FACES`).
     Returns:
         LiverMesh (metres, liver frame, bounding box centred at the origin).
     Raises:
-        OrganMeshError naming the file and the problem.
+        OrganMeshError naming the file, the problem and what is allowed.
     """
     p = Path(path)
     notes = [] if notes is None else notes
+
+    def note(line: str) -> None:
+        notes.append(line)
+        if log is not None:
+            log(f"{p.name}: {line}")
+
     if p.suffix.lower() not in (".obj", ".stl", ".ply"):
         raise OrganMeshError(f"{p}: unsupported mesh format {p.suffix!r}; use .obj, .stl or .ply")
     if not p.is_file():
@@ -259,7 +252,7 @@ def load_organ_mesh(
     except Exception as e:  # trimesh raises many types
         raise OrganMeshError(f"{p}: cannot read the mesh ({type(e).__name__}: {e})") from e
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise OrganMeshError(f"{p}: no triangle faces found")
+        raise OrganMeshError(f"{p}: no triangle faces found (a closed triangle surface is needed)")
     mesh = trimesh.Trimesh(
         np.asarray(loaded.vertices, float), np.asarray(loaded.faces), process=False
     )
@@ -268,52 +261,49 @@ def load_organ_mesh(
     mesh.merge_vertices()  # STL stores every triangle on its own: connect before splitting
     mesh, n_parts = _largest_component(mesh)
     if n_parts > 1:
-        notes.append(f"{n_parts} separate bodies: kept the largest ({len(mesh.faces)} faces)")
-    mesh = _repair(mesh, notes)
-    manifold, n_boundary, n_over = _edge_manifold(mesh)
-    if n_over:
-        raise OrganMeshError(
-            f"{p}: not manifold: {n_over} edges are shared by more than two faces "
-            "(repair the segmentation surface, e.g. remesh it, before using it)"
-        )
-    if not mesh.is_watertight or not manifold:
-        raise OrganMeshError(
-            f"{p}: not watertight: {n_boundary} boundary edges remain after filling small "
-            "holes (the soft body needs a closed surface)"
-        )
-    if not mesh.is_winding_consistent or mesh.volume <= 0:
-        raise OrganMeshError(f"{p}: face winding cannot be made consistent and outward")
+        note(f"{n_parts} separate bodies: kept the largest ({len(mesh.faces)} faces)")
+    repairs: list[str] = []
+    mesh = _repair(mesh, repairs)
+    for r in repairs:
+        note(r)
+    problem = _closed_manifold(mesh)
+    if problem:
+        hint = (" after filling holes of up to "
+                f"{MAX_HOLE_EDGES} edges" if problem.startswith("not watertight") else "")
+        raise OrganMeshError(f"{p}: {problem}{hint}; repair the surface (e.g. remesh it)")
 
-    diag = float(np.linalg.norm(mesh.extents))
-    if unit_m is None:
-        for u, name in UNIT_GUESSES:
-            if SIZE_RANGE_M[0] <= diag * u <= SIZE_RANGE_M[1]:
-                unit_m = u
-                notes.append(f"units guessed as {name} (bounding-box diagonal {diag:.4g} {name})")
-                break
-        else:
-            raise OrganMeshError(
-                f"{p}: bounding-box diagonal {diag:.4g} file units is not a plausible organ size "
-                f"in m, cm or mm ({SIZE_RANGE_M[0]}-{SIZE_RANGE_M[1]} m); set liver.mesh_unit_m"
-            )
-    size = diag * unit_m
-    if not SIZE_RANGE_M[0] <= size <= SIZE_RANGE_M[1]:
-        raise OrganMeshError(
-            f"{p}: size {size:.4g} m (diagonal, with mesh_unit_m = {unit_m}) is outside the "
-            f"plausible organ range {SIZE_RANGE_M} m"
-        )
+    unit_m = _units(p, mesh, unit_m, note)
     mesh.apply_scale(unit_m)
 
-    if decimate_to_faces is not None and decimate_to_faces < len(mesh.faces):
-        dec = _decimate(mesh, int(decimate_to_faces))
-        if dec is None:
-            notes.append(
-                f"decimation to {decimate_to_faces} faces would break the surface: kept "
-                f"{len(mesh.faces)} faces"
+    limit = max_faces
+    target = None
+    if decimate_to_faces:
+        if not 4 <= decimate_to_faces <= MAX_FACES_HARD:
+            raise OrganMeshError(
+                f"{p}: liver.decimate_to_faces = {decimate_to_faces} is not allowed; allowed 0 "
+                f"(automatic: decimate above {max_faces} faces) or 4-{MAX_FACES_HARD}"
             )
-        else:
-            notes.append(f"decimated {len(mesh.faces)} -> {len(dec.faces)} faces")
-            mesh = dec
+        target = limit = int(decimate_to_faces)
+    elif len(mesh.faces) > max_faces:
+        target = max_faces
+        note(f"{len(mesh.faces)} faces is above the face budget of {max_faces} "
+             "(liver.decimate_to_faces = 0: automatic)")
+    if target is not None and target < len(mesh.faces):
+        mesh = _decimated(p, mesh, target, max(limit, target), note)
+
+    crossings = volume.self_intersections(mesh.vertices, mesh.faces)
+    if len(crossings):
+        at = np.asarray(mesh.vertices)[mesh.faces[crossings[0, 1]]].mean(axis=0) / unit_m
+        raise OrganMeshError(
+            f"{p}: the surface intersects itself ({len(crossings)} edge/face crossings, e.g. "
+            f"near ({at[0]:.4g}, {at[1]:.4g}, {at[2]:.4g}) file units): its inside, hence "
+            "the soft body's volume, mass and stiffness, is undefined; repair the surface "
+            "(e.g. remesh it)" + (", or decimate less (raise liver.decimate_to_faces)"
+                                  if any(n.startswith("decimated") for n in notes) else "")
+        )
+    if len(mesh.vertices) < MIN_VERTICES:
+        note(f"warning: only {len(mesh.vertices)} vertices (the generated liver has at least "
+             f"{MIN_VERTICES}); the tracker may find too few in view")
 
     V = np.asarray(mesh.vertices, float)
     V = V - (V.min(axis=0) + V.max(axis=0)) / 2.0
@@ -328,6 +318,84 @@ def load_organ_mesh(
         if ids.size == 0:
             raise OrganMeshError(
                 f"{p}: liver region {name!r} is empty for this mesh; check the "
-                "axes (x left, y cranial, z anterior)"
+                "axes (x towards the patient's left, y cranial, z anterior)"
             )
+    _embedding_note(V, F, cellcount, note)
     return LiverMesh(V, F, uv, regions, name=p.name)
+
+
+def _units(p: Path, mesh: trimesh.Trimesh, unit_m: float | None, note) -> float:
+    """Metres per file unit: given, or guessed from the size (noted); refused when the organ
+    size is implausible, a warning when it is implausible for a liver."""
+    diag = float(np.linalg.norm(mesh.extents))
+    if unit_m is None:
+        for u, name in UNIT_GUESSES:
+            if SIZE_RANGE_M[0] <= diag * u <= SIZE_RANGE_M[1]:
+                unit_m = u
+                note(
+                    f"units guessed as {name} (bounding-box diagonal {diag:.4g} {name} = "
+                    f"{diag * u:.3f} m); set liver.mesh_unit_m (metres per file unit, e.g. "
+                    "0.001 for mm) to override"
+                )
+                break
+        else:
+            raise OrganMeshError(
+                f"{p}: bounding-box diagonal {diag:.4g} file units is not a plausible organ size "
+                f"in m, cm or mm ({SIZE_RANGE_M[0]}-{SIZE_RANGE_M[1]} m); set "
+                "liver.mesh_unit_m (metres per file unit, e.g. 0.001 for millimetres)"
+            )
+    else:
+        note(f"units: {unit_m} m per file unit (liver.mesh_unit_m)")
+    size = diag * unit_m
+    if not SIZE_RANGE_M[0] <= size <= SIZE_RANGE_M[1]:
+        raise OrganMeshError(
+            f"{p}: size {size:.4g} m (diagonal, with mesh_unit_m = {unit_m}) is outside the "
+            f"plausible organ range {SIZE_RANGE_M} m; check liver.mesh_unit_m"
+        )
+    if not LIVER_DIAG_RANGE_M[0] <= size <= LIVER_DIAG_RANGE_M[1]:
+        ext = np.asarray(mesh.extents) * unit_m * 100
+        note(
+            f"warning: organ size {ext[0]:.1f} x {ext[1]:.1f} x {ext[2]:.1f} cm (diagonal "
+            f"{size:.3f} m) is implausible for an adult liver (diagonal "
+            f"{LIVER_DIAG_RANGE_M[0]}-{LIVER_DIAG_RANGE_M[1]} m, about 21 x 16 x 11 cm); "
+            "check the units (liver.mesh_unit_m)"
+        )
+    return float(unit_m)
+
+
+def _decimated(p: Path, mesh: trimesh.Trimesh, target: int, max_faces: int,
+               note) -> trimesh.Trimesh:
+    """Decimate with a progress note before and after; refuse a result that is not closed or
+    still above the budget."""
+    n0 = len(mesh.faces)
+    note(f"decimating {n0} -> {target} faces (fast-simplification, quadric edge collapse) ...")
+    t0 = time.perf_counter()
+    try:
+        out = decimate(mesh, target)
+    except ImportError as e:
+        raise OrganMeshError(f"{p}: {e}") from e
+    problem = _closed_manifold(out)
+    if problem:
+        raise OrganMeshError(
+            f"{p}: decimation {n0} -> {target} faces broke the surface ({problem}); decimate it "
+            f"yourself to at most {max_faces} faces, or raise liver.decimate_to_faces"
+        )
+    if len(out.faces) > 1.1 * max_faces:
+        raise OrganMeshError(
+            f"{p}: decimation reached only {len(out.faces)} faces, above {max_faces}; "
+            "decimate it yourself"
+        )
+    note(f"decimated {n0} -> {len(out.faces)} faces in {time.perf_counter() - t0:.2f} s")
+    return out
+
+
+def _embedding_note(V: np.ndarray, F: np.ndarray, cellcount, note) -> None:
+    """Note how the surface sits in the trilinear grid: star-shaped or not, empty cells."""
+    o = volume.interior_origin(V)
+    occupied = volume.occupied_cells(V, F, cellcount)
+    shape = ("star-shaped from its centre" if volume.is_star_shaped_from(V, F, o)
+             else "not star-shaped from its centre")
+    note(
+        f"{len(V)} vertices, {len(F)} faces, {shape}: embedded in {int(occupied.sum())} of "
+        f"{occupied.size} trilinear cells {tuple(int(c) for c in cellcount)}, every vertex kept"
+    )
