@@ -245,7 +245,30 @@ class ClosedLoop:
         if not hasattr(self, "_stiffness0"):
             self._stiffness0 = m.flex_stiffness[sl].copy()
         E0 = self.cfg.liver.young_pa
+        if young_pa != E0:
+            self._check_stability(young_pa / E0)
         m.flex_stiffness[sl] = self._stiffness0 if young_pa == E0 else self._stiffness0 * (young_pa / E0)
+
+    def _check_stability(self, k: float) -> None:
+        """Refuse a stiffness the physics step cannot integrate: the explicit-step stability
+        number S (lapservo.scene.liver_flex.stability_number) is linear in the stiffness, so
+        S(k E0) = k S(E0); S >= 2 diverges (SoftBodyError naming the modulus and the limit)."""
+        from lapservo.scene import liver_flex
+
+        if not hasattr(self, "_S0"):
+            lc = self.cfg.liver
+            out = liver_flex.stability_number(self.scene.model, self.scene.flex_id, lc.cellcount,
+                                              self.scene.model.opt.timestep, lc.damping)
+            self._S0 = None if out is None else float(out[0])
+        if self._S0 is not None and k * self._S0 >= liver_flex.STABILITY_LIMIT:
+            E0 = self.cfg.liver.young_pa
+            raise liver_flex.SoftBodyError(
+                f"liver.young_pa = {k * E0:.0f} Pa (drawn by [randomize]) is too stiff for "
+                f"physics.timestep_s = {self.scene.model.opt.timestep} s: stability number "
+                f"{k * self._S0:.2f} >= {liver_flex.STABILITY_LIMIT}; keep "
+                f"randomize.liver_young_pa below {E0 * liver_flex.STABILITY_LIMIT / self._S0:.0f} Pa"
+                " or take a smaller step"
+            )
 
     def _set_tracker_noise(self, tcfg) -> None:
         """Wrap the tracker in (or free it from) the noise wrapper for this episode's noise."""

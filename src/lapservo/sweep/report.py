@@ -116,9 +116,55 @@ def summary_figure(rows: list[dict], controllers: list[str], path: Path) -> None
     os.replace(tmp, path)
 
 
+def paired_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
+    """Paired differences (first controller of each pair minus the second) of the ROI,
+    tracked-ROI and whole-view errors with their 95 % intervals, one panel per scene."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    groups = sorted(_groups(rows).items())
+    panels = []
+    for (scene, variant), by_c in groups:
+        ctrls = [c for c in controllers if c in by_c]
+        prs = [(a, b) for a, b in pairs_of(ctrls) if a in by_c and b in by_c and b != "open_loop"]
+        if prs:
+            panels.append((scene, variant, by_c, prs))
+    if not panels:
+        return
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.6), squeeze=False,
+                             constrained_layout=True, sharey=False)
+    colors = ("tab:blue", "tab:orange", "tab:green")
+    for ax, (scene, variant, by_c, prs) in zip(axes[0], panels, strict=True):
+        for j, (k, label) in enumerate(PAIRED):
+            ivs = [paired_difference({s: r.get(k) for s, r in by_c[a].items()},
+                                     {s: r.get(k) for s, r in by_c[b].items()}) for a, b in prs]
+            y = np.arange(len(prs)) + (j - 1) * 0.25
+            m = np.array([iv.mean for iv in ivs])
+            lo = np.array([iv.lo if iv.lo is not None else iv.mean for iv in ivs])
+            hi = np.array([iv.hi if iv.hi is not None else iv.mean for iv in ivs])
+            ax.errorbar(m, y, xerr=[m - lo, hi - m], fmt="o", color=colors[j], capsize=3,
+                        label=label.replace(" [px]", ""))
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_yticks(range(len(prs)), [f"{a} - {b}" for a, b in prs])
+        ax.set(title=f"{scene} ({variant})", xlabel="paired difference [px], 95 % CI")
+    axes[0][0].legend(loc="best", fontsize=8)
+    import os
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=Path(path).parent, suffix=".png")
+    os.close(fd)
+    fig.savefig(tmp, dpi=80)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
 def write_reports(rows: list[dict], controllers: list[str], out: Path) -> None:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(rows, out / "results.csv")
     atomic_write_text(out / "summary.md", summary_markdown(rows, controllers))
     summary_figure(rows, controllers, out / "summary.png")
+    paired_figure(rows, controllers, out / "paired.png")
