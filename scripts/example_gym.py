@@ -65,7 +65,8 @@ def main(argv=None) -> int:
 
 
 def bench(args) -> int:
-    """Steps/s with random actions (episodes restarted as they end) and reset times."""
+    """Steps/s with random actions (episodes restarted as they end) and reset times. Reports
+    1 / median step time (robust to other jobs on the machine) and steps over total wall time."""
     import statistics
 
     for tracker in ("klt", "truth"):
@@ -75,23 +76,22 @@ def bench(args) -> int:
         t0 = time.perf_counter()
         env.reset(seed=args.seed)
         build = time.perf_counter() - t0
-        resets, steps, wall, seed = [], 0, 0.0, args.seed
-        while steps < args.bench:
+        resets, dts, seed = [], [], args.seed
+        while len(dts) < args.bench:
             t0 = time.perf_counter()
-            while steps < args.bench:
-                _, _, term, trunc, _ = env.step(env.action_space.sample())
-                steps += 1
-                if term or trunc:
-                    break
-            wall += time.perf_counter() - t0
-            seed += 1
-            _, info = env.reset(seed=seed)
-            resets.append(info["reset_time_s"])
+            _, _, term, trunc, _ = env.step(env.action_space.sample())
+            dts.append(time.perf_counter() - t0)
+            if term or trunc:
+                seed += 1
+                _, info = env.reset(seed=seed)
+                resets.append(info["reset_time_s"])
         u = env.unwrapped
-        print(f"tracker {tracker}: {steps / wall:5.1f} steps/s at {u.cfg.render.width}x"
-              f"{u.cfg.render.height} ({steps} steps, {len(resets)} resets); first reset with "
-              f"the build {build:.2f} s; reset median {statistics.median(resets) * 1e3:.0f} ms, "
-              f"max {max(resets) * 1e3:.0f} ms")
+        reset_txt = (f"reset median {statistics.median(resets) * 1e3:.0f} ms, max "
+                     f"{max(resets) * 1e3:.0f} ms" if resets else "no reset")
+        print(f"tracker {tracker}: {1.0 / statistics.median(dts):5.1f} steps/s (1/median step; "
+              f"{len(dts) / sum(dts):5.1f} over the wall time) at {u.cfg.render.width}x"
+              f"{u.cfg.render.height}, {len(dts)} steps; first reset with the build {build:.2f} s;"
+              f" {reset_txt} ({len(resets)} resets)")
         env.close()
     return 0
 
