@@ -251,6 +251,8 @@ class RecordingObserver(Observer):
             self.rec.log_text("run/config", self.config_toml)
         if self.provenance:
             self.rec.log_text("run/provenance", json.dumps(self.provenance, indent=1))
+        if "scenario" in ep.info:  # the drawn [randomize] values of this episode
+            self.rec.log_text("run/scenario", json.dumps(ep.info["scenario"], indent=1))
         self.scope_len = cfg.arm.scope_length_m
         self.image_every = rc.image_every
         self.overlay_every = rc.overlay_every
