@@ -121,6 +121,12 @@ class HealthSection:
         range=(0.0, 1e4),
         doc="the same for the angular components (1-4 deg/s on the packaged scenes)",
     )
+    settle_s: float = param(
+        1.0,
+        range=(0.0, 1e4),
+        doc="the oscillation check starts after this much time (the start transient is not "
+        "an oscillation)",
+    )
     max_joint_limit_violations: int = param(
         0, range=(0, 1_000_000), doc="frames allowed with a joint outside its range"
     )

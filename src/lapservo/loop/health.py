@@ -69,7 +69,8 @@ def assess(series: dict, dt_frame: float, h: HealthSection) -> list[str]:
         (_FB[:3], h.max_feedback_rms_mm_s, "mm/s", "max_feedback_rms_mm_s"),
         (_FB[3:], h.max_feedback_rms_deg_s, "deg/s", "max_feedback_rms_deg_s"),
     ):
-        rms = {k: _rms(_arr(series, k)) for k in keys}
+        skip = int(round(h.settle_s / dt_frame))
+        rms = {k: _rms(_arr(series, k)[skip:]) for k in keys}
         worst = max(rms, key=rms.get)
         if rms[worst] > bound:
             warn.append(
