@@ -61,7 +61,7 @@ def ray_local():
     ray = pytest.importorskip("ray")
     os.environ.setdefault("MUJOCO_GL", "egl")
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": {"MUJOCO_GL": "egl", "OPENBLAS_NUM_THREADS": "1"}})
+             _node_ip_address="127.0.0.1", runtime_env={"env_vars": {"MUJOCO_GL": "egl", "OPENBLAS_NUM_THREADS": "1"}})
     yield ray
     ray.shutdown()
 
@@ -93,3 +93,67 @@ def test_sweep_runs_on_ray_resumes_and_reports(ray_local, tmp_path):
     md = (tmp_path / "summary.md").read_text()
     assert "| thesis - open_loop |" in md and "**" in md  # servoing helps, interval excludes 0
     assert (tmp_path / "summary.png").stat().st_size > 5_000
+
+
+def _cli(*args, cwd, **kw):
+    import subprocess
+    import sys
+
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    return subprocess.Popen([sys.executable, "-m", "lapservo.cli", *args], cwd=cwd, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(tmp_path):
+    import signal
+    import time
+
+    pytest.importorskip("ray")
+    p = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
+             "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
+    deadline = time.time() + 300
+    done = []
+    while time.time() < deadline and not done:
+        done = [d for d in (tmp_path / "s" / "runs").glob("*/metrics.json")
+                if json.loads(d.read_text()).get("completed")] if (tmp_path / "s" / "runs").exists() else []
+        assert p.poll() is None, p.communicate()[1][-2000:]
+        time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=180)
+    assert p.returncode == 130, err[-2000:]
+    with (tmp_path / "s" / "results.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    assert 1 <= len(table) < 6 and all(r["status"] == "ok" for r in table)
+    # started again, the sweep skips what was kept
+    q = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
+             "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
+    out, err = q.communicate(timeout=600)
+    assert q.returncode == 0, err[-2000:]
+    assert f"{len(table)} already finished (skipped)" in out + err
+
+
+def test_the_address_path_runs_on_a_separately_started_ray_cluster(tmp_path):
+    """The --address path (a cluster): a Ray head started by `ray start`, as on a cluster's
+    head node, and the sweep connects to it."""
+    import socket
+    import subprocess
+    import sys
+
+    pytest.importorskip("ray")
+    ray_bin = os.path.join(os.path.dirname(sys.executable), "ray")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ, MUJOCO_GL="egl", OPENBLAS_NUM_THREADS="1")
+    subprocess.run([ray_bin, "start", "--head", f"--port={port}", "--num-cpus=1",
+                    "--node-ip-address=127.0.0.1", "--disable-usage-stats",
+                    "--include-dashboard=false"], check=True, env=env, capture_output=True,
+                   timeout=120)
+    try:
+        p = _cli("sweep", "breathing", "--controllers", "open_loop", "--seeds", "0-1",
+                 "--seconds", "0.5", "--address", f"127.0.0.1:{port}", "--out", "s", cwd=tmp_path)
+        out, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err[-3000:]
+        assert "2 to run" in out + err and (tmp_path / "s" / "results.csv").exists()
+    finally:
+        subprocess.run([ray_bin, "stop", "--force"], env=env, capture_output=True, timeout=120)

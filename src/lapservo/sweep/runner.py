@@ -129,6 +129,9 @@ def run_sweep(
     started = not ray.is_initialized()
     if started:
         kw = {"address": address} if address else {"num_cpus": workers or os.cpu_count()}
+        if not address or address.split(":")[0] in ("127.0.0.1", "localhost"):
+            # a local Ray stays on the loopback interface (no traffic on the machine's network)
+            kw["_node_ip_address"] = "127.0.0.1"
         ray.init(include_dashboard=False, log_to_driver=False,
                  runtime_env={"env_vars": TASK_ENV}, **kw)
     task = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=True)(run_one)
