@@ -56,9 +56,10 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=1.5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scenes", default=",".join(SCENES), help="comma-separated scene names")
     ap.add_argument("--out", type=Path, default=Path("out/soak.json"))
     args = ap.parse_args(argv)
-    scenes = [s for s in SCENES if s in packaged_scenes()]
+    scenes = [s for s in args.scenes.split(",") if s in packaged_scenes()]
     rng = np.random.default_rng(args.seed)
     built: dict = {}
     rows, t0 = [], time.perf_counter()
@@ -73,6 +74,10 @@ def main(argv=None) -> int:
             data["forces"] = [*data.get("forces", []), {"region": region, "force_n": d,
                               "frame": "world", "start_s": 0.2, "end_s": args.seconds}]
             desc["force_region"] = region
+        if data.get("randomize", {}).get("enabled"):  # the soak's faults, not the scene's draw
+            data["randomize"].update(
+                tracker_dropout=[desc["dropout"]] * 2, tracker_pixel_noise_px=[desc["noise_px"]] * 2
+            )
         cfg = config_from_dict(data, f"<soak {i}>", base.base_dir, sets)
         key = json.dumps({k: data.get(k) for k in ("liver", "arm", "placement", "render",
                                                     "physics", "breathing", "retraction",
