@@ -155,5 +155,7 @@ def test_the_address_path_runs_on_a_separately_started_ray_cluster(tmp_path):
         out, err = p.communicate(timeout=600)
         assert p.returncode == 0, err[-3000:]
         assert "2 to run" in out + err and (tmp_path / "s" / "results.csv").exists()
+        # the runs land in the sweep folder, not in the cluster workers' working folder
+        assert len(list((tmp_path / "s" / "runs").glob("*/metrics.json"))) == 2
     finally:
         subprocess.run([ray_bin, "stop", "--force"], env=env, capture_output=True, timeout=120)

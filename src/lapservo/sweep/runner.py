@@ -114,7 +114,7 @@ def run_sweep(
     Ctrl-C cancels what is still running and keeps every finished run."""
     import ray
 
-    out = Path(out)
+    out = Path(out).resolve()  # the workers' working folder is not the driver's
     rows, todo = [], []
     for r in runs:
         d = out / "runs" / r.run_id
