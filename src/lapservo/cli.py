@@ -309,11 +309,12 @@ def _run(cfg, out: Path, quiet: bool, loop) -> tuple[dict, int]:
 
     from lapservo.loop import run_closed_loop
     from lapservo.loop.health import EXIT_FAILED, exit_code
+    from lapservo.metrics import read_metrics
 
     try:
         res = run_closed_loop(cfg, out, progress=not quiet, loop=loop)
     except KeyboardInterrupt as e:
-        m = json.loads((out / "metrics.json").read_text()) if (out / "metrics.json").exists() else {}
+        m = read_metrics(out) or {}
         sig = getattr(e, "signal_name", "SIGINT")
         print(f"lapservo: interrupted by {sig} after {m.get('frames', 0)} frames; "
               f"{out}/metrics.json and the recording hold them", file=sys.stderr)
@@ -323,10 +324,7 @@ def _run(cfg, out: Path, quiet: bool, loop) -> tuple[dict, int]:
             (out / "traceback.txt").write_text(traceback.format_exc())
         except OSError:
             pass  # the disk that failed the run may not take the trace either
-        try:
-            m = json.loads((out / "metrics.json").read_text())
-        except (OSError, ValueError):
-            m = {}
+        m = read_metrics(out) or {}
         print(f"lapservo: error: the run failed after {m.get('frames', 0)} frames: "
               f"{type(e).__name__}: {e} (metrics.json has the error, traceback.txt the trace)",
               file=sys.stderr)
@@ -339,9 +337,11 @@ def cmd_run(ns) -> int:
     out = ns.out or Path("runs") / cfg.name
     check_out_dir(out, ns.overwrite)
     if ns.seed is not None:
-        note = _seed_note(cfg)
+        from lapservo.scenario import seed_note
+
+        note = seed_note(cfg)
         if note:
-            print(note, file=sys.stderr)
+            print(f"lapservo: {note}", file=sys.stderr)
     loop = _prepare_and_build(cfg, out, ns.overwrite)
     try:
         m, code = _run(cfg, out, ns.quiet, loop)
@@ -352,15 +352,6 @@ def cmd_run(ns) -> int:
         files = "metrics.json, summary.png" + (", recording.rrd" if cfg.recording.enabled else "")
         print(f"wrote {out}/: {files}")
     return code
-
-
-def _seed_note(cfg) -> str | None:
-    """A note when --seed cannot change the scenario (no [randomize] in the scene)."""
-    rnd = getattr(cfg, "randomize", None)
-    if rnd is not None and getattr(rnd, "enabled", False):
-        return None
-    return ("lapservo: note: this scene has no [randomize] section; --seed only changes the "
-            "tracker noise and dropout streams")
 
 
 def cmd_compare(ns) -> int:

@@ -7,6 +7,7 @@ summarised as ``{"mean", "p95", "max"}`` over the frames where it is defined.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -65,16 +66,18 @@ class MetricsLog:
         return doc
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``path`` through a uniquely named temp file in the same folder and an atomic
-    rename: readers see the old file or the new one, never a part; two writers never share a
-    temp file. On an error (disk full) the temp file is removed and the old file stays."""
+@contextlib.contextmanager
+def atomic_target(path: Path, suffix: str = ".tmp"):
+    """Yield a uniquely named temp path in ``path``'s folder; on success it is renamed onto
+    ``path`` atomically (readers see the old file or the new one, never a part; two writers
+    never share a temp file), on an error (disk full) it is removed and the old file stays."""
     import tempfile
 
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -82,3 +85,23 @@ def atomic_write_text(path: Path, text: str) -> None:
         except OSError:
             pass
         raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``path`` atomically (:func:`atomic_target`)."""
+    with atomic_target(path) as tmp:
+        Path(tmp).write_text(text)
+
+
+def atomic_save_figure(fig, path: Path, dpi: int = 80) -> None:
+    """Save a matplotlib figure to ``path`` atomically (:func:`atomic_target`)."""
+    with atomic_target(path, suffix=Path(path).suffix) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+
+
+def read_metrics(run_dir: Path) -> dict | None:
+    """The metrics.json of a run folder, or None when it is missing or unreadable."""
+    try:
+        return json.loads((Path(run_dir) / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None

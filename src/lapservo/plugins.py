@@ -96,7 +96,7 @@ class Registry:
                 factory = load_object(spec, self.kind)
             else:
                 raise PluginError(f"unknown {self.kind} {spec!r}; use {self.describe()}")
-        elif isinstance(spec, type) or (callable(spec) and not _looks_built(spec, self.kind)):
+        elif isinstance(spec, type) or (callable(spec) and not _looks_built(spec)):
             factory = spec
         else:
             return spec
@@ -117,7 +117,7 @@ def _construct(factory: Any, section: Any, context: dict) -> Any:
     return factory()
 
 
-def _looks_built(obj: Any, kind: str) -> bool:
+def _looks_built(obj: Any) -> bool:
     """A ready plug-in object (it has the protocol's per-frame method)."""
     return any(hasattr(obj, m) for m in ("compute", "update")) and not isinstance(obj, type)
 

@@ -49,16 +49,9 @@ def summary_figure(series: dict, info: dict, path: Path) -> None:
         f"{info.get('scene')} | controller {info.get('controller')} | tracker {info.get('tracker')}"
         f" | plan {info.get('plan')} | seed {info.get('seed')}"
     )
-    import os
-    import tempfile
+    from lapservo.metrics import atomic_save_figure
 
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=80)
-        os.replace(tmp, path)  # atomic: never a half-written summary.png
+        atomic_save_figure(fig, Path(path), dpi=80)  # never a half-written summary.png
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)

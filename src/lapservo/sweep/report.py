@@ -7,7 +7,7 @@ import csv
 from collections import defaultdict
 from pathlib import Path
 
-from lapservo.metrics import atomic_write_text
+from lapservo.metrics import atomic_save_figure, atomic_write_text
 from lapservo.sweep.stats import mean_interval, paired_difference
 
 #: The metrics summary.md reports (per-run mean over frames, then intervals over seeds).
@@ -106,14 +106,10 @@ def summary_figure(rows: list[dict], controllers: list[str], path: Path) -> None
         ax.bar(range(len(ctrls)), m, yerr=err, capsize=4, color="tab:blue", alpha=0.8)
         ax.set_xticks(range(len(ctrls)), ctrls, rotation=30, ha="right")
         ax.set(title=f"{scene} ({variant})", ylabel="ROI view error [px], 95 % CI")
-    import os
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(dir=Path(path).parent, suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=80)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        atomic_save_figure(fig, Path(path), dpi=80)
+    finally:
+        plt.close(fig)
 
 
 def paired_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
@@ -151,14 +147,10 @@ def paired_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
         ax.set_yticks(range(len(prs)), [f"{a} - {b}" for a, b in prs])
         ax.set(title=f"{scene} ({variant})", xlabel="paired difference [px], 95 % CI")
     axes[0][0].legend(loc="best", fontsize=8)
-    import os
-    import tempfile
-
-    fd, tmp = tempfile.mkstemp(dir=Path(path).parent, suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=80)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        atomic_save_figure(fig, Path(path), dpi=80)
+    finally:
+        plt.close(fig)
 
 
 def write_reports(rows: list[dict], controllers: list[str], out: Path) -> None:

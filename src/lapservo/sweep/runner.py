@@ -92,14 +92,10 @@ def result_row(m: dict, labels: dict, run_dir: str) -> dict:
 
 def finished(run_dir: Path) -> dict | None:
     """The metrics of a run that completed (status ok or degraded), else None."""
-    p = Path(run_dir) / "metrics.json"
-    if not p.exists():
-        return None
-    try:
-        m = json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
-    return m if m.get("completed") else None
+    from lapservo.metrics import read_metrics
+
+    m = read_metrics(run_dir)
+    return m if m is not None and m.get("completed") else None
 
 
 def run_sweep(
