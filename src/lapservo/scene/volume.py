@@ -234,15 +234,19 @@ def self_intersections(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.column_stack([owner[s], f])
 
 
+def face_centres_normals(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((F, 3) centroids, (F, 3) unit outward normals) of the faces (counter-clockwise)."""
+    tri = V[F]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return tri.mean(axis=1), n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+
+
 def inward_depth(vertices: np.ndarray, faces: np.ndarray, max_depth: float) -> np.ndarray:
     """(F,) distance from each face centroid along its inward normal to the next surface
     crossing, capped at ``max_depth`` (the local thickness of the organ under the face)."""
     V = np.asarray(vertices, float)
     F = np.asarray(faces, np.int64)
-    tri = V[F]
-    c = tri.mean(axis=1)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    c, n = face_centres_normals(V, F)
     s, _, t = segment_hits(c, c - max_depth * n, V, F, skip_face=np.arange(len(F)))
     out = np.full(len(F), float(max_depth))
     np.minimum.at(out, s, t * max_depth)
@@ -264,10 +268,7 @@ def contact_tetrahedra(vertices: np.ndarray, faces: np.ndarray,
     """
     V = np.asarray(vertices, float)
     F = np.asarray(faces, np.int64)
-    tri = V[F]
-    c = tri.mean(axis=1)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+    c, n = face_centres_normals(V, F)
     h_max = depth_fraction * float(np.linalg.norm(np.ptp(V, axis=0)))
     h = np.minimum(h_max, 0.45 * inward_depth(V, F, h_max / 0.45))
     apex = c - h[:, None] * n
