@@ -63,6 +63,14 @@ class LiverSection:
 
     source: str = _f("generated", doc="'generated' or a path to an OBJ/STL/PLY surface mesh")
     target_vertices: int = _f(600, range=(100, 200_000), doc="vertices of the generated mesh")
+    physics_vertices: int = _f(
+        0,
+        range=(0, 200_000),
+        doc="vertices of the surface the soft body's elastic and contact model is built on "
+        "(0 = the rendered surface itself); fewer than the rendered surface decouples the "
+        "physics cost from it: the rendered and tracked surface is moved by the same "
+        "trilinear field, evaluated once per camera frame (docs/scene.md, thesis scale)",
+    )
     seed: int = _f(0, range=(0, 2**31 - 1))
     size_m: tuple[float, float, float] = _f(
         (0.21, 0.16, 0.11),
@@ -357,6 +365,19 @@ def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
                 f"{src}: key '{key}' = {region!r} is not a liver region; choose "
                 f"one of {REGION_NAMES}"
             )
+    pv = cfg.liver.physics_vertices
+    if pv and cfg.liver.source != "generated":
+        raise ConfigError(
+            f"{src}: key 'liver.physics_vertices' = {pv}: a decoupled soft body is built for the "
+            f"generated liver only (liver.source = {cfg.liver.source!r}); use 0 with an organ "
+            "mesh (large meshes are decimated to liver.decimate_to_faces)"
+        )
+    if pv and (pv < 100 or pv >= cfg.liver.target_vertices):
+        raise ConfigError(
+            f"{src}: key 'liver.physics_vertices' = {pv}: use 0 (the soft body on the rendered "
+            "surface) or a number from 100 to fewer than the rendered surface's vertices "
+            f"(liver.target_vertices = {cfg.liver.target_vertices})"
+        )
     d = cfg.retraction.direction_liver
     if sum(x * x for x in d) < 1e-6:
         raise ConfigError(f"{src}: key 'retraction.direction_liver' must be a non-zero vector")

@@ -560,23 +560,35 @@ def read_rows(path: Path) -> dict[str, int]:
     return rows
 
 
-def liver_texture(model, vert_offset: int, n_vertices: int, px: int, flex_name: str = "liver"):
+def liver_texture(model, vert_offset: int, n_vertices: int, px: int, flex_name: str = "liver",
+                  skin_name: str | None = None):
     """(texcoords (N, 2), texture (px, px, 3) uint8) of the liver flex from the compiled model
     (``flex_texcoord``, the RGB texture of its material), the texture resized to ``px``;
     (None, None) when ``px`` is 0 or the flex has no texture. MuJoCo's texture coordinates
-    already have Rerun's convention (origin at the top-left, first texture row at v = 0)."""
+    already have Rerun's convention (origin at the top-left, first texture row at v = 0).
+    ``skin_name``: read a decoupled liver's skin (``skin_texcoord``) instead of the flex."""
     import cv2
     import mujoco
 
-    fid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, flex_name)
-    if px <= 0 or fid < 0 or model.flex_texcoordadr[fid] < 0 or model.flex_matid[fid] < 0:
-        return None, None
-    tid = int(model.mat_texid[model.flex_matid[fid], int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
+    if skin_name is not None:
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SKIN, skin_name)
+        if px <= 0 or sid < 0 or model.skin_texcoordadr[sid] < 0 or model.skin_matid[sid] < 0:
+            return None, None
+        matid = int(model.skin_matid[sid])
+        a = int(model.skin_texcoordadr[sid])
+        uv = model.skin_texcoord[a : a + int(n_vertices)]
+    else:
+        fid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, flex_name)
+        if px <= 0 or fid < 0 or model.flex_texcoordadr[fid] < 0 or model.flex_matid[fid] < 0:
+            return None, None
+        matid = int(model.flex_matid[fid])
+        a = int(model.flex_texcoordadr[fid]) + int(vert_offset) - int(model.flex_vertadr[fid])
+        uv = model.flex_texcoord[a : a + int(n_vertices)]
+    tid = int(model.mat_texid[matid, int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
     if tid < 0 or model.tex_nchannel[tid] < 3:
         return None, None
     w, h, c = int(model.tex_width[tid]), int(model.tex_height[tid]), int(model.tex_nchannel[tid])
     tex = model.tex_data[model.tex_adr[tid] : model.tex_adr[tid] + w * h * c].reshape(h, w, c)
     tex = cv2.resize(np.ascontiguousarray(tex[..., :3]), (int(px), int(px)),
                      interpolation=cv2.INTER_AREA if px < w else cv2.INTER_LINEAR)
-    a = int(model.flex_texcoordadr[fid]) + int(vert_offset) - int(model.flex_vertadr[fid])
-    return model.flex_texcoord[a : a + int(n_vertices)].astype(np.float32), tex
+    return uv.astype(np.float32), tex

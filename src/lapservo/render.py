@@ -82,6 +82,8 @@ class SceneRenderer:
         width, height: image size (pixels).
         camera_name: MuJoCo camera name (full, with any attach prefix).
         liver_flex_name: flex whose pixels form ``Frame.seg_liver``.
+        liver_object: (MuJoCo object type, name) whose pixels form ``Frame.seg_liver``
+            instead (a decoupled liver's skin); overrides ``liver_flex_name``.
         depth: read the depth (from the same pass as RGB); False: ``depth_m`` is zeros.
         segmentation: draw the segmentation pass; False: ``seg`` is -1 and ``seg_liver`` False.
             Both can be switched per frame through ``do_depth`` / ``do_seg``.
@@ -97,6 +99,7 @@ class SceneRenderer:
         depth: bool = True,
         segmentation: bool = True,
         max_geom: int = 10000,
+        liver_object: tuple[int, str] | None = None,
     ) -> None:
         self.model = model
         self.width, self.height = int(width), int(height)
@@ -112,7 +115,9 @@ class SceneRenderer:
             )
         self.camera_name = camera_name
         self.camera = PinholeCamera(self.width, self.height, float(model.cam_fovy[self.cam_id]))
-        self.liver_flex_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, liver_flex_name)
+        obj_type, obj_name = liver_object or (int(mujoco.mjtObj.mjOBJ_FLEX), liver_flex_name)
+        self.liver_obj_type = int(obj_type)
+        self.liver_flex_id = mujoco.mj_name2id(model, self.liver_obj_type, obj_name)
         self.do_depth, self.do_seg = bool(depth), bool(segmentation)
         #: depth from the RGB pass (no multisampling), else a pass of its own
         self.one_pass = int(model.vis.quality.offsamples) == 0
@@ -164,7 +169,7 @@ class SceneRenderer:
         else:
             seg = np.full((H, W, 2), -1, np.int32)
         if self.liver_flex_id >= 0 and self.do_seg:
-            seg_liver = (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_FLEX)) & (
+            seg_liver = (seg[..., 1] == self.liver_obj_type) & (
                 seg[..., 0] == self.liver_flex_id
             )
         else:

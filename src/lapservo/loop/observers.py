@@ -230,7 +230,8 @@ class RecordingObserver(Observer):
         ref_path = np.array([traj.T_world_cam(t)[:3, 3] for t in np.arange(0, traj.duration_s, 0.05)])
         cam = loop.camera
         texcoords, texture = liver_texture(
-            scene.model, scene.vert_offset, scene.liver.n_vertices, rc.texture_px
+            scene.model, scene.vert_offset, scene.liver.n_vertices, rc.texture_px,
+            skin_name=None if scene.surface is None else scene.surface_object[1],
         )
         self.rec.log_static(scene.liver.faces, loop.trocar_world, ref_path, cam.width,
                             cam.height, cam.fx, liver_texcoords=texcoords, liver_texture=texture,

@@ -68,6 +68,11 @@ class Scene:
         home_pose: dict from ``home_scope_pose`` (T_world_cam, tip_world, shaft_axis_world, ...).
         drivers: deformation drivers applied each step, in order.
         arm: ``lapservo.scene.arm.ArmHandles`` or None for the free camera.
+        surface: for a decoupled liver (``[liver] physics_vertices``), how the rendered surface
+            (the ``liver_surface`` skin) follows the soft body's nodes; None when the rendered
+            surface is the soft body's own flex.
+        physics_liver: the surface the soft body is built on, liver frame (``liver_local``
+            unless decoupled).
     """
 
     model: mujoco.MjModel
@@ -88,6 +93,16 @@ class Scene:
     arm: object | None = None
     home_q: np.ndarray | None = None
     probe_mocap: int = -1
+    surface: liver_flex.SurfaceField | None = None
+    physics_liver: LiverMesh | None = None
+
+    @property
+    def surface_object(self) -> tuple[int, str]:
+        """(MuJoCo object type, name) of the rendered liver: the flex, or a decoupled liver's
+        skin."""
+        if self.surface is not None:
+            return int(mujoco.mjtObj.mjOBJ_SKIN), liver_flex.SURFACE_SKIN_NAME
+        return int(mujoco.mjtObj.mjOBJ_FLEX), liver_flex.FLEX_NAME
 
     @property
     def time_s(self) -> float:
@@ -99,6 +114,8 @@ class Scene:
 
     def liver_surface_vertices_world(self) -> np.ndarray:
         """(N, 3) current liver surface vertex positions, world frame, order of ``liver``."""
+        if self.surface is not None:
+            return self.surface.vertices_world(self.data, self.handles.base_body)
         o = self.vert_offset
         return self.data.flexvert_xpos[o : o + self.liver.n_vertices].copy()
 
@@ -156,7 +173,7 @@ class Scene:
             width or self.cfg.render.width,
             height or self.cfg.render.height,
             self.camera_name,
-            liver_flex_name=liver_flex.FLEX_NAME,
+            liver_object=self.surface_object,
             **kw,
         )
 
@@ -249,6 +266,18 @@ def load_liver_mesh(cfg: SceneConfig, log=None) -> LiverMesh:
     )
 
 
+def physics_surface(cfg: SceneConfig, mesh_l: LiverMesh) -> LiverMesh:
+    """The surface the soft body is built on (liver frame): ``mesh_l`` itself, or with
+    ``[liver] physics_vertices`` = N a coarser surface of the same organ: the generated liver at
+    N vertices (the same bounding box, ``size_m``, so the same trilinear node grid)."""
+    n = int(cfg.liver.physics_vertices)
+    if n <= 0 or n >= mesh_l.n_vertices:
+        return mesh_l
+    if resolve_liver_source(cfg) is not None:  # refused by validate_scene_config
+        raise ValueError("liver.physics_vertices: the generated liver only")
+    return generate_liver_mesh(n, cfg.liver.seed, size_m=cfg.liver.size_m)
+
+
 def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     """Build and compile the scene described by ``cfg`` (a SceneConfig or a TOML path)."""
     if cfg is None:
@@ -337,12 +366,13 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
 
     volume = float(trimesh.Trimesh(mesh_l.vertices, mesh_l.faces, process=False).volume)
     mass = params.density_kg_m3 * abs(volume)
+    mesh_p = physics_surface(cfg, mesh_l)  # the soft body's own surface (mesh_l unless decoupled)
     liver_flex.add_liver_flex(
         base,
-        mesh_l,
+        mesh_p,
         params,
         "liver_material",
-        mjcf.Asset(liver_flex.mesh_to_obj_bytes(mesh_l), ".obj"),
+        mjcf.Asset(liver_flex.mesh_to_obj_bytes(mesh_p), ".obj"),
         mass,
     )
 
@@ -396,7 +426,11 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     for b in spec.bodies:
         if b.name.startswith(prefix) and b.name != liver_flex.BASE_BODY:
             b.gravcomp = 1.0  # the liver is carried by the viscera (docs/method.md parameters: no sag)
-    liver_flex.add_collision_flex(spec, mesh_l, params)  # contacts, on the same nodes
+    liver_flex.add_collision_flex(spec, mesh_p, params)  # contacts, on the same nodes
+    skin = None
+    if mesh_p is not mesh_l:  # the rendered surface: a skin on the same nodes
+        skin = liver_flex.add_surface_skin(spec, mesh_l, T_wl, params, "liver_material")
+        node_names, node_local = liver_flex.node_grid(spec)
     with warnings.catch_warnings():
         # the contact flex has no elasticity of its own, by design (the liver flex's cells)
         warnings.filterwarnings("ignore", message=".*liver_collision.* is not rigid")
@@ -420,10 +454,28 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     flex_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, liver_flex.FLEX_NAME)
     organ = str(resolve_liver_source(cfg) or "the generated liver")
     liver_flex.check_stability(model, flex_id, params, cfg.physics.timestep_s, organ)
-    off = liver_flex.surface_vertex_offset(data.flexvert_xpos, mesh_w.vertices)
-    node_ids, W = deform.vertex_node_weights(model, data, flex_id, off, mesh_w.n_vertices)
+    base_body = int(model.body(liver_flex.BASE_BODY).id)
+    surface = None
+    if skin is None:
+        off = liver_flex.surface_vertex_offset(data.flexvert_xpos, mesh_w.vertices)
+        node_ids, W = deform.vertex_node_weights(model, data, flex_id, off, mesh_w.n_vertices)
+    else:
+        off = -1
+        surface = liver_flex.SurfaceField(
+            node_ids=skin[1],
+            weights=skin[2],
+            node_body=np.array([model.body(n).id for n in node_names]),
+            node_local=node_local,
+        )
+        err = np.abs(surface.vertices_world(data, base_body) - mesh_w.vertices).max()
+        if err > 1e-9:
+            raise RuntimeError(f"the liver's rendered surface is {err:.2g} m off its mesh at rest")
+        node_ids = np.array([b for b in dict.fromkeys(int(b) for b in surface.node_body)
+                             if model.body_jntnum[b] >= 1])
+        W = surface.free_node_weights(node_ids)
     handles = deform.LiverHandles(
-        base_mocap=int(model.body_mocapid[model.body(liver_flex.BASE_BODY).id]),
+        base_mocap=int(model.body_mocapid[base_body]),
+        base_body=base_body,
         R_world_liver=T_wl[:3, :3].copy(),
         p_world_liver=T_wl[:3, 3].copy(),
         node_body_ids=node_ids,
@@ -463,6 +515,8 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         arm=arm_h,
         home_q=home_q,
         probe_mocap=probe_mocap,
+        surface=surface,
+        physics_liver=mesh_p,
     )
     for d in drivers:
         d.apply(model, data, 0.0)

@@ -43,6 +43,7 @@ class LiverHandles:
     vertex_node_weights: (N, K) interpolation weights of the surface vertices on those nodes.
     rest_vertices_liver: (N, 3) rest surface vertices, liver frame.
     flex_radius_m: flex radius.
+    base_body: body id of ``liver_base`` (-1: unknown).
     """
 
     base_mocap: int
@@ -52,6 +53,7 @@ class LiverHandles:
     vertex_node_weights: np.ndarray
     rest_vertices_liver: np.ndarray
     flex_radius_m: float
+    base_body: int = -1
 
 
 class Breathing:

@@ -316,3 +316,27 @@ def occupied_cells(vertices: np.ndarray, faces: np.ndarray, cellcount) -> np.nda
                     outside[j] = True
                     q.append(j)
     return ~outside
+
+
+def trilinear_weights(points: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                      cellcount) -> tuple[np.ndarray, np.ndarray]:
+    """Trilinear interpolation of points in a node grid spanning the box [lo, hi]:
+    ``(node ids (P, 8), weights (P, 8))``, node ids linear, z fastest, then y, then x (MuJoCo's
+    ``dof="trilinear"`` layout, ``cellcount + 1`` nodes per axis); the weights sum to 1 and
+    reproduce the points from the rest nodes. Points outside the box extrapolate from the
+    nearest cell."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    cc = np.asarray(cellcount, int)
+    span = np.where(hi > lo, np.asarray(hi, float) - lo, 1.0)
+    t = (P - lo) / span * cc
+    c = np.clip(np.floor(t).astype(int), 0, cc - 1)
+    f = t - c
+    ny, nz = cc[1] + 1, cc[2] + 1
+    ids, w = [], []
+    for i in (0, 1):
+        for j in (0, 1):
+            for k in (0, 1):
+                ids.append(((c[:, 0] + i) * ny + (c[:, 1] + j)) * nz + (c[:, 2] + k))
+                w.append((f[:, 0] if i else 1 - f[:, 0]) * (f[:, 1] if j else 1 - f[:, 1])
+                         * (f[:, 2] if k else 1 - f[:, 2]))
+    return np.stack(ids, axis=1), np.stack(w, axis=1)
