@@ -3,10 +3,13 @@ side by side with another checkout of lapservo (e.g. the commit before a change)
 
     MUJOCO_GL=egl python scripts/bench_loop.py [--seconds 5] [--repeats 3]
         [--baseline /path/to/old/checkout] [--sizes 320x240,640x480] [--out out/bench_loop.json]
+    MUJOCO_GL=egl python scripts/bench_loop.py --scenes combined,thesis_liver --sizes 320x240
 
 Runs the demo scene (breathing + retraction, thesis controller, KLT) without and with the
-Rerun recording. Each configuration runs ``--repeats`` times, this code and the baseline
-alternating (each run in a fresh process, one BLAS/OpenCV thread), and the table gives medians.
+Rerun recording (``--record no|yes|both``). Each configuration runs ``--repeats`` times, this
+code and the baseline alternating (each run in a fresh process, one BLAS/OpenCV thread), and
+the table gives medians. ``--scenes`` runs scene files instead (packaged names or paths, this
+code only), alternating between them, and gives each scene's frame rate relative to the first.
 """
 
 from __future__ import annotations
@@ -30,14 +33,20 @@ from pathlib import Path
 import cv2, numpy as np
 cv2.setNumThreads(1)
 w, h, secs, record = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.argv[4] == "1"
+scene = sys.argv[5] if len(sys.argv) > 5 else ""
 with tempfile.TemporaryDirectory() as tmp:
     out = Path(tmp) if record else None
     try:
         from lapservo.cli import DEMO
-        from lapservo.config import config_from_dict
+        from lapservo.config import config_from_dict, load_config
         from lapservo.loop import run_closed_loop
-        cfg = config_from_dict(DEMO, "<demo>", ".", [f"render.width={w}", f"render.height={h}",
-            f"run.seconds={secs}", f"recording.enabled={'true' if record else 'false'}"])
+        sets = [f"render.width={w}", f"render.height={h}", f"run.seconds={secs}",
+                f"recording.enabled={'true' if record else 'false'}"]
+        if scene:
+            from lapservo.resources import scene_path
+            cfg = load_config(scene_path(scene), sets)
+        else:
+            cfg = config_from_dict(DEMO, "<demo>", ".", sets)
         res = run_closed_loop(cfg, out)
     except ImportError:
         from lapservo.loop import run_closed_loop
@@ -56,12 +65,12 @@ print(json.dumps({"rtf": res.metrics["real_time_factor"], "frames": res.frames,
 """
 
 
-def run_once(src: Path, w: int, h: int, seconds: float, record: bool) -> dict:
+def run_once(src: Path, w: int, h: int, seconds: float, record: bool, scene: str = "") -> dict:
     env = dict(os.environ, PYTHONPATH=str(src / "src"), OPENBLAS_NUM_THREADS="1",
                OMP_NUM_THREADS="1", OPENCV_FOR_THREADS_NUM="1")
     env.setdefault("MUJOCO_GL", "egl")
     p = subprocess.run(
-        [sys.executable, "-c", _RUN, str(w), str(h), str(seconds), "1" if record else "0"],
+        [sys.executable, "-c", _RUN, str(w), str(h), str(seconds), "1" if record else "0", scene],
         env=env, capture_output=True, text=True, timeout=1800, cwd=str(src),
     )
     if p.returncode != 0:
@@ -75,19 +84,27 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--baseline", type=Path, default=None, help="another lapservo checkout")
     ap.add_argument("--sizes", default="320x240,640x480")
+    ap.add_argument("--scenes", default="", help="scene files to compare (this code only)")
+    ap.add_argument("--record", choices=("no", "yes", "both"), default="both")
     ap.add_argument("--out", type=Path, default=Path("out/bench_loop.json"))
     args = ap.parse_args(argv)
-    sources = {"this": HERE}
-    if args.baseline is not None:
-        sources["baseline"] = args.baseline.resolve()
+    if args.scenes and args.baseline is not None:
+        ap.error("--scenes and --baseline do not go together (one comparison at a time)")
+    if args.scenes:  # (label, source checkout, scene)
+        variants = [(sc, HERE, sc) for sc in args.scenes.split(",")]
+    else:
+        variants = [("this", HERE, "")]
+        if args.baseline is not None:
+            variants.append(("baseline", args.baseline.resolve(), ""))
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]
+    records = {"no": (False,), "yes": (True,), "both": (False, True)}[args.record]
     rows = []
     for w, h in sizes:
-        for record in (False, True):
-            runs: dict = {k: [] for k in sources}
+        for record in records:
+            runs: dict = {v[0]: [] for v in variants}
             for _ in range(args.repeats):
-                for name, src in sources.items():  # alternate: the machine's drift hits both
-                    runs[name].append(run_once(src, w, h, args.seconds, record))
+                for name, src, scene in variants:  # alternate: the machine's drift hits all
+                    runs[name].append(run_once(src, w, h, args.seconds, record, scene))
             for name, rs in runs.items():
                 stages = sorted({st for r in rs for st in r["stages_ms"]})
                 rows.append({
@@ -108,17 +125,21 @@ def main(argv=None) -> int:
     for r in rows:
         st = " ".join(f"{k} {v:.2f}" for k, v in r["stages_ms_median"].items())
         print(f"{r['code']:>9} {r['resolution']:>8} {str(r['record']):>5} {r['rtf_median']:6.2f}  {st}")
-    if "baseline" in sources:
-        print("\nRTF ratio this / baseline (medians):")
+    ref = variants[-1][0] if args.baseline is not None else variants[0][0]
+    if len(variants) > 1:
+        print(f"\nRTF ratio to {ref} (medians):")
         for r in rows:
-            if r["code"] != "this":
+            if r["code"] == ref:
                 continue
-            b = next(x for x in rows if x["code"] == "baseline" and x["resolution"] == r["resolution"]
+            b = next(x for x in rows if x["code"] == ref and x["resolution"] == r["resolution"]
                      and x["record"] == r["record"])
-            print(f"  {r['resolution']} record={r['record']}: {r['rtf_median'] / b['rtf_median']:.3f}")
+            r["rtf_ratio_to_" + ref] = r["rtf_median"] / b["rtf_median"]
+            print(f"  {r['code']} {r['resolution']} record={r['record']}: "
+                  f"{r['rtf_median'] / b['rtf_median']:.3f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"benchmark": "closed_loop", "seconds": args.seconds,
-                                    "repeats": args.repeats, "rows": rows}, indent=1))
+                                    "repeats": args.repeats, "load_avg": os.getloadavg(),
+                                    "rows": rows}, indent=1))
     print(f"wrote {args.out}")
     return 0
 
