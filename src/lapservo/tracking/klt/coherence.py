@@ -103,13 +103,18 @@ def coherence_check(
     cand: np.ndarray,
     H: np.ndarray,
     max_px: float,
+    model: NeighbourModel | None = None,
+    k_nearest: int = 6,
 ) -> Coherence:
     """Mesh coherence of the candidate measurements ``pos`` (N, 2) (``cand`` (N,) bool).
 
     Two passes of leave-one-out local affine fits over the candidates (the second without
     the first pass's outliers); a candidate farther than ``max_px`` from its prediction is
-    incoherent. Where too few neighbours are valid to judge, the global homography ``H``
-    judges instead, with twice the tolerance (it ignores local deformation).
+    incoherent. Where fewer than 3 mesh neighbours are candidates ("lone" vertices, e.g. at
+    the rim of a lost cluster), the local affine map of the ``k_nearest`` coherent candidates
+    nearest in the reference image judges instead (needs ``model``, a
+    :class:`NeighbourModel`), failing that the global homography ``H``; both with twice the
+    tolerance (they reach farther, or ignore local deformation).
     """
     n = pos.shape[0]
     i_c = np.flatnonzero(cand)
@@ -131,8 +136,15 @@ def coherence_check(
         coherent = ~(resid > max_px)
     lone = cand & ~np.isfinite(resid)
     if lone.any():
-        r_h = np.linalg.norm(pos[lone] - apply_homography(H, uv0[lone]), axis=1)
-        coherent[lone] = r_h <= 2.0 * max_px
+        il = np.flatnonzero(lone)
+        ref = np.full((il.size, 2), np.nan)
+        use = cand & coherent & ~lone
+        if model is not None and use.sum() >= 3:
+            near = model.nearest_usable(il, use, min(k_nearest, int(use.sum())))
+            ref = local_affine(uv0, pos, near, use, rows=il)[0]
+        miss = ~np.isfinite(ref).all(axis=1)
+        ref[miss] = apply_homography(H, uv0[il[miss]])
+        coherent[il] = np.linalg.norm(pos[il] - ref, axis=1) <= 2.0 * max_px
     return Coherence(pred, det, cnt, A_fit, resid, coherent, lone)
 
 
