@@ -63,6 +63,18 @@ class KLTConfig:
         doc="re-warp a template when an entry of its affine map changed by more than this "
         "(0.02: a corner 5 px out off by at most 0.1 px)",
     )
+    affine_fit_iters: int = param(
+        10,
+        range=(0, 100),
+        doc="most iterations of the affine re-fit (patch shape and position in the image) of "
+        "vertices whose translation match fails (0: off)",
+    )
+    affine_fit_max: float = param(
+        0.5,
+        range=(0.0, 2.0),
+        doc="largest change of a template's affine map by the re-fit (entries of M - I, "
+        "relative); larger changes are refused",
+    )
     ff_win_px: int = param(
         9, range=(5, 51), doc="window of the frame-to-frame LK (odd; its result is a guess)"
     )

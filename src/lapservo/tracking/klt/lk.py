@@ -210,6 +210,15 @@ def refine_translation(
     return uv, step, score, mean, std
 
 
+def polish_translation(
+    img: np.ndarray, tpl: Templates, sel: np.ndarray, uv: np.ndarray, iters: int, step_eps_px: float
+) -> tuple[np.ndarray, ...]:
+    """Up to ``iters`` numpy inverse-compositional translation steps (gain/offset model) of
+    templates ``sel`` (n,) from ``uv`` (n, 2), patches inside the image. Returns positions,
+    last step (px), NCC at the last sampled position, that patch's mean and std (n,)."""
+    return _ic_lk_full(img, tpl, sel, uv, iters, step_eps_px)
+
+
 # --- numpy inverse-compositional LK --------------------------------------------------------
 def _ic_lk_full(
     img: np.ndarray,
@@ -342,3 +351,96 @@ def _masked_step(
     by = np.einsum("nij,nij->n", gyn, e)
     du, dv = gn_step(inv, hxx, hxy, hyy, bx, by)
     return du, dv, score
+
+
+# --- affine re-fit -------------------------------------------------------------------------
+def sample_affine(img: np.ndarray, c: np.ndarray, M: np.ndarray, half: int) -> np.ndarray:
+    """Bilinear (n, p, p) float32 patches of ``img`` sampled at ``c + M o`` for the integer
+    offsets ``o`` in [-half, half]^2 (``o_u`` along columns): ``c`` (n, 2), ``M`` (n, 2, 2)."""
+    n = c.shape[0]
+    p = 2 * half + 1
+    o = np.arange(-half, half + 1, dtype=np.float32)
+    c = np.asarray(c, np.float32)
+    M = np.asarray(M, np.float32)
+    m = np.empty((n, p, p, 2), np.float32)
+    for k in range(2):
+        m[..., k] = c[:, k, None, None] + M[:, k, 0, None, None] * o[None, None, :]
+        m[..., k] += M[:, k, 1, None, None] * o[None, :, None]
+    out = cv2.remap(
+        img, m.reshape(n * p, p, 2), None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return out.reshape(n, p, p)
+
+
+def refine_affine(
+    img: np.ndarray,
+    tpl: Templates,
+    idx: np.ndarray,
+    uv: np.ndarray,
+    iters: int,
+    step_eps_px: float,
+) -> tuple[np.ndarray, ...]:
+    """Affine Lucas-Kanade of templates ``idx`` (n,) in ``img`` (float32), from ``uv`` (n, 2):
+    position *and* shape of each patch, for templates whose affine map (from the neighbours)
+    is off, e.g. in a strongly deformed region whose neighbours are lost.
+
+    Inverse-compositional over the 6 affine parameters, with brightness gain and offset
+    projected out (the steepest-descent images are made orthogonal to the constant and to
+    the template, so the step needs neither), i.e. the current patch ``I(c + M o)`` is fitted
+    to ``g T(o) + b``. Stops per vertex once no pixel of the patch moves by more than
+    ``step_eps_px``. Returns the positions ``c`` (n, 2), the shape corrections ``M``
+    (n, 2, 2) (the template's map reference -> current becomes ``M @ A``), the last step
+    (largest pixel motion, n), the NCC of template and patch at the last sampled warp, and
+    that patch's mean and std (n,).
+    """
+    half = tpl.T.shape[1] // 2
+    p = 2 * half + 1
+    n = idx.size
+    o = np.arange(-half, half + 1, dtype=np.float64)
+    ou, ov = np.tile(o, p), np.repeat(o, p)  # row-major offsets of the p*p pixels
+    T = tpl.T[idx].reshape(n, p * p).astype(np.float64)
+    Tz = T - T.mean(axis=1, keepdims=True)
+    t_norm = np.sqrt(np.einsum("ni,ni->n", Tz, Tz)) + 1e-9
+    Tn = Tz / t_norm[:, None]
+    gx, gy = (g.reshape(n, p * p).astype(np.float64) for g in tpl.gradients(idx))
+    SD = np.stack([gx * ou, gx * ov, gy * ou, gy * ov, gx, gy], axis=1)  # (n, 6, p*p)
+    SD -= SD.mean(axis=2, keepdims=True)
+    SD -= (SD @ Tn[:, :, None]) * Tn[:, None, :]
+    Hm = SD @ SD.transpose(0, 2, 1) + 1e-9 * np.eye(6)
+    Hinv = np.linalg.inv(Hm)
+    c = np.array(uv, dtype=float)
+    M = np.tile(np.eye(2), (n, 1, 1))
+    step = np.full(n, np.inf)
+    score = np.full(n, -1.0)
+    mean = np.full(n, np.nan)
+    std = np.full(n, np.nan)
+    corners = np.array([[-half, -half], [half, -half], [-half, half], [half, half]], float)
+    act = np.arange(n)
+    for _ in range(iters):
+        if act.size == 0:
+            break
+        I = sample_affine(img, c[act], M[act], half).reshape(act.size, p * p).astype(np.float64)
+        m = I.mean(axis=1)
+        Iz = I - m[:, None]
+        i_norm = np.sqrt(np.einsum("ni,ni->n", Iz, Iz)) + 1e-9
+        score[act] = np.einsum("ni,ni->n", Iz, Tn[act]) / i_norm
+        mean[act], std[act] = m, i_norm / p
+        # Image patch at the template's gain: Iz * |Tz| / |Iz|.
+        b = SD[act] @ (Iz * (t_norm[act] / i_norm)[:, None])[:, :, None]
+        dp = (Hinv[act] @ b)[..., 0]  # (a, 6): D00, D01, D10, D11, tu, tv
+        D = np.eye(2) + dp[:, :4].reshape(-1, 2, 2)
+        det = D[:, 0, 0] * D[:, 1, 1] - D[:, 0, 1] * D[:, 1, 0]
+        det = np.where(np.abs(det) > 1e-6, det, np.nan)  # degenerate step: the vertex stops
+        D_inv = np.stack([D[:, 1, 1], -D[:, 0, 1], -D[:, 1, 0], D[:, 0, 0]], axis=1)
+        M_new = M[act] @ (D_inv.reshape(-1, 2, 2) / det[:, None, None])
+        c_new = c[act] - (M_new @ dp[:, 4:, None])[..., 0]
+        moved = c_new[:, None, :] + corners @ M_new.transpose(0, 2, 1)
+        was = c[act][:, None, :] + corners @ M[act].transpose(0, 2, 1)
+        st = np.linalg.norm(moved - was, axis=2).max(axis=1)
+        bad = ~np.isfinite(st)
+        st[bad] = np.inf
+        keep = ~bad
+        M[act[keep]], c[act[keep]] = M_new[keep], c_new[keep]
+        step[act] = st
+        act = act[~(st < step_eps_px) & keep]
+    return c, M, step, score, mean, std

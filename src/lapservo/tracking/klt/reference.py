@@ -26,7 +26,7 @@ from lapservo.tracking.klt.image import (
     sample_patches,
     search_templates,
 )
-from lapservo.tracking.klt.lk import refine_translation
+from lapservo.tracking.klt.lk import polish_translation, refine_affine, refine_translation
 from lapservo.tracking.klt.templates import Templates, affine_templates
 
 
@@ -40,6 +40,8 @@ class Match(NamedTuple):
     T_ref: np.ndarray  #: (N, p, p) the reference templates as seen in the current view
     mean: np.ndarray  #: (N,) mean of the matched image patch (NaN where none)
     std: np.ndarray  #: (N,) its standard deviation (NaN where none)
+    A: np.ndarray | None = None  #: (N, 2, 2) affine maps of the templates matched (affine mode)
+    refit: np.ndarray | None = None  #: (N,) the map was re-fitted in the image this frame
 
 
 class AffineReference:
@@ -94,9 +96,64 @@ class AffineReference:
         )
         finite = np.isfinite(r).all(axis=1) & np.isfinite(step)
         r[~finite] = guess[~finite]
-        ok = finite & (step <= cfg.converge_px)
+        scores = np.where(finite, scores, -1.0)
         step = np.where(finite, step, np.inf)
-        return Match(r, step, np.where(finite, scores, -1.0), ok, tpl.T, p_mean, p_std)
+        refit = np.zeros(r.shape[0], bool)
+        if cfg.affine_fit_iters > 0:
+            fail = ~((step <= cfg.converge_px) & (scores >= cfg.ncc_min))
+            refit = self._refit_shapes(gray_f, np.flatnonzero(fail), r, step, scores, p_mean, p_std)
+        ok = np.isfinite(step) & (step <= cfg.converge_px)
+        return Match(r, step, scores, ok, tpl.T, p_mean, p_std, self.tpl_A.copy(), refit)
+
+    def _refit_shapes(
+        self,
+        gray_f: np.ndarray,
+        idx: np.ndarray,
+        r: np.ndarray,
+        step: np.ndarray,
+        scores: np.ndarray,
+        p_mean: np.ndarray,
+        p_std: np.ndarray,
+    ) -> np.ndarray:
+        """Affine re-fit of the vertices ``idx`` whose translation match failed (not converged
+        or NCC below ``ncc_min``), in place on the match arrays ``r``, ``step``, ``scores``,
+        ``p_mean``, ``p_std`` (N,) and the template bank.
+
+        Where the neighbours' local affine map is off (strong local deformation, neighbours
+        lost), the template does not look like the current view even at the right place. The
+        patch's shape is then fitted in the image (:func:`refine_affine`, from the translation
+        result); where it converges with NCC >= ``ncc_min`` and changes the template's map by
+        at most ``affine_fit_max`` (entries of ``M - I``), the template is re-warped with the
+        new map ``M @ A`` and the translation refinement rerun with it (the same measurement
+        model as every other vertex). Returns (N,) which vertices were re-fitted.
+        """
+        cfg = self.cfg
+        refit = np.zeros(r.shape[0], bool)
+        h, w = gray_f.shape
+        half = cfg.win_px // 2
+        idx = idx[inside_fraction(r[idx], half + 1, w, h) >= 1.0]
+        if idx.size == 0:
+            return refit
+        c, M, st, sc, _, _ = refine_affine(
+            gray_f, self.tpl, idx, r[idx], cfg.affine_fit_iters, cfg.ref_eps_px
+        )
+        dev = np.abs(M - np.eye(2)).max(axis=(1, 2))
+        good = (
+            (st <= cfg.converge_px)
+            & (sc >= cfg.ncc_min)
+            & (dev <= cfg.affine_fit_max)
+            & (inside_fraction(c, half + 1, w, h) >= 1.0)
+        )
+        sel = idx[good]
+        if sel.size == 0:
+            return refit
+        A_new = M[good] @ self.tpl_A[sel]
+        self.tpl[sel] = affine_templates(self.ref_f32, self.uv0[sel], A_new, half)
+        self.tpl_A[sel] = A_new
+        uv, st2, sc2, m2, s2 = polish_translation(gray_f, self.tpl, sel, c[good], 3, cfg.ref_eps_px)
+        r[sel], step[sel], scores[sel], p_mean[sel], p_std[sel] = uv, st2, sc2, m2, s2
+        refit[sel] = True
+        return refit
 
     def _templates(self, guess: np.ndarray, H: np.ndarray, A: np.ndarray) -> Templates:
         """The template bank for maps ``A``: re-warped only where the map changed by more than

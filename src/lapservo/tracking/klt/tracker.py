@@ -88,6 +88,7 @@ class KLTTracker:
         self._streak = np.zeros(n, dtype=np.int64)
         self._coast_frames = np.zeros(n, dtype=np.int64)  # coasting run lengths
         self._A_prev = np.full((n, 2, 2), np.nan)
+        self._A_img = np.zeros(n, bool)  # A_prev was fitted in the image (shape re-fit)
         self._cur_mean = np.full(n, np.nan)  # image patch statistics last frame
         self._cur_std = np.full(n, np.nan)
         self._ncc_prev = np.ones(n)
@@ -188,6 +189,7 @@ class KLTTracker:
         near = inside_fraction(pred_in, cfg.win_px + cfg.search_px, w, h) > 0
         keep_A = have & np.isfinite(self._A_prev).all(axis=(1, 2))
         A_in[keep_A] = self._A_prev[keep_A]
+        self._A_img &= keep_A
         i_pred = np.flatnonzero(near & ~keep_A)
         if i_pred.size:
             pred_in[i_pred], A_in[i_pred] = self._model.predict(p_ff, have, H, rows=i_pred)
@@ -297,6 +299,11 @@ class KLTTracker:
         self._streak = np.where(good & anchored, self._streak + 1, 0)
         valid = good & (self._valid | (self._streak >= cfg.reacquire_frames))
         self._coast_frames = np.where(valid & coasting, self._coast_frames + 1, 0)
+        # A template map fitted in the image is kept while the vertex stays anchored with it
+        # (the neighbours' fit was what failed); otherwise the neighbours' fit is carried.
+        if m.refit is not None:
+            self._A_img = valid & anchored & (m.refit | self._A_img)
+            A_fit = np.where(self._A_img[:, None, None], m.A, A_fit)
         self._A_prev = np.where(valid[:, None, None], A_fit, np.nan)
         self._cur_mean = np.where(valid & anchored, m.mean, np.nan)
         self._cur_std = np.where(valid & anchored, m.std, np.nan)
