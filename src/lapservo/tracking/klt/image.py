@@ -91,6 +91,33 @@ def search_templates(
     return out
 
 
+def roi_around(
+    points: np.ndarray, margin_px: float, w: int, h: int, align: int = 1
+) -> tuple[int, int, int, int]:
+    """Smallest window ``(u0, v0, u1, v1)`` (pixels, ``img[v0:v1, u0:u1]``) of a w x h image
+    holding every finite point of ``points`` (N, 2) with ``margin_px`` around it, clipped to
+    the image; ``u0``, ``v0`` rounded down to multiples of ``align`` (so that an image
+    pyramid of the window samples the same grid as the full image's). The whole image when
+    no point is finite.
+
+    OpenCV's LK builds its pyramids and image gradients over the whole image it is given;
+    handing it this window instead makes that work grow with the area the points cover, not
+    with the image size.
+    """
+    P = np.asarray(points, float).reshape(-1, 2)
+    P = P[np.isfinite(P).all(axis=1)]
+    if P.size == 0:
+        return 0, 0, w, h
+    lo = np.floor(P.min(axis=0) - margin_px)
+    hi = np.ceil(P.max(axis=0) + margin_px) + 1
+    u0 = int(np.clip(lo[0], 0, w)) // align * align
+    v0 = int(np.clip(lo[1], 0, h)) // align * align
+    u1, v1 = int(np.clip(hi[0], 0, w)), int(np.clip(hi[1], 0, h))
+    if u1 <= u0 or v1 <= v0:
+        return 0, 0, w, h
+    return u0, v0, u1, v1
+
+
 def in_image(uv: np.ndarray, w: int, h: int, border_px: float = 0.0) -> np.ndarray:
     """(N,) bool: finite points of ``uv`` (N, 2) at least ``border_px`` inside a w x h image."""
     b = border_px

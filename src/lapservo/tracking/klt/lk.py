@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from lapservo.tracking.klt.image import inside_fraction, patch_stats, sample_patches
+from lapservo.tracking.klt.image import inside_fraction, patch_stats, roi_around, sample_patches
 
 if TYPE_CHECKING:
     from lapservo.tracking.klt.templates import Templates
@@ -109,6 +109,15 @@ def _atlas_lk(
     n, q, _ = tiles.shape
     p = q - 2
     half = p // 2
+    # The atlas need only be as large as the window of the image the points can reach (the
+    # LK window around each start, plus its one-level basin): OpenCV's gradient pass over the
+    # atlas then grows with the area the vertices cover, not with the image size.
+    u0, v0, u1, v1 = roi_around(init, p + 2, img.shape[1], img.shape[0])
+    if (v1 - v0) < q or (u1 - u0) < q:  # too small to hold one tile: the whole image
+        u0, v0, u1, v1 = 0, 0, img.shape[1], img.shape[0]
+    o = np.array([u0, v0], np.float32)
+    img = img[v0:v1, u0:u1]
+    init = init - o
     h, w = img.shape
     rows, cols = h // q, w // q
     cap = rows * cols
@@ -139,7 +148,7 @@ def _atlas_lk(
         )
         out[s0 : s0 + m] = nxt.reshape(-1, 2)
         status[s0 : s0 + m] = st_b.ravel()
-    return out, status
+    return out + o, status
 
 
 # --- the refinement ------------------------------------------------------------------------

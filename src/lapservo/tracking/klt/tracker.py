@@ -18,7 +18,14 @@ from lapservo.tracking.klt.geometry import (
     homography_area_ratio,
     homography_jacobian,
 )
-from lapservo.tracking.klt.image import in_image, inside_fraction, ncc, sample_patches, to_gray
+from lapservo.tracking.klt.image import (
+    in_image,
+    inside_fraction,
+    ncc,
+    roi_around,
+    sample_patches,
+    to_gray,
+)
 from lapservo.tracking.klt.reference import AffineReference, Match, match_homography
 from lapservo.tracking.neighbours import tracked_neighbours
 
@@ -367,18 +374,26 @@ class KLTTracker:
         if iv.size == 0:
             return p, ok
         p0 = self._uv[iv]
-        p_init = (p0 + self._vel[iv]).astype(np.float32).reshape(-1, 1, 2)
+        p_init = p0 + self._vel[iv]
+        # Only the window the tracks can reach: the pyramids are built over what LK is given.
+        # The margin covers the LK basin (window at the top level) and the pyramid filters.
+        scale = 2**cfg.max_level
+        h, w = gray.shape
+        u0, v0, u1, v1 = roi_around(
+            np.concatenate([p0, p_init]), (cfg.ff_win_px + 4) * scale, w, h, align=scale
+        )
+        o = np.array([u0, v0], np.float32)
         p1, st, _ = cv2.calcOpticalFlowPyrLK(
-            self._prev_gray,
-            gray,
-            p0.astype(np.float32).reshape(-1, 1, 2),
-            p_init,
+            self._prev_gray[v0:v1, u0:u1],
+            gray[v0:v1, u0:u1],
+            (p0 - o).astype(np.float32).reshape(-1, 1, 2),
+            (p_init - o).astype(np.float32).reshape(-1, 1, 2),
             winSize=(cfg.ff_win_px, cfg.ff_win_px),
             maxLevel=cfg.max_level,
             criteria=self._criteria,
             flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
         )
-        p1 = p1.reshape(-1, 2).astype(float)
+        p1 = p1.reshape(-1, 2).astype(float) + o
         good = (st.ravel() == 1) & np.isfinite(p1).all(axis=1)
         p[iv[good]] = p1[good]
         ok[iv[good]] = True
