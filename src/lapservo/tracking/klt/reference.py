@@ -68,6 +68,7 @@ class AffineReference:
         H: np.ndarray,
         A: np.ndarray,
         known: tuple[np.ndarray, np.ndarray],
+        gray_f: np.ndarray | None = None,
     ) -> Match:
         """Match every vertex in ``gray`` (H, W) uint8, from ``guess`` (N, 2).
 
@@ -75,11 +76,13 @@ class AffineReference:
         ``A`` (N, 2, 2): local affine maps reference -> current (degenerate or mirrored ones
         are replaced by the Jacobian of the homography ``H``); ``known``: mean and std (N,) of
         the current patches where known from last frame (NaN elsewhere; they set the
-        template gains). ``fb`` of the result is the last LK step (small when converged).
+        template gains); ``gray_f``: ``gray`` as float32 if already converted. ``fb`` of the
+        result is the last LK step (small when converged).
         """
         cfg = self.cfg
         tpl = self._templates(guess, H, A)
-        gray_f = gray.astype(np.float32)
+        if gray_f is None:
+            gray_f = gray.astype(np.float32)
         guess = guess.copy()
         h, w = gray.shape
         lost = np.flatnonzero(~have & in_image(guess, w, h, cfg.border_px))
@@ -187,10 +190,12 @@ def match_homography(
     guess: np.ndarray,
     H: np.ndarray,
     cfg: KLTConfig,
+    gray_f: np.ndarray | None = None,
 ) -> Match:
     """LK (OpenCV) of every vertex from the reference image ``ref_gray`` warped by the global
     homography ``H`` into ``gray``, from ``guess`` (N, 2); forward-backward check with
-    ``cfg.fb_check``. No patch statistics (mean, std NaN)."""
+    ``cfg.fb_check``; ``gray_f``: ``gray`` as float32 if already converted. No patch
+    statistics (mean, std NaN)."""
     n = guess.shape[0]
     h, w = gray.shape
     win = (cfg.win_px, cfg.win_px)
@@ -226,6 +231,8 @@ def match_homography(
     lk_ok &= finite
     half = cfg.patch_px // 2
     T_ref = sample_patches(ref_w.astype(np.float32), q, half)
-    scores = ncc(T_ref, sample_patches(gray.astype(np.float32), r, half))
+    if gray_f is None:
+        gray_f = gray.astype(np.float32)
+    scores = ncc(T_ref, sample_patches(gray_f, r, half))
     none = np.full(n, np.nan)
     return Match(r, fb, scores, lk_ok, T_ref, none, none)

@@ -127,11 +127,12 @@ class KLTTracker:
         """Track into ``frame``; returns positions, validity and confidence of every vertex."""
         self._require()
         gray = to_gray(frame_rgb(frame, self._hw))
+        gray_f = gray.astype(np.float32)  # one conversion per frame for every float sampler
         p_ff, ff_ok, have = self._frame_to_frame(gray)
         pr = self._predict(p_ff, ff_ok, have)
-        m = self._refine(gray, pr)
+        m = self._refine(gray, gray_f, pr)
         anchored, jump = self._anchor(pr, m)
-        co = self._coast(gray, pr, m, anchored)
+        co = self._coast(gray, gray_f, pr, m, anchored)
         pos = np.where(anchored[:, None], m.uv, np.where(co.coasting[:, None], pr.p_ff, pr.guess))
         inside = self._in_image(pos)
         coh, area_ratio, good = self._coherence(pos, (anchored | co.coasting) & inside, co)
@@ -205,7 +206,7 @@ class KLTTracker:
         guess = np.clip(guess, -1e4, 1e4)
         return _Prediction(p_ff, ff_ok, have, guess, near, A_in)
 
-    def _refine(self, gray: np.ndarray, pr: _Prediction) -> Match:
+    def _refine(self, gray: np.ndarray, gray_f: np.ndarray, pr: _Prediction) -> Match:
         """Stage 3 (drift control): re-find every vertex against its reference appearance."""
         if self.config.reference == "affine":
             # The gain of a tracked vertex's template comes from its image patch last frame.
@@ -213,8 +214,10 @@ class KLTTracker:
                 np.where(pr.have, self._cur_mean, np.nan),
                 np.where(pr.have, self._cur_std, np.nan),
             )
-            return self._affine.match(gray, pr.guess, pr.have, self._H, pr.A, known)
-        return match_homography(self._ref_gray, gray, self._uv0, pr.guess, self._H, self.config)
+            return self._affine.match(gray, pr.guess, pr.have, self._H, pr.A, known, gray_f)
+        return match_homography(
+            self._ref_gray, gray, self._uv0, pr.guess, self._H, self.config, gray_f
+        )
 
     def _anchor(self, pr: _Prediction, m: Match) -> tuple[np.ndarray, np.ndarray]:
         """Stage 4: reference matches that pass convergence / forward-backward, NCC and a
@@ -234,7 +237,14 @@ class KLTTracker:
         anchored &= jump <= limit
         return anchored, jump
 
-    def _coast(self, gray: np.ndarray, pr: _Prediction, m: Match, anchored: np.ndarray) -> _Coast:
+    def _coast(
+        self,
+        gray: np.ndarray,
+        gray_f: np.ndarray,
+        pr: _Prediction,
+        m: Match,
+        anchored: np.ndarray,
+    ) -> _Coast:
         """Stage 5: coasting. A valid vertex whose reference match fails (strong view change,
         specular highlight) keeps its frame-to-frame track while that track looks like the
         previous frame and the reference NCC there neither falls below ``coast_ncc_min`` nor
@@ -264,7 +274,7 @@ class KLTTracker:
             T_ref = m.T_ref
             ncc_coast[ic] = ncc(
                 T_ref[ic],
-                sample_patches(gray.astype(np.float32), pr.p_ff[ic], T_ref.shape[1] // 2),
+                sample_patches(gray_f, pr.p_ff[ic], T_ref.shape[1] // 2),
             )
         coasting &= (ncc_coast >= cfg.coast_ncc_min) & (
             self._ncc_prev - ncc_coast <= cfg.coast_ncc_drop
