@@ -17,6 +17,7 @@ Metrics files, the Rerun recording, progress and user callbacks are observers of
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,27 @@ FEEDBACK_SERIES = ("fb_vx_mm_s", "fb_vy_mm_s", "fb_vz_mm_s", "fb_wx_deg_s", "fb_
 def _feedback_series(v: np.ndarray) -> dict:
     vals = np.concatenate([v[:3] * 1e3, np.degrees(v[3:])])
     return {k: float(x) for k, x in zip(FEEDBACK_SERIES, vals, strict=True)}
+
+
+@dataclass
+class _FrameState:
+    """What a frame's metrics need, captured before its physics (see ClosedLoop._record)."""
+
+    index: int
+    t_s: float
+    frame: Any
+    track: Any
+    meas: Measurement
+    out: ControlOutput
+    twist: np.ndarray
+    q: np.ndarray
+    ik: Any
+    T_cam: np.ndarray
+    T_ref: np.ndarray
+    V_now: np.ndarray
+    qd: np.ndarray
+    feedback: np.ndarray
+    timings_ms: dict = field(default_factory=dict)
 
 
 class ClosedLoop:
@@ -413,6 +435,11 @@ class ClosedLoop:
         :class:`ControlOutput`. The loop treats it as the controller's twist (speed caps, rate
         limit, plus the reference feed-forward). Decide it from :meth:`sense` /
         :meth:`measurement` of this frame (the Gymnasium environment does)."""
+        return self._record(self._step_state(action_twist))
+
+    def _step_state(self, action_twist: Any = None) -> _FrameState:
+        """:meth:`step` up to its metrics: the stages, the physics, and what the metrics of the
+        frame need (the frame's live state is gone afterwards)."""
         if self.episode is None:
             raise RuntimeError("ClosedLoop.step() before reset()")
         _ep, k, timer = self.episode, self.k, self.timer
@@ -432,15 +459,29 @@ class ClosedLoop:
         with timer("ik"):
             q = self.scene.arm.q(self.scene.data)
             ik = self.ik.step(q, twist, self.dt_frame)
-        with timer("metrics"):
-            V_now = self.scene.liver_surface_vertices_world()
-            metrics, uv_true = self._metrics(frame, track, meas, out, twist, q, T_cam, T_ref, V_now)
+        with timer("metrics"):  # what the metrics need of this frame's live state
+            state = _FrameState(k, t, frame, track, meas, out, twist, q, ik, T_cam, T_ref,
+                                self.scene.liver_surface_vertices_world(),
+                                self.scene.arm.qd(self.scene.data), self.shaper.last.copy())
         with timer("physics"):
             self._advance(ik)
         self.k += 1
+        state.timings_ms = dict(timer.frame_ms)
+        return state
+
+    def _record(self, s: _FrameState) -> FrameRecord:
+        """Frame ``s.index``'s metrics from its state (no live state: any thread, any time after
+        :meth:`_step_state`), as its :class:`FrameRecord`."""
+        t0 = time.perf_counter()
+        metrics, uv_true = self._metrics(s)
+        dt = time.perf_counter() - t0
+        self.timer.add("metrics", dt)
+        timings = dict(s.timings_ms)
+        timings["metrics"] = timings.get("metrics", 0.0) + dt * 1e3
+        tr = s.track
         return FrameRecord(
-            k, t, track.uv_px, track.valid, meas.uv_ref_px, uv_true, out, twist, ik, T_cam,
-            T_ref, metrics, dict(timer.frame_ms), frame, V_now,
+            s.index, s.t_s, tr.uv_px, tr.valid, s.meas.uv_ref_px, uv_true, s.out, s.twist, s.ik,
+            s.T_cam, s.T_ref, metrics, timings, s.frame, s.V_now,
         )
 
     def _measure(self, t, frame, track, T_cam, T_ref) -> tuple[Measurement, np.ndarray]:
@@ -492,12 +533,14 @@ class ClosedLoop:
             )
         return out
 
-    def _metrics(self, frame, track, meas, out, twist, q, T_cam, T_ref, V_now):
-        """This frame's metrics from the ground truth, at the frame time (before its physics)."""
+    def _metrics(self, s: _FrameState):
+        """A frame's metrics from the ground truth, at the frame time (before its physics)."""
         from lapservo.scene.ground_truth import project_vertices
         from lapservo.scene.liver import vertex_normals
         from lapservo.tracking.oracle import surface_points
 
+        frame, track, meas, out, twist, q = s.frame, s.track, s.meas, s.out, s.twist, s.q
+        T_cam, T_ref, V_now = s.T_cam, s.T_ref, s.V_now
         ep, off = self.episode, self.scene.liver_surface_offset_m
         N_now = vertex_normals(V_now, self.scene.liver.faces)
         uv_gt, vis_gt = project_vertices(
@@ -513,12 +556,12 @@ class ClosedLoop:
         m.update(tracked_metrics(track.uv_px, track.valid, uv_gt[ids], vis_gt[ids],
                                  meas.uv_ref_px, view["_both"][ids], ep.roi_tracked))
         m.update(pose_metrics(T_cam, T_ref, rcm_error_m(T_cam, self.R_scope_cv, self.trocar_world)))
-        qd = self.scene.arm.qd(self.scene.data)
+        qd = s.qd
         clearance_m = float(np.min(np.linalg.norm(V_now - T_cam[:3, 3], axis=1)))
         m.update(
             triangles_used=out.n_triangles,
             controller_fallback=float(out.case == "fallback"),
-            **_feedback_series(self.shaper.last),
+            **_feedback_series(s.feedback),
             joint_speed_max_rad_s=float(np.abs(qd).max()),
             joint_limit_violation=float(
                 np.any(q < self.ik.q_lower - 1e-3) or np.any(q > self.ik.q_upper + 1e-3)
@@ -554,18 +597,52 @@ class ClosedLoop:
         self.reset(seed)
         for o in obs:
             o.on_start(self)
+
+        def observe(state: _FrameState) -> None:  # the frame's metrics, then the observers
+            rec = self._record(state)
+            t0 = time.perf_counter()
+            for o in obs:
+                o.on_frame(self, rec)
+            self.timer.add("logging", time.perf_counter() - t0, new_frame=True)
+
+        # With run.observer_thread, frame k's metrics and observers run on a second thread
+        # while frame k + 1 is stepped (one frame in flight: the order and the memory bounded).
+        pool = None
+        if self.cfg.run.observer_thread:
+            from concurrent.futures import ThreadPoolExecutor
+
+            pool = ThreadPoolExecutor(1, thread_name_prefix="lapservo-observers")
+            import sys
+
+            switch = sys.getswitchinterval()
+            sys.setswitchinterval(2e-4)  # the stepping gets the GIL back soon after a C call
+        pending = None
         self.t_start = time.perf_counter()  # wall clock of the stepping (observers set up)
         error: BaseException | None = None
         try:
             while not self.done:
-                rec = self.step()
-                with self.timer("logging"):
-                    for o in obs:
-                        o.on_frame(self, rec)
+                state = self._step_state()
+                if pool is None:
+                    observe(state)
+                    continue
+                if pending is not None:
+                    pending.result()  # frame k - 1 observed (re-raises its error here)
+                pending = pool.submit(observe, state)
+            if pending is not None:
+                pending, p = None, pending
+                p.result()
         except BaseException as e:
             error = e
             raise
         finally:
+            if pending is not None:  # the frame in flight is observed before the end
+                try:
+                    pending.result()
+                except BaseException as e:  # noqa: BLE001 - the first error is the one raised
+                    error = error or e
+            if pool is not None:
+                pool.shutdown(wait=True)
+                sys.setswitchinterval(switch)
             end_error: BaseException | None = None
             for o in obs:  # every observer is ended (the recording finalised) whatever fails
                 try:

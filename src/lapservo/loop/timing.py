@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from contextlib import contextmanager
 
@@ -18,6 +19,7 @@ class StageTimer:
         self.frame_ms: dict[str, float] = {}
         self.total_s = {s: 0.0 for s in stages}
         self.count = {s: 0 for s in stages}
+        self._lock = threading.Lock()  # totals are also added from the observer thread
 
     def start_frame(self) -> None:
         self.frame_ms = {}
@@ -32,8 +34,17 @@ class StageTimer:
         finally:
             dt = time.perf_counter() - t0
             self.frame_ms[stage] = self.frame_ms.get(stage, 0.0) + dt * 1e3
-            self.total_s[stage] += dt
-            self.count[stage] += 1
+            with self._lock:
+                self.total_s[stage] += dt
+                self.count[stage] += 1
+
+    def add(self, stage: str, dt_s: float, new_frame: bool = False) -> None:
+        """Add wall time measured elsewhere (another thread) to the run's totals of a stage;
+        ``new_frame``: it is the stage's whole time of one more frame (else more of a frame
+        already counted)."""
+        with self._lock:
+            self.total_s[stage] += dt_s
+            self.count[stage] += int(new_frame)
 
     def mean_ms(self) -> dict[str, float | None]:
         """Mean wall time per frame of each stage (ms; None if it never ran)."""
