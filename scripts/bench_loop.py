@@ -34,6 +34,7 @@ import cv2, numpy as np
 cv2.setNumThreads(1)
 w, h, secs, record = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.argv[4] == "1"
 scene = sys.argv[5] if len(sys.argv) > 5 else ""
+extra = json.loads(sys.argv[6]) if len(sys.argv) > 6 else []
 with tempfile.TemporaryDirectory() as tmp:
     out = Path(tmp) if record else None
     try:
@@ -41,7 +42,7 @@ with tempfile.TemporaryDirectory() as tmp:
         from lapservo.config import config_from_dict, load_config
         from lapservo.loop import run_closed_loop
         sets = [f"render.width={w}", f"render.height={h}", f"run.seconds={secs}",
-                f"recording.enabled={'true' if record else 'false'}"]
+                f"recording.enabled={'true' if record else 'false'}", *extra]
         if scene:
             from lapservo.resources import scene_path
             cfg = load_config(scene_path(scene), sets)
@@ -61,16 +62,19 @@ import lapservo
 print(json.dumps({"rtf": res.metrics["real_time_factor"], "frames": res.frames,
     "lapservo_file": lapservo.__file__,
     "roi_view_error_px": res.metrics["roi_view_error_px"]["mean"],
-    "stages_ms": {st: float(np.median(s[f"t_{st}_ms"])) for st in stages}}))
+    "stages_ms": {st: float(np.median(s[f"t_{st}_ms"])) for st in stages},
+    "stage_mean_ms": res.metrics.get("stage_time_ms", {})}))
 """
 
 
-def run_once(src: Path, w: int, h: int, seconds: float, record: bool, scene: str = "") -> dict:
+def run_once(src: Path, w: int, h: int, seconds: float, record: bool, scene: str = "",
+             sets: tuple = ()) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src / "src"), OPENBLAS_NUM_THREADS="1",
                OMP_NUM_THREADS="1", OPENCV_FOR_THREADS_NUM="1")
     env.setdefault("MUJOCO_GL", "egl")
     p = subprocess.run(
-        [sys.executable, "-c", _RUN, str(w), str(h), str(seconds), "1" if record else "0", scene],
+        [sys.executable, "-c", _RUN, str(w), str(h), str(seconds), "1" if record else "0", scene,
+         json.dumps(list(sets))],
         env=env, capture_output=True, text=True, timeout=1800, cwd=str(src),
     )
     if p.returncode != 0:
@@ -85,17 +89,26 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline", type=Path, default=None, help="another lapservo checkout")
     ap.add_argument("--sizes", default="320x240,640x480")
     ap.add_argument("--scenes", default="", help="scene files to compare (this code only)")
+    ap.add_argument("--vary", default="", metavar="KEY=V1,V2",
+                    help="compare values of one config key (this code, the demo or --scenes' first)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override for every run (repeatable)")
     ap.add_argument("--record", choices=("no", "yes", "both"), default="both")
     ap.add_argument("--out", type=Path, default=Path("out/bench_loop.json"))
     args = ap.parse_args(argv)
-    if args.scenes and args.baseline is not None:
-        ap.error("--scenes and --baseline do not go together (one comparison at a time)")
-    if args.scenes:  # (label, source checkout, scene)
-        variants = [(sc, HERE, sc) for sc in args.scenes.split(",")]
+    if sum(map(bool, (args.scenes and "," in args.scenes, args.baseline, args.vary))) > 1:
+        ap.error("one comparison at a time: --scenes A,B, --baseline or --vary")
+    sets = tuple(args.set)
+    if args.vary:  # (label, source checkout, scene, overrides)
+        key, _, vals = args.vary.partition("=")
+        scene = args.scenes.split(",")[0] if args.scenes else ""
+        variants = [(f"{key}={v}", HERE, scene, (*sets, f"{key}={v}")) for v in vals.split(",")]
+    elif args.scenes:
+        variants = [(sc, HERE, sc, sets) for sc in args.scenes.split(",")]
     else:
-        variants = [("this", HERE, "")]
+        variants = [("this", HERE, "", sets)]
         if args.baseline is not None:
-            variants.append(("baseline", args.baseline.resolve(), ""))
+            variants.append(("baseline", args.baseline.resolve(), "", sets))
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]
     records = {"no": (False,), "yes": (True,), "both": (False, True)}[args.record]
     rows = []
@@ -103,8 +116,8 @@ def main(argv=None) -> int:
         for record in records:
             runs: dict = {v[0]: [] for v in variants}
             for _ in range(args.repeats):
-                for name, src, scene in variants:  # alternate: the machine's drift hits all
-                    runs[name].append(run_once(src, w, h, args.seconds, record, scene))
+                for name, src, scene, ov in variants:  # alternate: the drift hits all alike
+                    runs[name].append(run_once(src, w, h, args.seconds, record, scene, ov))
             for name, rs in runs.items():
                 stages = sorted({st for r in rs for st in r["stages_ms"]})
                 rows.append({
@@ -120,10 +133,13 @@ def main(argv=None) -> int:
                         st: float(np.median([r["stages_ms"].get(st, np.nan) for r in rs]))
                         for st in stages
                     },
+                    "logging_ms_mean_median": float(np.median(
+                        [(r.get("stage_mean_ms") or {}).get("logging") or 0.0 for r in rs])),
                 })
     print(f"{'code':>9} {'res':>8} {'rec':>5} {'RTF':>6}  stages (median ms/frame)")
     for r in rows:
         st = " ".join(f"{k} {v:.2f}" for k, v in r["stages_ms_median"].items())
+        st += f" logging {r['logging_ms_mean_median']:.2f}"
         print(f"{r['code']:>9} {r['resolution']:>8} {str(r['record']):>5} {r['rtf_median']:6.2f}  {st}")
     ref = variants[-1][0] if args.baseline is not None else variants[0][0]
     if len(variants) > 1:
