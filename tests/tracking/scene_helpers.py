@@ -13,7 +13,8 @@ from lapservo.trajectory import RCMFrame, RCMPose, Trajectory
 
 
 class SceneRun:
-    """Liver scene with the mocap scope; optional camera circle and instrument sweep."""
+    """Liver scene with the mocap scope; optional camera circle, instrument sweep and
+    retraction (``retraction``: a [retraction] table, enabled; the scene drives the probe)."""
 
     def __init__(
         self,
@@ -23,16 +24,17 @@ class SceneRun:
         height: int = 240,
         circle_m: float = 0.0,
         circle_s: float = 20.0,
+        retraction: dict | None = None,
     ) -> None:
-        cfg = from_dict(
-            SceneConfig,
-            {
-                "arm": {"kind": "free"},
-                "liver": {"target_vertices": liver_vertices},
-                "breathing": {"enabled": breathing},
-                "render": {"width": width, "height": height},
-            },
-        )
+        cfg_d = {
+            "arm": {"kind": "free"},
+            "liver": {"target_vertices": liver_vertices},
+            "breathing": {"enabled": breathing},
+            "render": {"width": width, "height": height},
+        }
+        if retraction is not None:
+            cfg_d["retraction"] = {"enabled": True, **retraction}
+        cfg = from_dict(SceneConfig, cfg_d)
         self.scene = sc = build_scene(cfg)
         self.m, self.d = sc.model, sc.data
         self.scope = int(sc.model.body_mocapid[sc.model.body("scope").id])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scene_helpers import SceneRun
 
-from lapservo.tracking import KLTTracker, OracleTracker, select_vertices
+from lapservo.tracking import KLTConfig, KLTTracker, OracleTracker, select_vertices
 
 
 def _register(run: SceneRun, count: int = 150):
@@ -110,3 +110,56 @@ def test_ids_not_in_the_liver_mesh(static_run):
     oracle = OracleTracker(sc.liver_surface_vertices_world, sc.liver_surface_offset_m)
     with pytest.raises(ValueError, match="not in the mesh"):
         oracle.register(f0, np.array([n + 5]), None, sc.liver.faces)
+
+
+@pytest.fixture(scope="module")
+def dimple_640():
+    """640x480 frames of the combined scene while the probe pushes its 22 mm dimple (ramp
+    1 s, hold 1 s) with breathing and the camera circling: the part of the benchmark where
+    the vertices are lost. The benchmark's liver (20k vertices) and 300 tracked vertices."""
+    run = SceneRun(
+        breathing=True,
+        liver_vertices=20000,
+        width=640,
+        height=480,
+        circle_m=0.01,
+        circle_s=8.0,
+        retraction={"start_s": 0.0, "ramp_s": 1.0, "hold_s": 1.0, "release_s": 1.0},
+    )
+    f0, ids, uv0, _, oracle, nodepth = _register(run, count=300)
+    frames, truth = [], []
+    for _ in range(60):
+        f = run.advance()
+        gt, gt_nd = oracle.update(f), nodepth.update(f)
+        frames.append(f)
+        truth.append((gt, gt_nd.valid & ~gt.valid))
+    return run.scene, f0, ids, uv0, frames, truth
+
+
+def _score(dimple, cfg):
+    sc, f0, ids, uv0, frames, truth = dimple
+    klt = KLTTracker(cfg)
+    klt.register(f0, ids, uv0, sc.liver.faces)
+    errs, n_vis, n_vis_valid, hidden_valid, n_hidden = [], 0, 0, 0, 0
+    for f, (gt, hidden) in zip(frames, truth, strict=True):
+        res = klt.update(f)
+        errs.append(np.linalg.norm(res.uv_px - gt.uv_px, axis=1)[res.valid])
+        n_vis += int(gt.valid.sum())
+        n_vis_valid += int((gt.valid & res.valid).sum())
+        n_hidden += int(hidden.sum())
+        hidden_valid += int((hidden & res.valid).sum())
+    return np.concatenate(errs), n_vis_valid / n_vis, n_hidden, hidden_valid
+
+
+def test_retraction_dimple_at_640x480_stays_tracked_and_accurate(dimple_640):
+    err, valid, n_hidden, hidden_valid = _score(dimple_640, KLTConfig())
+    # The hardest 2 s of the benchmark (the whole 20 s run reaches >= 97 %): in the dimple the
+    # neighbours' affine maps are off, and the affine re-fit of the templates keeps them.
+    assert valid >= 0.955
+    assert np.median(err) < 0.1 and np.percentile(err, 95) < 2.0
+    assert (err > 3.0).mean() < 0.01
+    assert n_hidden > 100 and hidden_valid == 0  # the paddle hides vertices; none reported
+    # Without the re-fit clearly fewer stay valid, at the same accuracy.
+    err0, valid0, _, hidden_valid0 = _score(dimple_640, KLTConfig(affine_fit_iters=0))
+    assert valid0 <= valid - 0.01
+    assert np.median(err) < np.median(err0) + 0.01 and hidden_valid0 == 0

@@ -29,6 +29,8 @@ class KLTDiagnostics:
     jump_px: np.ndarray
     #: The reference match passed its checks (convergence, NCC, jump).
     anchored: np.ndarray
+    #: The template's affine map was re-fitted in the image this frame (affine mode).
+    refit: np.ndarray
     #: Valid on the frame-to-frame track alone this frame.
     coasting: np.ndarray
     #: NCC of the reference template at the coasting position (-1 where not coasting).

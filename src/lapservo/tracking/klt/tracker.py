@@ -148,6 +148,7 @@ class KLTTracker:
                 ncc_ff=co.ncc_ff,
                 jump_px=jump,
                 anchored=anchored,
+                refit=m.refit if m.refit is not None else np.zeros_like(anchored),
                 coasting=co.coasting & valid,
                 ncc_coast=co.ncc_coast,
                 inside=inside,
@@ -292,9 +293,7 @@ class KLTTracker:
         """
         cfg = self.config
         coh_px = cfg.coherence_max_px * self._hw[1] / cfg.reference_width_px
-        coh = coherence_check(
-            self._uv0, pos, self._nbrs, cand, self._H, coh_px, model=self._model
-        )
+        coh = coherence_check(self._uv0, pos, self._nbrs, cand, self._H, coh_px, model=self._model)
         area_ratio = coh.det / homography_area_ratio(self._H, self._uv0)
         flat = area_ratio < cfg.min_area_ratio  # NaN -> False: cannot judge, keep
         good = cand & coh.coherent & ~flat & ~(co.coasting & ~np.isfinite(coh.resid))
