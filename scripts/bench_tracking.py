@@ -11,7 +11,10 @@ Measured:
 - fraction of truly visible vertices reported valid; fraction of valid points wrong by > 3 px;
 - occlusion by the instrument (the retraction probe): vertex-frames hidden by it, the share
   flagged invalid, and the delay until a vertex is valid again once uncovered;
-- time per ``update`` for 100, 300 and 1000 vertices at 320x240 on one OpenCV thread.
+- time per ``update`` for 100, 300 and 1000 vertices at 320x240 on one OpenCV thread;
+- time per ``update`` for 300 vertices at 320x240 against 640x480 in one run, frame by frame
+  alternating between the sizes (medians of wall-clock and of the thread's CPU time, the
+  ratio 640/320).
 
 Prints a table, writes JSON (``--json``) and a Markdown table (``--md``).
 
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -271,6 +275,82 @@ def run_timing(
     return out
 
 
+def run_size_timing(
+    sizes: list[str],
+    count: int,
+    n_frames: int,
+    liver_vertices: int,
+    cfg: KLTConfig,
+    passes: int = 5,
+    path_s: float = 20.0,
+) -> dict:
+    """ms per update for ``count`` vertices at each of ``sizes`` ("WxH"), in one run.
+
+    Breathing frames on the accuracy runs' camera path are pre-rendered at every size; each
+    pass registers one tracker per size and then updates them frame by frame, alternating
+    the order, so that the machine's drift and load hit every size alike. Reported per size:
+    the median and p90 wall-clock time and the median CPU time of the calling thread
+    (``time.thread_time``: less sensitive to other processes on a shared machine) over all
+    frames of all passes (the first 3 of each pass left out), and the mean number of valid
+    vertices; and the ratios of the medians to the first size's.
+    """
+    runs = {}
+    for size in sizes:
+        w, h = (int(v) for v in size.lower().split("x"))
+        run = FreeCameraRun("breathing", w, h, liver_vertices, max(path_s, n_frames / 30.0))
+        sc = run.scene
+        f0 = run.render()
+        ids, uv0 = select_vertices(
+            sc.liver_surface_vertices_world(), sc.liver.faces, f0, count, sc.liver_surface_offset_m
+        )
+        frames = [run.advance() for _ in range(n_frames)]
+        runs[size] = (f0, ids, uv0, sc.liver.faces, frames)
+    wall = {s: [] for s in sizes}
+    cpu = {s: [] for s in sizes}
+    n_valid = {s: [] for s in sizes}
+    load_before = os.getloadavg()
+    for _ in range(passes):
+        trackers = {}
+        for size, (f0, ids, uv0, faces, _) in runs.items():
+            trackers[size] = KLTTracker(cfg)
+            trackers[size].register(f0, ids, uv0, faces)
+        for k in range(n_frames):
+            for size in sizes if k % 2 == 0 else sizes[::-1]:
+                frame = runs[size][4][k]
+                c0 = time.thread_time()
+                t0 = time.perf_counter()
+                res = trackers[size].update(frame)
+                dt = time.perf_counter() - t0
+                dc = time.thread_time() - c0
+                if k >= 3:
+                    wall[size].append(1e3 * dt)
+                    cpu[size].append(1e3 * dc)
+                    n_valid[size].append(int(res.valid.sum()))
+    out = {
+        "vertices": count,
+        "frames": n_frames,
+        "passes": passes,
+        "load_average_1min": [load_before[0], os.getloadavg()[0]],
+        "sizes": [],
+    }
+    for size in sizes:
+        out["sizes"].append(
+            {
+                "size": size,
+                "tracked": int(len(runs[size][1])),
+                "valid_mean": float(np.mean(n_valid[size])),
+                "ms_median": float(np.median(wall[size])),
+                "ms_p90": float(np.percentile(wall[size], 90)),
+                "cpu_ms_median": float(np.median(cpu[size])),
+            }
+        )
+    base = out["sizes"][0]
+    for r in out["sizes"]:
+        r["ratio"] = r["ms_median"] / base["ms_median"]
+        r["cpu_ratio"] = r["cpu_ms_median"] / base["cpu_ms_median"]
+    return out
+
+
 def _pct(x):
     return "-" if x is None else f"{100 * x:.1f}%"
 
@@ -279,7 +359,7 @@ def _fmt(x, nd=3):
     return "-" if x is None else (f"{x:.{nd}f}" if isinstance(x, float) else str(x))
 
 
-def markdown(results: list, timing: list, meta: dict) -> str:
+def markdown(results: list, timing: list, meta: dict, size_timing: dict | None = None) -> str:
     lines = [
         "# Tracking benchmark (scripts/bench_tracking.py)",
         "",
@@ -317,10 +397,31 @@ def markdown(results: list, timing: list, meta: dict) -> str:
                 f"| {t['tracked']} | {t['valid_mean']:.0f} | {t['ms_median']:.2f} | "
                 f"{t['ms_p90']:.2f} | {t['ms_best_pass_median']:.2f} |"
             )
+    if size_timing:
+        st = size_timing
+        la = st["load_average_1min"]
+        lines += [
+            "",
+            f"{st['vertices']} vertices, {st['frames']} breathing frames x {st['passes']} "
+            "passes, the sizes alternating frame by frame (one run; load average "
+            f"{la[0]:.1f} -> {la[1]:.1f} on {os.cpu_count()} cores):",
+            "",
+            "| size | tracked | valid (mean) | ms/frame median | p90 | CPU ms median | "
+            "ratio (wall) | ratio (CPU) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in st["sizes"]:
+            lines.append(
+                f"| {r['size']} | {r['tracked']} | {r['valid_mean']:.0f} | "
+                f"{r['ms_median']:.2f} | {r['ms_p90']:.2f} | {r['cpu_ms_median']:.2f} | "
+                f"{r['ratio']:.3f} | {r['cpu_ratio']:.3f} |"
+            )
     lines += [
         "",
         "Goals (320x240): median < 0.5 px, p95 < 2 px, >= 95% of visible valid, "
-        "< 1% of valid wrong by > 3 px, < 5 ms/frame for 300 vertices on one core.",
+        "< 1% of valid wrong by > 3 px, < 5 ms/frame for 300 vertices on one core. "
+        "(640x480): >= 97% of visible valid, median < 0.1 px, at most 1.3x the 320x240 "
+        "time per frame for 300 vertices.",
         "",
     ]
     return "\n".join(lines)
@@ -348,15 +449,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timing-counts", nargs="*", type=int, default=[100, 300, 1000])
     ap.add_argument("--timing-frames", type=int, default=90)
     ap.add_argument(
+        "--size-timing",
+        nargs="*",
+        default=["320x240", "640x480"],
+        help="sizes of the same-run time comparison (300 vertices; ratios to the first); "
+        "none: skip it",
+    )
+    ap.add_argument("--size-timing-passes", type=int, default=5)
+    ap.add_argument(
         "--timing-only",
         action="store_true",
-        help="only the ms/frame table (the accuracy results already in --json are kept)",
+        help="only the ms/frame tables (the accuracy results already in --json are kept)",
     )
     ap.add_argument("--json", default="docs/bench_tracking.json")
     ap.add_argument("--md", default="docs/bench_tracking.md")
     args = ap.parse_args(argv)
     if args.quick:
         args.duration, args.sizes, args.timing_frames = 3.0, ["320x240"], 30
+        args.size_timing_passes = 2
     cv2.setNumThreads(1)
     cfg = KLTConfig()
     results = []
@@ -387,10 +497,27 @@ def main(argv: list[str] | None = None) -> int:
             f"{t['ms_p90']:.2f} p90",
             flush=True,
         )
+    size_timing = None
+    if args.size_timing:
+        size_timing = run_size_timing(
+            args.size_timing,
+            300,
+            args.timing_frames,
+            args.liver_vertices,
+            cfg,
+            passes=args.size_timing_passes,
+        )
+        for r in size_timing["sizes"]:
+            print(
+                f"size timing {r['size']:>8s}: {r['ms_median']:.2f} ms median "
+                f"({r['cpu_ms_median']:.2f} CPU), ratio {r['ratio']:.3f} "
+                f"(CPU {r['cpu_ratio']:.3f})",
+                flush=True,
+            )
     meta = {
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "machine": f"{platform.machine()} {platform.processor() or ''} "
-        f"({__import__('os').cpu_count()} cores)".strip(),
+        f"({os.cpu_count()} cores)".strip(),
         "opencv": cv2.__version__,
         "duration_s": args.duration,
         "config": KLTConfig().__dict__,
@@ -398,12 +525,20 @@ def main(argv: list[str] | None = None) -> int:
     }
     if previous_meta is not None:
         meta["accuracy_date"] = previous_meta.get("accuracy_date", previous_meta.get("date"))
-    md = markdown(results, timing, meta)
+    md = markdown(results, timing, meta, size_timing)
     print(md)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(
-            json.dumps({"meta": meta, "accuracy": results, "timing": timing}, indent=1)
+            json.dumps(
+                {
+                    "meta": meta,
+                    "accuracy": results,
+                    "timing": timing,
+                    "size_timing": size_timing,
+                },
+                indent=1,
+            )
         )
     if args.md:
         Path(args.md).parent.mkdir(parents=True, exist_ok=True)
