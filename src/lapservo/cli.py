@@ -34,6 +34,7 @@ _BENCHES = {
     "tracking": "bench_tracking.py",
     "ik": "bench_ik.py",
     "loop": "bench_loop.py",
+    "growth": "bench_growth.py",
 }
 SUMMARY_KEYS = (
     "roi_view_error_px",
