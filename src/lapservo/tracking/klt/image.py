@@ -4,6 +4,8 @@ template search. Pixels; (u, v) = (column, row)."""
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 
@@ -105,14 +107,20 @@ def roi_around(
     with the image size.
     """
     P = np.asarray(points, float).reshape(-1, 2)
-    P = P[np.isfinite(P).all(axis=1)]
-    if P.size == 0:
+    if P.shape[0] == 0:
         return 0, 0, w, h
-    lo = np.floor(P.min(axis=0) - margin_px)
-    hi = np.ceil(P.max(axis=0) + margin_px) + 1
-    u0 = int(np.clip(lo[0], 0, w)) // align * align
-    v0 = int(np.clip(lo[1], 0, h)) // align * align
-    u1, v1 = int(np.clip(hi[0], 0, w)), int(np.clip(hi[1], 0, h))
+    lo, hi = P.min(axis=0), P.max(axis=0)  # NaN or inf if any point is not finite
+    if not (math.isfinite(lo.sum()) and math.isfinite(hi.sum())):
+        P = P[np.isfinite(P).all(axis=1)]
+        if P.size == 0:
+            return 0, 0, w, h
+        lo, hi = P.min(axis=0), P.max(axis=0)
+    # Python scalars from here: numpy's per-call overhead dominates at this size.
+    (lu, lv), (hu, hv) = lo.tolist(), hi.tolist()
+    u0 = min(max(math.floor(lu - margin_px), 0), w) // align * align
+    v0 = min(max(math.floor(lv - margin_px), 0), h) // align * align
+    u1 = min(max(math.ceil(hu + margin_px) + 1, 0), w)
+    v1 = min(max(math.ceil(hv + margin_px) + 1, 0), h)
     if u1 <= u0 or v1 <= v0:
         return 0, 0, w, h
     return u0, v0, u1, v1
