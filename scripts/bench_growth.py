@@ -427,14 +427,14 @@ def figure(rows: list[dict], path: Path, meta: dict) -> None:
 
     cs = curves(rows)
     sweeps = [s for s in SWEEP_TITLES if any(k[0] == s for k in cs)]
-    fig, axes = plt.subplots(1, len(sweeps), figsize=(5.2 * len(sweeps), 4.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(sweeps), figsize=(5.4 * len(sweeps), 6.0), squeeze=False)
     for ax, sw in zip(axes[0], sweeps, strict=True):
         keys = [k for k in cs if k[0] == sw]
         for j, key in enumerate(keys):
             rs = cs[key]
             ls = "-" if j == 0 else "--"
             xs = [r["x"] for r in rs]
-            tag = "" if key[1] == "default" else f" [{key[1]}]"
+            tag = "" if key[1] == "default" else f", {key[1].split(' ')[0]}"
             tot = [r["total_ms"] for r in rs]
             ax.plot(xs, tot, ls, color="k", lw=2.2, marker="o",
                     label=f"total{tag} (slope {fit_slope(xs, tot):.2f})")
@@ -442,32 +442,39 @@ def figure(rows: list[dict], path: Path, meta: dict) -> None:
                                          strict=True):
                 if np.isfinite(s):
                     ax.annotate(f"{s:.2f}", (math.sqrt(x0 * x1), math.sqrt(y0 * y1)),
-                                textcoords="offset points", xytext=(0, 6 if j == 0 else -12),
-                                ha="center", fontsize=7.5, color="k")
+                                textcoords="offset points", xytext=(0, 7 if j == 0 else -13),
+                                ha="center", fontsize=8, color="k", fontweight="bold")
             for st in MAIN_STAGES:
                 ys = [r["stages_ms"].get(st, float("nan")) for r in rs]
-                if not any(np.isfinite(y) and y > 0.05 * t for y, t in zip(ys, tot, strict=True)):
-                    continue  # below 5 % of the total everywhere: left out
+                if not any(np.isfinite(y) and y > 0.08 * t for y, t in zip(ys, tot, strict=True)):
+                    continue  # below 8 % of the total everywhere: left out
                 ax.plot(xs, ys, ls, color=_COLOURS[st], lw=1.2, marker=".",
                         label=f"{st}{tag} ({fit_slope(xs, ys):.2f})")
         ax.set_xscale("log")
         ax.set_yscale("log")
         plain = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}")
+        ax.yaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
         ax.yaxis.set_major_formatter(plain)
         ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.xaxis.set_major_formatter(plain)
-        ax.set_xlabel(SWEEP_TITLES[sw])
+        ax.set_xlabel(SWEEP_TITLES[sw] + (", measured" if sw == "tracked" else ""))
         ax.set_ylabel("ms per camera frame")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2,
+                  title="stage (fitted slope over the curve)", title_fontsize=7.5)
         if sw == "resolution":
             labels = {r["x"]: r["label"] for k in keys for r in cs[k]}
             ax.set_xticks(sorted(labels))
-            ax.set_xticklabels([labels[x] for x in sorted(labels)], fontsize=7)
-            ax.minorticks_off()
+            ax.set_xticklabels([labels[x] for x in sorted(labels)], fontsize=7.5)
+            ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+        else:
+            ax.xaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    loads = [r["load_1min"] for r in rows if np.isfinite(r.get("load_1min", float("nan")))]
+    load = f"load {min(loads):.1f}-{max(loads):.1f}" if loads else ""
     fig.suptitle(f"lapservo closed loop: cost growth (combined scene, {meta['seconds']:g} s runs, "
-                 f"median of {meta['repeats']}, load {meta['load_start'][0]:.2f}; numbers on the "
-                 "total: local slope d log t / d log x)", fontsize=9)
+                 f"median of {meta['repeats']}, {load} on {meta.get('cpus', '?')} cores; bold: "
+                 "local slope d log t / d log x of the total)", fontsize=9.5)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_save_figure(fig, path, dpi=110)
@@ -552,7 +559,20 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=HERE / "docs/data/bench_growth.json")
     ap.add_argument("--md", type=Path, default=HERE / "docs/data/bench_growth.md")
     ap.add_argument("--figure", type=Path, default=HERE / "docs/img/cost_growth.png")
+    ap.add_argument("--replot", action="store_true",
+                    help="no runs: the table and figure again from the JSON at --out")
     args = ap.parse_args(argv)
+    if args.replot:
+        doc = json.loads(args.out.read_text())
+        rows = doc["rows"]
+        doc["fitted_slopes"] = add_slopes(rows)
+        doc["markdown"] = markdown(rows, doc)
+        _write_text(args.out, json.dumps(doc, indent=1, default=float))
+        _write_text(args.md, doc["markdown"])
+        figure(rows, args.figure, doc)
+        print(doc["markdown"])
+        print(f"wrote {args.out}, {args.md}, {args.figure}")
+        return 0
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="bench_growth_") as tmp:
