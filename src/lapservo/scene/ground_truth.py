@@ -49,10 +49,17 @@ def project_vertices(
     P_cam = world_to_camera(T_world_cam, P)
     Z = P_cam[:, 2]
     front = np.isfinite(P_cam).all(axis=1) & (Z > near_m)
+    # camera.project and camera.in_image, inlined (the same operations, fewer temporaries:
+    # this runs on every mesh vertex twice a frame)
+    Pf = P_cam[front]
     uv = np.full((len(P), 2), np.nan)
-    uv[front] = camera.project(P_cam[front])
+    u = camera.fx * (Pf[:, 0] / Pf[:, 2]) + camera.cx
+    v = camera.fy * (Pf[:, 1] / Pf[:, 2]) + camera.cy
+    uv[front, 0] = u
+    uv[front, 1] = v
+    m = float(margin_px)
     visible = front.copy()
-    visible[front] = camera.in_image(uv[front], margin_px)
+    visible[front] = (u >= m) & (u <= camera.width - 1 - m) & (v >= m) & (v <= camera.height - 1 - m)
     if normals_world is not None:
         N = np.asarray(normals_world, dtype=float)
         if N.shape != P.shape:

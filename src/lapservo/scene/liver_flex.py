@@ -243,13 +243,20 @@ class SurfaceField:
     node_body: np.ndarray
     node_local: np.ndarray
 
+    def __post_init__(self) -> None:
+        from scipy.sparse import csr_matrix
+
+        n, k = self.weights.shape
+        W = csr_matrix((self.weights.ravel(), (np.repeat(np.arange(n), k), self.node_ids.ravel())),
+                       shape=(n, len(self.node_body)))
+        object.__setattr__(self, "_W", W)  # (N, n_nodes): ~10x faster than the gather
+
     def vertices_world(self, data, base_body: int) -> np.ndarray:
         """(N, 3) current surface vertices, world frame (float64, from the node bodies)."""
         R = data.xmat[base_body].reshape(3, 3)
-        Xn = data.xpos[self.node_body] + (self.node_local @ R.T) * (
-            self.node_body == base_body
-        )[:, None]
-        return np.einsum("ij,ijk->ik", self.weights, Xn[self.node_ids])
+        pinned = (self.node_body == base_body)[:, None]
+        Xn = data.xpos[self.node_body] + (self.node_local @ R.T) * pinned
+        return np.asarray(self._W @ Xn)
 
     def free_node_weights(self, free_bodies: np.ndarray) -> np.ndarray:
         """(N, K) weight of each free node body (the drivers' ``vertex_node_weights``)."""
