@@ -61,11 +61,12 @@ class RunSection:
         1.0, range=(0.1, 1e4), doc="metrics.json rewritten this often (sim time)"
     )
     observer_thread: bool = param(
-        False,
+        True,
         doc="compute each frame's metrics and feed the observers (metrics.json, recording, "
         "progress, callbacks) on a second thread, one frame behind the stepping, while the "
-        "next frame's physics, render and tracking run: the same numbers, a higher frame rate "
-        "on 2 cores; callbacks then read the record, not the live loop",
+        "next frame's physics, render and tracking run: the same numbers, 11-18 % higher "
+        "frame rate on 2 quiet cores (slower on an overloaded machine); callbacks then read "
+        "the record, not the live loop; sweeps turn it off (one core per run)",
     )
 
 
