@@ -75,6 +75,13 @@ class KLTConfig:
         doc="largest change of a template's affine map by the re-fit (entries of M - I, "
         "relative); larger changes are refused",
     )
+    affine_fit_ncc_min: float = param(
+        0.6,
+        range=(-1.0, 1.0),
+        doc="the affine re-fit is tried only where the translation match reached at least this "
+        "NCC (a wrong shape lowers it; an occluder, a wrong place or weak texture leave "
+        "nothing to re-fit)",
+    )
     ff_win_px: int = param(
         9, range=(5, 51), doc="window of the frame-to-frame LK (odd; its result is a guess)"
     )

@@ -103,8 +103,13 @@ class AffineReference:
         step = np.where(finite, step, np.inf)
         refit = np.zeros(r.shape[0], bool)
         if cfg.affine_fit_iters > 0:
-            fail = ~((step <= cfg.converge_px) & (scores >= cfg.ncc_min))
-            refit = self._refit_shapes(gray_f, np.flatnonzero(fail), r, step, scores, p_mean, p_std)
+            # Where the NCC fell short but not far: a wrong template shape lowers the NCC; an
+            # occluder or a wrong place leave nothing to re-fit (far below), and a patch that
+            # matches but does not converge (weak texture) has no shape error to correct.
+            fail = (scores < cfg.ncc_min) & (scores >= cfg.affine_fit_ncc_min)
+            refit = self._refit_shapes(
+                gray_f, np.flatnonzero(fail), r, step, scores, p_mean, p_std
+            )
         ok = np.isfinite(step) & (step <= cfg.converge_px)
         return Match(r, step, scores, ok, tpl.T, p_mean, p_std, self.tpl_A.copy(), refit)
 
@@ -118,17 +123,20 @@ class AffineReference:
         p_mean: np.ndarray,
         p_std: np.ndarray,
     ) -> np.ndarray:
-        """Affine re-fit of the vertices ``idx`` whose translation match failed (not converged
-        or NCC below ``ncc_min``), in place on the match arrays ``r``, ``step``, ``scores``,
-        ``p_mean``, ``p_std`` (N,) and the template bank.
+        """Affine re-fit of the vertices ``idx`` whose translation match fell short (NCC
+        below ``ncc_min`` but at least ``affine_fit_ncc_min``), in place on the match arrays
+        ``r``, ``step``, ``scores``, ``p_mean``, ``p_std`` (N,) and the template bank.
 
         Where the neighbours' local affine map is off (strong local deformation, neighbours
         lost), the template does not look like the current view even at the right place. The
         patch's shape is then fitted in the image (:func:`refine_affine`, from the translation
-        result); where it converges with NCC >= ``ncc_min`` and changes the template's map by
-        at most ``affine_fit_max`` (entries of ``M - I``), the template is re-warped with the
-        new map ``M @ A`` and the translation refinement rerun with it (the same measurement
-        model as every other vertex). Returns (N,) which vertices were re-fitted.
+        result; a fit whose NCC is still below halfway from ``affine_fit_ncc_min`` to
+        ``ncc_min`` after 3 steps, or below ``ncc_min`` after 5, is abandoned: those that end
+        well are there by then; so is one whose shape goes beyond ``affine_fit_max``); where it converges with NCC >= ``ncc_min`` and
+        changes the template's map by at most ``affine_fit_max`` (entries of ``M - I``), the
+        template is re-warped with the new map ``M @ A`` and the translation refinement rerun
+        with it (the same measurement model as every other vertex). Returns (N,) which vertices were re-fitted (that
+        refinement passing: converged, NCC >= ``ncc_min``).
         """
         cfg = self.cfg
         refit = np.zeros(r.shape[0], bool)
@@ -137,8 +145,16 @@ class AffineReference:
         idx = idx[inside_fraction(r[idx], half + 1, w, h) >= 1.0]
         if idx.size == 0:
             return refit
+        floor = 0.5 * (cfg.affine_fit_ncc_min + cfg.ncc_min)
         c, M, st, sc, _, _ = refine_affine(
-            gray_f, self.tpl, idx, r[idx], cfg.affine_fit_iters, cfg.ref_eps_px
+            gray_f,
+            self.tpl,
+            idx,
+            r[idx],
+            cfg.affine_fit_iters,
+            cfg.ref_eps_px,
+            ((3, floor), (5, cfg.ncc_min)),
+            cfg.affine_fit_max,
         )
         dev = np.abs(M - np.eye(2)).max(axis=(1, 2))
         good = (
@@ -155,7 +171,8 @@ class AffineReference:
         self.tpl_A[sel] = A_new
         uv, st2, sc2, m2, s2 = polish_translation(gray_f, self.tpl, sel, c[good], 3, cfg.ref_eps_px)
         r[sel], step[sel], scores[sel], p_mean[sel], p_std[sel] = uv, st2, sc2, m2, s2
-        refit[sel] = True
+        # Re-fitted: where the translation refinement with the new template then passes.
+        refit[sel] = (st2 <= cfg.converge_px) & (sc2 >= cfg.ncc_min)
         return refit
 
     def _templates(self, guess: np.ndarray, H: np.ndarray, A: np.ndarray) -> Templates:

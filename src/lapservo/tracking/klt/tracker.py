@@ -185,7 +185,8 @@ class KLTTracker:
 
         Lost vertices: guess from tracked neighbours (local affine), else from the nearest
         tracked vertices or the homography. A vertex valid last frame and tracked now keeps
-        the map fitted on its neighbours in last frame's coherence check. Vertices far outside
+        the map fitted on its neighbours in last frame's coherence check, or the one fitted in
+        the image (affine re-fit) if it was anchored with that. Vertices far outside
         the image (by the homography) take the homography's: no measurement can be made there
         and the local fits would be wasted.
         """
