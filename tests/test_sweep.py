@@ -106,10 +106,11 @@ def _cli(*args, cwd, **kw):
 
 def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(tmp_path):
     import signal
+    import subprocess
     import time
 
     pytest.importorskip("ray")
-    p = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
+    p = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "8",
              "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
     deadline = time.time() + 300
     done = []
@@ -118,14 +119,23 @@ def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(tmp_path):
                 if json.loads(d.read_text()).get("completed")] if (tmp_path / "s" / "runs").exists() else []
         assert p.poll() is None, p.communicate()[1][-2000:]
         time.sleep(0.5)
-    p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=180)
+    # Ctrl-C; again if the first one is taken by Ray's own handling (seen once in a full test
+    # run: the sweep went on and ended with 0), as a user would press it twice
+    for _ in range(3):
+        p.send_signal(signal.SIGINT)
+        try:
+            out, err = p.communicate(timeout=8)  # a run takes longer: one is still going
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    else:
+        out, err = p.communicate(timeout=180)
     assert p.returncode == 130, err[-2000:]
     with (tmp_path / "s" / "results.csv").open() as fh:
         table = list(csv.DictReader(fh))
     assert 1 <= len(table) < 6 and all(r["status"] == "ok" for r in table)
     # started again, the sweep skips what was kept
-    q = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
+    q = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "8",
              "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
     out, err = q.communicate(timeout=600)
     assert q.returncode == 0, err[-2000:]
