@@ -96,21 +96,24 @@ def test_sweep_runs_on_ray_resumes_and_reports(ray_local, tmp_path):
 
 
 def _cli(*args, cwd, **kw):
+    import signal
     import subprocess
     import sys
 
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    # Ctrl-C as in a terminal: a test run started in the background (`cmd &` in a script) has
+    # SIGINT ignored, and its children would inherit that
     return subprocess.Popen([sys.executable, "-m", "lapservo.cli", *args], cwd=cwd, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
 
 
 def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(tmp_path):
     import signal
-    import subprocess
     import time
 
     pytest.importorskip("ray")
-    p = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "8",
+    p = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
              "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
     deadline = time.time() + 300
     done = []
@@ -119,23 +122,14 @@ def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(tmp_path):
                 if json.loads(d.read_text()).get("completed")] if (tmp_path / "s" / "runs").exists() else []
         assert p.poll() is None, p.communicate()[1][-2000:]
         time.sleep(0.5)
-    # Ctrl-C; again if the first one is taken by Ray's own handling (seen once in a full test
-    # run: the sweep went on and ended with 0), as a user would press it twice
-    for _ in range(3):
-        p.send_signal(signal.SIGINT)
-        try:
-            out, err = p.communicate(timeout=8)  # a run takes longer: one is still going
-            break
-        except subprocess.TimeoutExpired:
-            continue
-    else:
-        out, err = p.communicate(timeout=180)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=180)
     assert p.returncode == 130, err[-2000:]
     with (tmp_path / "s" / "results.csv").open() as fh:
         table = list(csv.DictReader(fh))
     assert 1 <= len(table) < 6 and all(r["status"] == "ok" for r in table)
     # started again, the sweep skips what was kept
-    q = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "8",
+    q = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
              "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
     out, err = q.communicate(timeout=600)
     assert q.returncode == 0, err[-2000:]
