@@ -430,7 +430,6 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     skin = None
     if mesh_p is not mesh_l:  # the rendered surface: a skin on the same nodes
         skin = liver_flex.add_surface_skin(spec, mesh_l, T_wl, params, "liver_material")
-        node_names, node_local = liver_flex.node_grid(spec)
     with warnings.catch_warnings():
         # the contact flex has no elasticity of its own, by design (the liver flex's cells)
         warnings.filterwarnings("ignore", message=".*liver_collision.* is not rigid")
@@ -461,17 +460,17 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         node_ids, W = deform.vertex_node_weights(model, data, flex_id, off, mesh_w.n_vertices)
     else:
         off = -1
+        node_names, node_local, ids, weights = skin
         surface = liver_flex.SurfaceField(
-            node_ids=skin[1],
-            weights=skin[2],
+            node_ids=ids,
+            weights=weights,
             node_body=np.array([model.body(n).id for n in node_names]),
             node_local=node_local,
         )
         err = np.abs(surface.vertices_world(data, base_body) - mesh_w.vertices).max()
         if err > 1e-9:
             raise RuntimeError(f"the liver's rendered surface is {err:.2g} m off its mesh at rest")
-        node_ids = np.array([b for b in dict.fromkeys(int(b) for b in surface.node_body)
-                             if model.body_jntnum[b] >= 1])
+        node_ids = deform.free_node_bodies(model, surface.node_body)
         W = surface.free_node_weights(node_ids)
     handles = deform.LiverHandles(
         base_mocap=int(model.body_mocapid[base_body]),

@@ -321,6 +321,13 @@ class RegionForce:
             data.xfrc_applied[self.h.node_body_ids, :3] += self.node_force_world
 
 
+def free_node_bodies(model: mujoco.MjModel, node_bodies) -> np.ndarray:
+    """(K,) the distinct node bodies that move (have joints), in order of first appearance; the
+    pinned nodes are the base body, which has none."""
+    return np.asarray([b for b in dict.fromkeys(int(b) for b in node_bodies)
+                       if model.body_jntnum[b] >= 1], dtype=int)
+
+
 def vertex_node_weights(
     model: mujoco.MjModel, data: mujoco.MjData, flex_id: int, vert_offset: int, n_vertices: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -334,7 +341,7 @@ def vertex_node_weights(
     nodes = model.flex_nodebodyid[
         model.flex_nodeadr[flex_id] : model.flex_nodeadr[flex_id] + model.flex_nodenum[flex_id]
     ]
-    free = [b for b in dict.fromkeys(int(b) for b in nodes) if model.body_jntnum[b] >= 1]
+    free = free_node_bodies(model, nodes)
     qpos0 = data.qpos.copy()
     mujoco.mj_kinematics(model, data)
     mujoco.mj_flex(model, data)
@@ -355,4 +362,4 @@ def vertex_node_weights(
     mujoco.mj_kinematics(model, data)
     mujoco.mj_flex(model, data)
     W[np.abs(W) < 1e-9] = 0.0
-    return np.asarray(free, dtype=int), W
+    return free, W

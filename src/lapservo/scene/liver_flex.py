@@ -260,14 +260,8 @@ class SurfaceField:
 
     def free_node_weights(self, free_bodies: np.ndarray) -> np.ndarray:
         """(N, K) weight of each free node body (the drivers' ``vertex_node_weights``)."""
-        col = {int(b): k for k, b in enumerate(free_bodies)}
-        W = np.zeros((len(self.weights), len(free_bodies)))
-        rows = np.repeat(np.arange(len(self.weights)), 8)
-        bodies = self.node_body[self.node_ids].ravel()
-        keep = np.array([int(b) in col for b in bodies])
-        np.add.at(W, (rows[keep], [col[int(b)] for b in bodies[keep]]),
-                  self.weights.ravel()[keep])
-        return W
+        W = self._W.toarray()
+        return np.column_stack([W[:, self.node_body == b].sum(axis=1) for b in free_bodies])
 
 
 def node_grid(spec) -> tuple[list[str], np.ndarray]:
@@ -297,16 +291,15 @@ def add_surface_skin(spec, mesh: LiverMesh, T_world_liver: np.ndarray, params: F
     that it sits where the flex surface would. The ``liver`` flex is hidden (group
     :data:`COLLISION_FLEX_GROUP`).
 
-    Returns (skin name, node ids (N, 8), weights (N, 8)).
+    Returns (node body names (n_nodes,), rest node positions (n_nodes, 3) in the base body's
+    frame, node ids (N, 8), weights (N, 8)): a :class:`SurfaceField` once the body ids are
+    known (the compiled scene checks it reproduces the surface at rest).
     """
     from lapservo.scene.volume import trilinear_weights
 
     names, local = node_grid(spec)
     lo, hi = local.min(axis=0), local.max(axis=0)
     ids, w = trilinear_weights(mesh.vertices, lo, hi, params.cellcount)
-    err = np.abs(np.einsum("ij,ijk->ik", w, local[ids]) - mesh.vertices).max()
-    if err > 1e-9:
-        raise RuntimeError(f"the liver's node grid does not interpolate its surface ({err:.2g} m)")
     for f in spec.flexes:
         if f.name in (FLEX_NAME, COLLISION_FLEX_NAME):
             f.group = COLLISION_FLEX_GROUP
@@ -338,7 +331,7 @@ def add_surface_skin(spec, mesh: LiverMesh, T_world_liver: np.ndarray, params: F
     sk.bindquat = q * len(bones)
     sk.vertid = vertid
     sk.vertweight = vertweight
-    return sk.name, ids, w
+    return names, local, ids, w
 
 
 class SoftBodyError(ValueError):
