@@ -16,6 +16,7 @@ Metrics files, the Rerun recording, progress and user callbacks are observers of
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -612,8 +613,6 @@ class ClosedLoop:
             from concurrent.futures import ThreadPoolExecutor
 
             pool = ThreadPoolExecutor(1, thread_name_prefix="lapservo-observers")
-            import sys
-
             switch = sys.getswitchinterval()
             sys.setswitchinterval(2e-4)  # the stepping gets the GIL back soon after a C call
         pending = None
@@ -628,9 +627,9 @@ class ClosedLoop:
                 if pending is not None:
                     pending.result()  # frame k - 1 observed (re-raises its error here)
                 pending = pool.submit(observe, state)
-            if pending is not None:
-                pending, p = None, pending
-                p.result()
+            last, pending = pending, None
+            if last is not None:
+                last.result()  # the last frame observed (re-raises its error)
         except BaseException as e:
             error = e
             raise
