@@ -29,6 +29,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 from dm_control import mjcf
+from mujoco import rollout as mj_rollout
 
 from lapservo.camera import R_world_mj_from_cv
 from lapservo.config import SceneConfig, load_scene_config, resolve_liver_source
@@ -95,6 +96,8 @@ class Scene:
     probe_mocap: int = -1
     surface: liver_flex.SurfaceField | None = None
     physics_liver: LiverMesh | None = None
+    #: step_many's scratch inputs and rollout runner (made on first use)
+    _inputs: tuple | None = field(default=None, repr=False, compare=False)
 
     @property
     def surface_object(self) -> tuple[int, str]:
@@ -145,15 +148,65 @@ class Scene:
 
     def step(self, q_target=None, qd_target=None) -> None:
         """One physics step: arm command (if given), deformation drivers at the current time."""
+        self._apply_inputs(self.data, float(self.data.time), q_target, qd_target)
+        mujoco.mj_step(self.model, self.data)
+
+    def _apply_inputs(self, data: mujoco.MjData, t: float, q_target, qd_target) -> None:
+        """The inputs of a step at time ``t`` written into ``data``: arm command, drivers."""
         if q_target is not None:
             if self.arm is None:
                 raise ValueError("this scene has no arm (arm.kind = 'free'); q_target not allowed")
-            self.arm.set_command(self.data, q_target, qd_target)
-        self.data.xfrc_applied[self.handles.node_body_ids] = 0.0
-        t = float(self.data.time)
+            self.arm.set_command(data, q_target, qd_target)
+        data.xfrc_applied[self.handles.node_body_ids] = 0.0
         for d in self.drivers:
-            d.apply(self.model, self.data, t)
-        mujoco.mj_step(self.model, self.data)
+            d.apply(self.model, data, t)
+
+    def step_many(self, q_targets=None, qd_target=None, n: int | None = None) -> None:
+        """``n`` physics steps in one MuJoCo call that releases the GIL (``mujoco.rollout``):
+        the same numbers as ``step(q_targets[j], qd_target)`` for j = 0..n-1, bit for bit
+        (tests/scene/test_step_many.py), while other Python threads run (the loop's
+        observers). The drivers are functions of time, so every step's inputs (controls, mocap,
+        applied forces) are written first, then the steps run.
+
+        Args:
+            q_targets: (n, n_joints) arm position targets per step (rad), or None (no command).
+            qd_target: (n_joints,) velocity feed-forward for every step (rad/s), or None.
+            n: number of steps (with ``q_targets``: its length).
+        """
+        m, d = self.model, self.data
+        n = len(q_targets) if q_targets is not None else int(n or 0)
+        if n <= 0:
+            return
+        if self._inputs is None:  # allocated once: scratch data for the inputs, state buffers
+            spec = int(mujoco.mjtState.mjSTATE_USER)
+            self._inputs = (mujoco.MjData(m), spec, mujoco.mj_stateSize(m, spec),
+                            mj_rollout.Rollout(nthread=0))
+        scratch, spec, nin, roller = self._inputs
+        full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        controls = np.empty((1, n, nin))
+        mujoco.mj_getState(m, d, controls[0, 0], spec)
+        mujoco.mj_setState(m, scratch, controls[0, 0], spec)
+        t, dt = float(d.time), m.opt.timestep
+        for j in range(n):  # the same float time as mj_step's d->time += timestep
+            self._apply_inputs(scratch, t, None if q_targets is None else q_targets[j], qd_target)
+            mujoco.mj_getState(m, scratch, controls[0, j], spec)
+            t += dt
+        state0 = np.empty((1, mujoco.mj_stateSize(m, full)))
+        mujoco.mj_getState(m, d, state0[0], full)
+        warnings0 = [(w.number, w.lastinfo) for w in d.warning]
+        t0 = float(d.time)
+        roller.rollout([m], [d], state0, controls, control_spec=spec, skip_checks=True, nstep=n,
+                       initial_warmstart=d.qacc_warmstart[None].copy())
+        # the rollout zeroes the warning counters and stops at a step that raised one: the
+        # counts are added back and the remaining steps run here, as step() would run them
+        done = int(round((float(d.time) - t0) / dt))
+        for w, (num, info) in zip(d.warning, warnings0, strict=True):
+            if num and not w.number:
+                w.lastinfo = info
+            w.number += num
+        for j in range(done, n):
+            mujoco.mj_setState(m, d, controls[0, j], spec)
+            mujoco.mj_step(m, d)
 
     def reset(self) -> None:
         """Back to t = 0: liver at rest, arm at home."""
