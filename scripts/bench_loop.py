@@ -93,6 +93,8 @@ def main(argv=None) -> int:
                     help="compare values of one config key (this code, the demo or --scenes' first)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a config override for every run (repeatable)")
+    ap.add_argument("--this-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a config override for this code's runs only (not --baseline's)")
     ap.add_argument("--record", choices=("no", "yes", "both"), default="both")
     ap.add_argument("--out", type=Path, default=Path("out/bench_loop.json"))
     args = ap.parse_args(argv)
@@ -106,7 +108,7 @@ def main(argv=None) -> int:
     elif args.scenes:
         variants = [(sc, HERE, sc, sets) for sc in args.scenes.split(",")]
     else:
-        variants = [("this", HERE, "", sets)]
+        variants = [("this", HERE, "", (*sets, *args.this_set))]
         if args.baseline is not None:
             variants.append(("baseline", args.baseline.resolve(), "", sets))
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]

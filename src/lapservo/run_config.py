@@ -68,6 +68,14 @@ class RunSection:
         "frame rate on 2 quiet cores (slower on an overloaded machine); callbacks then read "
         "the record, not the live loop; sweeps turn it off (one core per run)",
     )
+    pipeline: bool = param(
+        False,
+        doc="track frame k on a thread of its own while frame k's control, IK and physics and "
+        "frame k+1's render run; needs controller.latency_s of at least one camera period "
+        "(the controller then acts on the track of an earlier frame, as it does without the "
+        "pipeline at that latency: the same numbers, bit for bit) and an image-only tracker "
+        "(klt); docs/benchmarks.md, 'Pipelined tracking'",
+    )
 
 
 @dataclass(frozen=True)

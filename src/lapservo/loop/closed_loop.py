@@ -12,6 +12,12 @@ Each frame (``render.fps_hz``; physics runs at its own step in between):
 
 Metrics files, the Rerun recording, progress and user callbacks are observers of the records
 (:mod:`lapservo.loop.observers`); :meth:`ClosedLoop.run` drives them.
+
+The physics of a frame is one GIL-free MuJoCo call (:meth:`lapservo.scene.compose.Scene.
+step_many`), so the observer thread (``run.observer_thread``) runs meanwhile. With
+``run.pipeline`` the tracker runs in a process of its own (:mod:`lapservo.tracking.remote`):
+frame k is tracked there while this process controls, moves and renders; the controller acts
+on the track of frame k - lag (``controller.latency_s`` >= one frame), as without the pipeline.
 """
 
 from __future__ import annotations
@@ -126,11 +132,37 @@ class ClosedLoop:
         self.caps: ScopeSpeedCaps = cfg.ik.speed_caps  # the one source of the scope caps
         self.shaper = TwistShaper(self.caps, cfg.controller.max_twist_change, self.dt_frame)
         self.latency = LatencyBuffer(int(round(cfg.controller.latency_s / self.dt_frame)))
+        self._remote = None  # run.pipeline: the tracker's process (lapservo.tracking.remote)
+        if cfg.run.pipeline:
+            self._check_pipeline()
         self.timer = StageTimer(STAGES)
         self._rest_geometry()
         self.episode: Episode | None = None
         self.k = 0
         self.n_frames = int(round(cfg.run.seconds / self.dt_frame))
+
+    def _check_pipeline(self) -> None:
+        """``run.pipeline`` needs a lag of one frame or more and a tracker that reads only its
+        frame (the scene moves on while it tracks)."""
+        if self.latency.lag_frames < 1:
+            self.renderer.close()
+            raise ConfigError(
+                f"key 'run.pipeline' = true needs key 'controller.latency_s' >= "
+                f"{self.dt_frame:.3f} (one camera period: the controller acts on the track of an "
+                f"earlier frame while this one is tracked); got {self.cfg.controller.latency_s}"
+            )
+        if not getattr(self.tracker, "image_only", False):
+            self.renderer.close()
+            raise ConfigError(
+                f"key 'run.pipeline' = true needs a tracker that reads only its frame "
+                f"(tracker.kind = 'klt', or a plug-in with image_only = True); "
+                f"{plugin_name(self.tracker)!r} may read the live scene"
+            )
+
+    def _drain_tracking(self) -> None:
+        """Wait for the frames still being tracked (a reset or the end does not use them)."""
+        if self._remote is not None:
+            self._remote.drain()
 
     # ------------------------------------------------------------------ episode
 
@@ -169,6 +201,7 @@ class ClosedLoop:
         moved = self._start_pose(scenario)  # True: the liver is off its rest (breathing phase)
         self.controller.reset()
         self.shaper.reset()
+        self._drain_tracking()
         self.latency.clear()
         self.timer.reset()
         self._sensed = self._meas = None
@@ -196,6 +229,12 @@ class ClosedLoop:
         if hasattr(self.tracker, "set_seed"):
             self.tracker.set_seed(seed)
         self.tracker.register(frame0, ids, uv0, mesh_faces=self.scene.liver.faces)
+        if self.cfg.run.pipeline:  # the registered tracker goes on in its own process
+            if self._remote is None:
+                from lapservo.tracking.remote import TrackerProcess
+
+                self._remote = TrackerProcess()
+            self._remote.load(self.tracker)
         self._frame0 = frame0
         self.k = 0
         info = self._describe(ids, faces, seed)
@@ -413,8 +452,14 @@ class ClosedLoop:
             timer.start_frame()
             with timer("render"):
                 frame = self._frame0 if k == 0 else self.renderer.render(self.scene.data, index=k)
-            with timer("track"):
-                track = self.latency.push(self.tracker.update(frame))
+            if not self.cfg.run.pipeline:
+                with timer("track"):
+                    track = self.latency.push(self.tracker.update(frame))
+            else:  # frame k is tracked on its thread; the controller takes frame k - lag's
+                used = self.latency.push(self._remote.submit(frame))
+                track, dt = used.result()  # done meanwhile (lag >= 1; frame 0 waits for itself)
+                timer.frame_ms["track"] = dt * 1e3  # the tracking time of the track used
+                timer.add("track", dt, new_frame=True)
             self._sensed, self._meas = (k, frame, track), None
         return self._sensed[1], self._sensed[2]
 
@@ -576,8 +621,8 @@ class ClosedLoop:
     def _advance(self, ik) -> None:
         """Physics for one camera period, the arm driven along the IK's joint ramp."""
         scene, dt = self.scene, self.scene.model.opt.timestep
-        for j in range(self.n_sub):
-            scene.step(ik.q_target_at((j + 1) * dt), ik.qd_cmd)
+        q_targets = np.array([ik.q_target_at((j + 1) * dt) for j in range(self.n_sub)])
+        scene.step_many(q_targets, ik.qd_cmd)  # one GIL-free call: the observers run meanwhile
         if not np.isfinite(scene.data.qpos).all():
             raise FloatingPointError(f"simulation diverged (NaN in qpos) at t = {scene.data.time:.3f} s")
 
@@ -653,7 +698,10 @@ class ClosedLoop:
         return self.k
 
     def close(self) -> None:
-        """Free the renderer (the loop cannot step afterwards)."""
+        """Free the renderer and the tracking thread (the loop cannot step afterwards)."""
+        if self._remote is not None:
+            self._remote.close()
+            self._remote = None
         self.renderer.close()
 
     def __enter__(self) -> ClosedLoop:

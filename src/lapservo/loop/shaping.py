@@ -26,6 +26,10 @@ class LatencyBuffer:
         self._buf.append(item)
         return self._buf[0]
 
+    def items(self) -> list:
+        """What the buffer holds, oldest first."""
+        return list(self._buf)
+
     def clear(self) -> None:
         self._buf.clear()
 

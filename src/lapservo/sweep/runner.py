@@ -51,8 +51,10 @@ def run_one(config: dict, seed: int, run_dir: str, labels: dict) -> dict:
     from lapservo.loop import ClosedLoop, run_closed_loop
     from lapservo.scene import build_scene
 
-    # one core per run: the loop's observer thread would only contend with the other workers
-    config = {**config, "run": {**config.get("run", {}), "observer_thread": False}}
+    # one core per run: the loop's observer thread and tracking process would only contend with
+    # the other workers (both give the same numbers without them)
+    config = {**config, "run": {**config.get("run", {}), "observer_thread": False,
+                                "pipeline": False}}
     cfg = config_from_dict(config, f"<sweep run {labels.get('run_id')}>")
     scene_key = json.dumps({k: config.get(k) for k in _SCENE_KEYS}, sort_keys=True)
     loop_cfg = {k: v for k, v in config.items() if k != "run"}

@@ -73,6 +73,11 @@ class NoisyTracker:
         self.config = config or NoiseConfig()
         self._rng = np.random.default_rng(self.config.seed)
 
+    @property
+    def image_only(self) -> bool:
+        """The inner tracker's ``image_only`` (the noise reads only its own stream)."""
+        return bool(getattr(self.inner, "image_only", False))
+
     def set_seed(self, seed: int) -> None:
         """Seed of the noise stream from the next :meth:`register` on (one per episode)."""
         self.config = replace(self.config, seed=int(seed))

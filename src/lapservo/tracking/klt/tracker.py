@@ -56,6 +56,10 @@ class KLTTracker:
             :attr:`last_diagnostics` (None otherwise).
     """
 
+    #: :meth:`update` reads nothing but its frame (``run.pipeline`` may call it on a thread of
+    #: its own while the loop steps the scene)
+    image_only = True
+
     def __init__(self, config: KLTConfig | None = None) -> None:
         self.config = config or KLTConfig()
         self._registered = False
