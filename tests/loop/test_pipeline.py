@@ -70,3 +70,17 @@ def test_a_tracker_error_in_the_process_ends_the_run_and_keeps_the_frames(tmp_pa
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["completed"] is False and "frame 5" in m["error"]
     assert m["frames"] == 6  # frames 0-5 stepped on the tracks of frames 0-4; frame 6 needs 5's
+
+
+class Unpicklable(KLTTracker):
+    """An image-only tracker holding something that does not pickle."""
+
+    def __init__(self):
+        super().__init__()
+        self.hook = lambda: None
+
+
+def test_a_tracker_that_does_not_pickle_is_named():
+    with ClosedLoop(make_cfg(0.2, "run.pipeline=true", LAG), tracker=Unpicklable()) as loop:
+        with pytest.raises(TypeError, match="Unpicklable does not pickle"):
+            loop.reset(0)

@@ -455,7 +455,7 @@ class ClosedLoop:
             if not self.cfg.run.pipeline:
                 with timer("track"):
                     track = self.latency.push(self.tracker.update(frame))
-            else:  # frame k is tracked on its thread; the controller takes frame k - lag's
+            else:  # frame k is tracked in the tracking process; the controller takes k - lag's
                 used = self.latency.push(self._remote.submit(frame))
                 track, dt = used.result()  # done meanwhile (lag >= 1; frame 0 waits for itself)
                 timer.frame_ms["track"] = dt * 1e3  # the tracking time of the track used
@@ -698,7 +698,7 @@ class ClosedLoop:
         return self.k
 
     def close(self) -> None:
-        """Free the renderer and the tracking thread (the loop cannot step afterwards)."""
+        """Free the renderer and the tracking process (the loop cannot step afterwards)."""
         if self._remote is not None:
             self._remote.close()
             self._remote = None

@@ -150,7 +150,13 @@ class TrackerProcess:
     def load(self, tracker: Any) -> None:
         """Ship ``tracker`` (registered, pickled) to the child; the frames after use it."""
         self.drain()
-        self._conn.send(("load", pickle.dumps(tracker, protocol=pickle.HIGHEST_PROTOCOL)))
+        try:
+            blob = pickle.dumps(tracker, protocol=pickle.HIGHEST_PROTOCOL)
+        except (pickle.PicklingError, TypeError, AttributeError) as e:
+            raise TypeError(
+                f"the tracker {type(tracker).__name__} does not pickle, so it cannot run in a "
+                f"process of its own (run.pipeline): {e}") from e
+        self._conn.send(("load", blob))
         p = Pending(self)
         self._unresolved.append(p)
         p.result()
