@@ -84,3 +84,20 @@ def test_a_tracker_that_does_not_pickle_is_named():
     with ClosedLoop(make_cfg(0.2, "run.pipeline=true", LAG), tracker=Unpicklable()) as loop:
         with pytest.raises(TypeError, match="Unpicklable does not pickle"):
             loop.reset(0)
+
+
+def test_a_tracker_class_the_process_cannot_import_is_explained():
+    """A class from a module only this process has (as one defined in a script's __main__)."""
+    import sys
+    import types
+
+    mod = types.ModuleType("lapservo_test_only_here")
+    exec("from lapservo.tracking.klt import KLTTracker\nclass HereOnly(KLTTracker):\n    pass\n",
+         mod.__dict__)
+    sys.modules[mod.__name__] = mod
+    try:
+        with ClosedLoop(make_cfg(0.2, "run.pipeline=true", LAG), tracker=mod.HereOnly()) as loop:
+            with pytest.raises(RuntimeError, match="importable by name"):
+                loop.reset(0)
+    finally:
+        del sys.modules[mod.__name__]

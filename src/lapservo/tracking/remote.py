@@ -64,7 +64,13 @@ def _serve(conn, cv_threads: int) -> None:  # pragma: no cover - runs in the chi
             return
         try:
             if kind == "load":
-                tracker = pickle.loads(msg[1])
+                try:
+                    tracker = pickle.loads(msg[1])
+                except Exception as e:  # noqa: BLE001 - said with what to do about it
+                    raise RuntimeError(
+                        f"the tracking process could not load the tracker ({type(e).__name__}: "
+                        f"{e}); its class must be importable by name, from a module on the "
+                        "import path (not defined in __main__ or in a notebook)") from None
                 reply: Any = None
             elif kind == "update":
                 t0 = time.perf_counter()
