@@ -431,6 +431,8 @@ def test_simulated_arm_tracks_ik_with_rcm_under_1mm(scope_type, timestep_s):
         res = ik.step(q, twist, DT)
         for i in range(n_sub):
             h.set_command(data, res.q_target_at((i + 1) * timestep_s), res.qd_cmd)
+            assert np.array_equal(res.q_targets_at(np.arange(1, n_sub + 1) * timestep_s)[i],
+                                  res.q_target_at((i + 1) * timestep_s))  # the loop's form
             mujoco.mj_step(model, data)
             rcm.append(ik.rcm_error(h.q(data)))
             assert np.all(h.q(data) > ik.q_lower) and np.all(h.q(data) < ik.q_upper)

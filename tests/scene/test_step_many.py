@@ -73,3 +73,13 @@ def test_other_threads_run_while_it_steps():
         t.join()
     assert ran > 1000, ran
 
+
+
+def test_warning_counts_from_before_are_kept():
+    """The rollout zeroes MuJoCo's warning counters; step_many gives them back."""
+    sc = build_scene(_cfg())
+    sc.data.warning.number[2] = 3
+    sc.data.warning.lastinfo[2] = 11
+    sc.step_many(n=5)
+    assert sc.data.warning.number[2] == 3 and sc.data.warning.lastinfo[2] == 11
+    assert sc.data.warning.number.sum() == 3

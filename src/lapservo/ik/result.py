@@ -37,3 +37,8 @@ class IKResult:
         """(6,) position target at ``t`` seconds into the period (linear, clamped to [0, dt])."""
         t = min(max(float(t_since_start_s), 0.0), self.dt)
         return self.q_start + self.qd_cmd * t
+
+    def q_targets_at(self, t_since_start_s: np.ndarray) -> np.ndarray:
+        """(n, 6) :meth:`q_target_at` at each of (n,) times, the same numbers in one array."""
+        t = np.minimum(np.maximum(np.asarray(t_since_start_s, float), 0.0), self.dt)
+        return self.q_start[None, :] + self.qd_cmd[None, :] * t[:, None]

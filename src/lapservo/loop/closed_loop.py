@@ -621,7 +621,7 @@ class ClosedLoop:
     def _advance(self, ik) -> None:
         """Physics for one camera period, the arm driven along the IK's joint ramp."""
         scene, dt = self.scene, self.scene.model.opt.timestep
-        q_targets = np.array([ik.q_target_at((j + 1) * dt) for j in range(self.n_sub)])
+        q_targets = ik.q_targets_at(np.arange(1, self.n_sub + 1) * dt)
         scene.step_many(q_targets, ik.qd_cmd)  # one GIL-free call: the observers run meanwhile
         if not np.isfinite(scene.data.qpos).all():
             raise FloatingPointError(f"simulation diverged (NaN in qpos) at t = {scene.data.time:.3f} s")

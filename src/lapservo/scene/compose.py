@@ -193,17 +193,17 @@ class Scene:
             t += dt
         state0 = np.empty((1, mujoco.mj_stateSize(m, full)))
         mujoco.mj_getState(m, d, state0[0], full)
-        warnings0 = [(w.number, w.lastinfo) for w in d.warning]
+        number0, info0 = d.warning.number.copy(), d.warning.lastinfo.copy()
         t0 = float(d.time)
         roller.rollout([m], [d], state0, controls, control_spec=spec, skip_checks=True, nstep=n,
                        initial_warmstart=d.qacc_warmstart[None].copy())
         # the rollout zeroes the warning counters and stops at a step that raised one: the
         # counts are added back and the remaining steps run here, as step() would run them
         done = int(round((float(d.time) - t0) / dt))
-        for w, (num, info) in zip(d.warning, warnings0, strict=True):
-            if num and not w.number:
-                w.lastinfo = info
-            w.number += num
+        if number0.any():
+            keep = (number0 > 0) & (d.warning.number == 0)
+            d.warning.lastinfo[keep] = info0[keep]
+            d.warning.number[:] += number0
         for j in range(done, n):
             mujoco.mj_setState(m, d, controls[0, j], spec)
             mujoco.mj_step(m, d)
