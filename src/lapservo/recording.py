@@ -84,13 +84,10 @@ def _weight_colors(w: np.ndarray) -> np.ndarray:
 
 
 def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """(N, 3) unit area-weighted vertex normals of a triangle mesh (float32)."""
-    V = np.asarray(V, np.float64)
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    idx = np.asarray(F, np.intp).ravel()
-    N = np.stack([np.bincount(idx, np.repeat(n[:, c], 3), minlength=len(V)) for c in range(3)], 1)
-    N /= np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
-    return N.astype(np.float32)
+    """(N, 3) float32 unit area-weighted vertex normals (:func:`lapservo.scene.liver.vertex_normals`)."""
+    from lapservo.scene.liver import vertex_normals
+
+    return vertex_normals(np.asarray(V, np.float64), F).astype(np.float32)
 
 
 def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:

@@ -18,17 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from lapservo.scene.liver import vertex_normals
 from lapservo.tracking.base import TrackResult, check_registration
-
-
-def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """(N, 3) unit area-weighted vertex normals of an outward-oriented mesh."""
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    vn = np.zeros_like(V)
-    for k in range(3):
-        np.add.at(vn, F[:, k], fn)
-    norm = np.linalg.norm(vn, axis=1, keepdims=True)
-    return vn / np.maximum(norm, 1e-12)
 
 
 def surface_points(
@@ -96,7 +87,7 @@ class OracleTracker:
         P = V[self._ids]
         normals = None
         if self._faces is not None:
-            normals = _vertex_normals(V, self._faces)[self._ids]
+            normals = vertex_normals(V, self._faces)[self._ids]
             P = surface_points(P, normals, self.surface_offset_m)
         depth = getattr(frame, "depth_m", None) if self.use_depth else None
         uv, visible = project_vertices(

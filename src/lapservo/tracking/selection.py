@@ -14,7 +14,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from lapservo.tracking.oracle import _vertex_normals, surface_points
+from lapservo.scene.liver import vertex_normals
+from lapservo.tracking.oracle import surface_points
 
 
 def farthest_point_subset(
@@ -96,7 +97,7 @@ def select_vertices(
     ids = np.arange(V.shape[0]) if candidate_ids is None else np.asarray(candidate_ids, np.int64)
     if ids.size and (ids.min() < 0 or ids.max() >= V.shape[0]):
         raise ValueError(f"candidate_ids not in the mesh (0..{V.shape[0] - 1})")
-    normals = _vertex_normals(V, F)
+    normals = vertex_normals(V, F)
     # Image positions of the rendered surface points (see oracle.py): what the KLT follows.
     uv, vis = project_vertices(
         surface_points(V[ids], normals[ids], surface_offset_m),
