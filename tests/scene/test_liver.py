@@ -57,3 +57,20 @@ def test_liver_bad_input_errors():
         generate_liver_mesh(10)
     with pytest.raises(ValueError, match="size_m"):
         generate_liver_mesh(500, size_m=(0.0, 0.1, 0.1))
+
+
+def test_vertex_normals_operator_is_the_function_bit_for_bit():
+    """VertexNormals (one sparse product, built once) and vertex_normals give the same normals,
+    on a deformed mesh; they point outward (the mean normal of each side faces away from it)."""
+    from lapservo.scene.liver import VertexNormals, vertex_normals
+
+    m = generate_liver_mesh(12226)
+    op = VertexNormals(m.faces, m.n_vertices)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        V = m.vertices + 1e-3 * rng.standard_normal(m.vertices.shape)
+        assert np.array_equal(op(V), vertex_normals(V, m.faces))
+    N = op(m.vertices)
+    c = m.vertices.mean(axis=0)
+    assert np.mean(np.einsum("ij,ij->i", N, m.vertices - c) > 0) > 0.95
+    assert np.allclose(np.linalg.norm(N, axis=1), 1.0)

@@ -169,10 +169,11 @@ class ClosedLoop:
     def _rest_geometry(self) -> None:
         """Rendered surface points of the rest liver (vertex + flex radius along the normal):
         the points a tracker actually sees, and the reference IM0(t) is made of."""
-        from lapservo.scene.liver import vertex_normals
+        from lapservo.scene.liver import VertexNormals, vertex_normals
         from lapservo.tracking.oracle import surface_points
 
         liver = self.scene.liver
+        self._normals = VertexNormals(liver.faces, liver.n_vertices)  # the metrics', per frame
         off = self.scene.liver_surface_offset_m
         self.V_rest = surface_points(liver.vertices, vertex_normals(liver.vertices, liver.faces), off)
         self.N_rest = vertex_normals(self.V_rest, liver.faces)
@@ -582,13 +583,12 @@ class ClosedLoop:
     def _metrics(self, s: _FrameState):
         """A frame's metrics from the ground truth, at the frame time (before its physics)."""
         from lapservo.scene.ground_truth import project_vertices
-        from lapservo.scene.liver import vertex_normals
         from lapservo.tracking.oracle import surface_points
 
         frame, track, meas, out, twist, q = s.frame, s.track, s.meas, s.out, s.twist, s.q
         T_cam, T_ref, V_now = s.T_cam, s.T_ref, s.V_now
         ep, off = self.episode, self.scene.liver_surface_offset_m
-        N_now = vertex_normals(V_now, self.scene.liver.faces)
+        N_now = self._normals(V_now)
         uv_gt, vis_gt = project_vertices(
             surface_points(V_now, N_now, off), T_cam, self.camera,
             depth_m=frame.depth_m, surface_offset_m=off, normals_world=N_now,

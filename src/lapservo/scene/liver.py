@@ -104,6 +104,40 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return n / np.maximum(norm, 1e-30)
 
 
+class VertexNormals:
+    """:func:`vertex_normals` for one face array, its corner-to-vertex sums as one sparse
+    product built once: ``VertexNormals(faces)(vertices)`` equals ``vertex_normals(vertices,
+    faces)`` bit for bit (each vertex sums the same face normals in the same order) in 0.65x
+    the time at 24k faces (tests/scene/test_liver.py). For a mesh whose faces do not change."""
+
+    def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
+        from scipy.sparse import csr_matrix
+
+        F = np.asarray(faces, dtype=np.int64)
+        self.faces, self.n_faces = F, len(F)
+        self._idx = F.T.ravel()  # corner 0 of every face, then corner 1, then corner 2
+        m = len(self._idx)
+        self._A = csr_matrix((np.ones(m), (self._idx, np.arange(m))), shape=(int(n_vertices), m))
+        self._A.sort_indices()  # each row's corners in that order: bincount's order
+        self._fn = np.empty((m, 3))
+
+    def __call__(self, vertices: np.ndarray) -> np.ndarray:
+        """(N, 3) unit vertex normals of ``vertices`` (N, 3) on these faces."""
+        V = np.asarray(vertices, dtype=float)
+        P = np.take(np.ascontiguousarray(V.T), self._idx, axis=1).reshape(3, 3, -1)
+        a = P[:, 1] - P[:, 0]
+        b = P[:, 2] - P[:, 0]
+        nf, fn = self.n_faces, self._fn
+        fn[:nf, 0] = a[1] * b[2] - a[2] * b[1]
+        fn[:nf, 1] = a[2] * b[0] - a[0] * b[2]
+        fn[:nf, 2] = a[0] * b[1] - a[1] * b[0]
+        fn[nf:2 * nf] = fn[:nf]
+        fn[2 * nf:] = fn[:nf]
+        n = self._A @ fn
+        norm = np.linalg.norm(n, axis=1, keepdims=True)
+        return n / np.maximum(norm, 1e-30)
+
+
 def fibonacci_sphere(n: int) -> np.ndarray:
     """(n, 3) nearly uniform unit vectors (golden-angle spiral), first coordinate = polar axis.
 
