@@ -37,9 +37,13 @@ scene = sys.argv[5] if len(sys.argv) > 5 else ""
 extra = json.loads(sys.argv[6]) if len(sys.argv) > 6 else []
 with tempfile.TemporaryDirectory() as tmp:
     out = Path(tmp) if record else None
-    try:
-        from lapservo.cli import DEMO
+    try:  # this API (the configuration tree) or the one before it
         from lapservo.config import config_from_dict, load_config
+        new_api = True
+    except ImportError:
+        new_api = False
+    if new_api:
+        from lapservo.cli import DEMO
         from lapservo.loop import run_closed_loop
         sets = [f"render.width={w}", f"render.height={h}", f"run.seconds={secs}",
                 f"recording.enabled={'true' if record else 'false'}", *extra]
@@ -49,10 +53,16 @@ with tempfile.TemporaryDirectory() as tmp:
         else:
             cfg = config_from_dict(DEMO, "<demo>", ".", sets)
         res = run_closed_loop(cfg, out)
-    except ImportError:
+    else:  # run_closed_loop(scene_cfg, run_cfg, out); a scene from the checkout's scenes/
         from lapservo.loop import run_closed_loop
         from lapservo.loop_cli import demo_configs
-        sc, rc = demo_configs()
+        if scene:
+            from lapservo.config import load_scene_config
+            from lapservo.run_config import load_run_config
+            path = scene if scene.endswith(".toml") else f"scenes/{scene}.toml"
+            sc, rc = load_scene_config(path), load_run_config(path)
+        else:
+            sc, rc = demo_configs()
         sc = dataclasses.replace(sc, render=dataclasses.replace(sc.render, width=w, height=h))
         rc = dataclasses.replace(rc, run=dataclasses.replace(rc.run, seconds=secs, record=record))
         res = run_closed_loop(sc, rc, out)
@@ -60,7 +70,7 @@ s = res.series
 stages = sorted(k[2:-3] for k in s if k.startswith("t_") and k.endswith("_ms"))
 import lapservo
 print(json.dumps({"rtf": res.metrics["real_time_factor"], "frames": res.frames,
-    "lapservo_file": lapservo.__file__,
+    "lapservo_file": lapservo.__file__, "scene": res.metrics.get("scene"),
     "roi_view_error_px": res.metrics["roi_view_error_px"]["mean"],
     "stages_ms": {st: float(np.median(s[f"t_{st}_ms"])) for st in stages},
     "stage_mean_ms": res.metrics.get("stage_time_ms", {})}))
@@ -88,7 +98,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--baseline", type=Path, default=None, help="another lapservo checkout")
     ap.add_argument("--sizes", default="320x240,640x480")
-    ap.add_argument("--scenes", default="", help="scene files to compare (this code only)")
+    ap.add_argument("--scenes", default="",
+                    help="scenes to compare (this code); with --baseline the one scene both run")
     ap.add_argument("--vary", default="", metavar="KEY=V1,V2",
                     help="compare values of one config key (this code, the demo or --scenes' first)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -105,12 +116,13 @@ def main(argv=None) -> int:
         key, _, vals = args.vary.partition("=")
         scene = args.scenes.split(",")[0] if args.scenes else ""
         variants = [(f"{key}={v}", HERE, scene, (*sets, f"{key}={v}")) for v in vals.split(",")]
-    elif args.scenes:
+    elif args.scenes and args.baseline is None:
         variants = [(sc, HERE, sc, sets) for sc in args.scenes.split(",")]
+    elif args.baseline is not None:  # this code and the baseline's, on one scene (or the demo)
+        variants = [("this", HERE, args.scenes, (*sets, *args.this_set)),
+                    ("baseline", args.baseline.resolve(), args.scenes, sets)]
     else:
         variants = [("this", HERE, "", (*sets, *args.this_set))]
-        if args.baseline is not None:
-            variants.append(("baseline", args.baseline.resolve(), "", sets))
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]
     records = {"no": (False,), "yes": (True,), "both": (False, True)}[args.record]
     rows = []
@@ -127,6 +139,7 @@ def main(argv=None) -> int:
                     "resolution": f"{w}x{h}",
                     "record": record,
                     "frames": rs[0]["frames"],
+                    "scene": rs[0].get("scene"),
                     "lapservo_file": rs[0]["lapservo_file"],
                     "rtf_median": float(np.median([r["rtf"] for r in rs])),
                     "rtf_all": [r["rtf"] for r in rs],
