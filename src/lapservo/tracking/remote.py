@@ -72,9 +72,13 @@ def _serve(conn, cv_threads: int) -> None:  # pragma: no cover - runs in the chi
                         f"{e}); its class must be importable by name, from a module on the "
                         "import path (not defined in __main__ or in a notebook)") from None
                 reply: Any = None
-            elif kind == "update":
+            elif kind == "update":  # the image follows as raw bytes
+                index, shape, dtype = msg[1:]
+                buf = bytearray(int(np.prod(shape)) * np.dtype(dtype).itemsize)
+                conn.recv_bytes_into(buf)  # a fresh, writable image, as the loop's own
+                rgb = np.frombuffer(buf, dtype=dtype).reshape(shape)
                 t0 = time.perf_counter()
-                track = tracker.update(ImageFrame(msg[2], msg[1]))
+                track = tracker.update(ImageFrame(rgb, index))
                 reply = (track, time.perf_counter() - t0)
             else:
                 raise ValueError(f"unknown message {kind!r}")
@@ -169,8 +173,9 @@ class TrackerProcess:
 
     def submit(self, frame: Any) -> Pending:
         """Send ``frame``'s image (a Frame or an (H, W, 3) uint8 array) to be tracked."""
-        rgb = getattr(frame, "rgb", frame)
-        self._conn.send(("update", int(getattr(frame, "index", -1)), np.ascontiguousarray(rgb)))
+        rgb = np.ascontiguousarray(getattr(frame, "rgb", frame))
+        self._conn.send(("update", int(getattr(frame, "index", -1)), rgb.shape, rgb.dtype.str))
+        self._conn.send_bytes(rgb.reshape(-1).data)  # unpickled: one copy into the socket
         p = Pending(self)
         self._unresolved.append(p)
         return p
