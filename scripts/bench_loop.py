@@ -9,7 +9,13 @@ Runs the demo scene (breathing + retraction, thesis controller, KLT) without and
 Rerun recording (``--record no|yes|both``). Each configuration runs ``--repeats`` times, this
 code and the baseline alternating (each run in a fresh process, one BLAS/OpenCV thread), and
 the table gives medians. ``--scenes`` runs scene files instead (packaged names or paths, this
-code only), alternating between them, and gives each scene's frame rate relative to the first.
+code only), alternating between them, and gives each scene's frame rate relative to the first;
+with ``--baseline``, ``--scenes NAME`` runs both codes on that one scene.
+
+    python scripts/bench_loop.py --from A.json=serial --from B.json=pipelined --plot fig.png
+
+draws the RTF medians (bars from the slowest to the fastest run) of earlier JSONs, grouped by
+resolution; ``--plot`` with a run draws that run's.
 """
 
 from __future__ import annotations
@@ -108,7 +114,22 @@ def main(argv=None) -> int:
                     help="a config override for this code's runs only (not --baseline's)")
     ap.add_argument("--record", choices=("no", "yes", "both"), default="both")
     ap.add_argument("--out", type=Path, default=Path("out/bench_loop.json"))
+    ap.add_argument("--plot", type=Path, default=None, metavar="PNG",
+                    help="draw the RTF medians of this run (or of --from) into a PNG")
+    ap.add_argument("--from", dest="from_json", action="append", default=[],
+                    metavar="JSON[=LABEL]", help="plot these earlier JSONs instead of running")
     args = ap.parse_args(argv)
+    if args.from_json:
+        if args.plot is None:
+            ap.error("--from needs --plot PNG")
+        files = [(Path(f.partition("=")[0]), f.partition("=")[2] or Path(f).stem)
+                 for f in args.from_json]
+        for path, _ in files:
+            if not path.is_file():
+                ap.error(f"--from {path}: no such file")
+        plot([(json.loads(path.read_text()), label) for path, label in files], args.plot)
+        print(f"wrote {args.plot}")
+        return 0
     if sum(map(bool, (args.scenes and "," in args.scenes, args.baseline, args.vary))) > 1:
         ap.error("one comparison at a time: --scenes A,B, --baseline or --vary")
     sets = tuple(args.set)
@@ -172,7 +193,52 @@ def main(argv=None) -> int:
                                     "repeats": args.repeats, "load_avg": os.getloadavg(),
                                     "rows": rows}, indent=1))
     print(f"wrote {args.out}")
+    if args.plot is not None:
+        plot([(json.loads(args.out.read_text()), "")], args.plot)
+        print(f"wrote {args.plot}")
     return 0
+
+
+def plot(results: list[tuple[dict, str]], png: Path) -> None:
+    """Grouped bars of RTF medians per resolution, one bar per (file, code, recording); the
+    error bars span the slowest and the fastest run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bars = []  # (label, resolution, median, lo, hi)
+    for doc, label in results:
+        for r in doc["rows"]:
+            rec = ", recording" if r["record"] else ""
+            if r["code"] == "baseline":
+                name = f"baseline, beside {label}" if label else "baseline"
+            else:
+                name = label or r["code"]
+            bars.append((name + rec, r["resolution"], r["rtf_median"], min(r["rtf_all"]),
+                         max(r["rtf_all"])))
+    res = list(dict.fromkeys(b[1] for b in bars))
+    labels = list(dict.fromkeys(b[0] for b in bars))
+    width = 0.8 / len(labels)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.2 * len(res) * len(labels) ** 0.5, 3.6))
+    for i, lab in enumerate(labels):
+        pts = [(res.index(b[1]), b[2], b[3], b[4]) for b in bars if b[0] == lab]
+        x = np.array([p[0] for p in pts]) - 0.4 + (i + 0.5) * width
+        med = np.array([p[1] for p in pts])
+        err = np.array([[p[1] - p[2] for p in pts], [p[3] - p[1] for p in pts]])
+        ax.bar(x, med, width * 0.92, yerr=err, capsize=3, label=lab)
+        for xi, m, top in zip(x, med, med + err[1], strict=True):
+            ax.text(xi, top + 0.03, f"{m:.2f}", ha="center", va="bottom", fontsize=7)
+    ax.axhline(1.0, color="0.4", lw=0.8, ls="--")
+    ax.set_xticks(range(len(res)), res)
+    ax.set_ylabel("real-time factor (median)")
+    ax.set_ylim(0, 1.18 * max(b[4] for b in bars))
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title("closed loop: simulated seconds per wall-clock second", fontsize=9)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
 
 
 if __name__ == "__main__":

@@ -109,3 +109,16 @@ def test_soak_handful_of_faulty_episodes(tmp_path):
     s = json.loads(out.read_text())["summary"]
     assert s["episodes"] == 4 and s["crashes"] == 0 and s["nan_episodes"] == 0
     assert s["rcm_violations"] == 0 and s["bad_but_not_flagged"] == 0
+
+
+def test_loop_benchmark_plots_earlier_results(tmp_path):
+    """bench_loop --from JSON --plot PNG draws a shipped result without running anything."""
+    png = tmp_path / "speed.png"
+    out = run([str(ROOT / "scripts/bench_loop.py"), "--from",
+               str(ROOT / "docs/data/bench_loop_a332dda_combined_serial.json") + "=serial",
+               "--plot", str(png)], ROOT)
+    assert "wrote" in out and png.stat().st_size > 10_000
+    p = subprocess.run([sys.executable, str(ROOT / "scripts/bench_loop.py"), "--from",
+                        str(tmp_path / "missing.json"), "--plot", str(png)], cwd=ROOT, env=ENV,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "missing.json: no such file" in p.stderr
