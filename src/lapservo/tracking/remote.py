@@ -1,19 +1,20 @@
 """A vertex tracker run in a child process, for the loop's pipeline (``run.pipeline``).
 
-The child (a fresh ``python``, started once per loop) has an interpreter (and a GIL) of its own, so frame k is tracked there while the
-loop's process steps the scene: control, IK and physics of frame k and the render of frame
-k + 1. The tracker must read nothing but its frame's image (``image_only``, the KLT tracker);
+The child (a fresh ``python``, started once per loop) has an interpreter and a GIL of its own,
+so frame k is tracked there while the loop's process steps the scene: control, IK and physics
+of frame k and the render of frame k + 1. The tracker must read nothing but its frame's image (``image_only``, the KLT tracker);
 it is registered in the loop's process as usual, then shipped, state and all, to the child,
 which gives the same numbers bit for bit (the same code on the same inputs).
 
     remote = TrackerProcess()         # spawns the child (numpy, OpenCV, the tracker's module)
     remote.load(tracker)              # a registered tracker, pickled: its state lives there now
-    pending = remote.submit(frame)    # frame.rgb and frame.index are sent
+    pending = remote.submit(frame)    # frame.index, then frame.rgb as raw bytes
     track, dt_s = pending.result()    # (TrackResult, the child's update time); errors re-raised
     remote.close()
 
-Results come back in the order the frames were sent. The child ignores Ctrl-C (the loop's
-process ends the run and closes it) and exits when the loop's process goes away.
+Results come back in the order the frames were sent. The child has a session of its own, so a
+terminal's Ctrl-C reaches only the loop's process (which ends the run and closes it); it exits
+when its socket closes, as when the loop's process goes away, SIGKILL included.
 """
 
 from __future__ import annotations
