@@ -169,14 +169,14 @@ class ClosedLoop:
     def _rest_geometry(self) -> None:
         """Rendered surface points of the rest liver (vertex + flex radius along the normal):
         the points a tracker actually sees, and the reference IM0(t) is made of."""
-        from lapservo.scene.liver import VertexNormals, vertex_normals
+        from lapservo.scene.liver import VertexNormals
         from lapservo.tracking.oracle import surface_points
 
         liver = self.scene.liver
-        self._normals = VertexNormals(liver.faces, liver.n_vertices)  # the metrics', per frame
+        self._normals = VertexNormals(liver.faces, liver.n_vertices)  # also the metrics', per frame
         off = self.scene.liver_surface_offset_m
-        self.V_rest = surface_points(liver.vertices, vertex_normals(liver.vertices, liver.faces), off)
-        self.N_rest = vertex_normals(self.V_rest, liver.faces)
+        self.V_rest = surface_points(liver.vertices, self._normals(liver.vertices), off)
+        self.N_rest = self._normals(self.V_rest)
         self.roi_mask_all = np.zeros(len(self.V_rest), bool)
         self.roi_mask_all[self.scene.region(self.cfg.plan.roi_region)] = True
 

@@ -85,6 +85,15 @@ class LiverMesh:
         return self.vertices.max(axis=0) - self.vertices.min(axis=0)
 
 
+def _face_normals(V: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """x, y, z of 2 * area * unit normal of every face, each (F,); ``idx`` = ``faces.T.ravel()``
+    (corner 0 of every face, then corner 1, then corner 2)."""
+    P = np.take(np.ascontiguousarray(V.T), idx, axis=1).reshape(3, 3, -1)  # (axis, corner, F)
+    a = P[:, 1] - P[:, 0]
+    b = P[:, 2] - P[:, 0]
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+
+
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(N, 3) unit area-weighted vertex normals of a triangle mesh (outward if faces are)."""
     V = np.asarray(vertices, dtype=float)
@@ -93,10 +102,7 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     # vertex sums its faces' normals: one bincount per axis over the corners 0, 1, 2 in turn
     # (np.add.at's order, so the same sums; ~10x faster at 24k faces).
     idx = F.T.ravel()
-    P = np.take(np.ascontiguousarray(V.T), idx, axis=1).reshape(3, 3, -1)  # (axis, corner, F)
-    a = P[:, 1] - P[:, 0]
-    b = P[:, 2] - P[:, 0]
-    fn = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+    fn = _face_normals(V, idx)
     n = np.empty_like(V)
     for c in range(3):
         n[:, c] = np.bincount(idx, weights=np.tile(fn[c], 3), minlength=len(V))
@@ -114,7 +120,7 @@ class VertexNormals:
         from scipy.sparse import csr_matrix
 
         F = np.asarray(faces, dtype=np.int64)
-        self.faces, self.n_faces = F, len(F)
+        self.n_faces = len(F)
         self._idx = F.T.ravel()  # corner 0 of every face, then corner 1, then corner 2
         m = len(self._idx)
         self._A = csr_matrix((np.ones(m), (self._idx, np.arange(m))), shape=(int(n_vertices), m))
@@ -123,14 +129,9 @@ class VertexNormals:
 
     def __call__(self, vertices: np.ndarray) -> np.ndarray:
         """(N, 3) unit vertex normals of ``vertices`` (N, 3) on these faces."""
-        V = np.asarray(vertices, dtype=float)
-        P = np.take(np.ascontiguousarray(V.T), self._idx, axis=1).reshape(3, 3, -1)
-        a = P[:, 1] - P[:, 0]
-        b = P[:, 2] - P[:, 0]
         nf, fn = self.n_faces, self._fn
-        fn[:nf, 0] = a[1] * b[2] - a[2] * b[1]
-        fn[:nf, 1] = a[2] * b[0] - a[0] * b[2]
-        fn[:nf, 2] = a[0] * b[1] - a[1] * b[0]
+        for c, fc in enumerate(_face_normals(np.asarray(vertices, dtype=float), self._idx)):
+            fn[:nf, c] = fc
         fn[nf:2 * nf] = fn[:nf]
         fn[2 * nf:] = fn[:nf]
         n = self._A @ fn

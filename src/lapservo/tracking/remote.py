@@ -107,11 +107,6 @@ class Pending:
             raise self._error
         return self._value
 
-    def exception(self) -> BaseException | None:
-        """Wait; the error of this frame's update, or None."""
-        self._owner._resolve(self)
-        return self._error
-
 
 class TrackerProcess:
     """A child process that runs one tracker; see the module docstring."""
