@@ -162,8 +162,14 @@ def run_sweep(
             log(f"[{k}/{len(todo)}] {r.scene} {r.controller} seed {r.seed} {r.variant}: {what}"
                 f"  (elapsed {el:.0f} s, ETA {eta:.0f} s)")
     except KeyboardInterrupt:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+        # A cluster this sweep started is ended by ray.shutdown() below, its workers with it.
+        # Cancelling there raced with a run finishing at the same moment (the Ctrl-C test
+        # presses it just then): Ray's driver aborted in about 1 in 3 tries here
+        # ("task_manager.cc: Tried to complete task that was not pending", exit 1). On a
+        # cluster it joined, the runs still queued or running are cancelled.
+        if not started:
+            for ref in pending:
+                ray.cancel(ref, force=True)
         log(f"sweep: interrupted; {n_done} runs finished and kept, {len(pending)} cancelled "
             "(start the sweep again to run them)")
         raise
