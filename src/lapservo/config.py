@@ -134,6 +134,12 @@ class RenderSection:
         doc="off-screen multisampling; 4x costs ~4x the RGB time on a CPU "
         "(llvmpipe) and changes only edge pixels (mean 0.1 grey level at 320x240)",
     )
+    cull_outside_view: bool = _f(
+        True,
+        doc="skip drawing the geoms wholly outside the view frustum (the arm, the table): "
+        "the same image, 0.6x the render time at 320x240; off by itself with shadow-casting "
+        "lights or reflective materials",
+    )
 
 
 @section

@@ -178,3 +178,39 @@ def grid_mesh(n: int, size: float) -> tuple[np.ndarray, np.ndarray]:
     d = idx[1:, :-1].ravel()
     F = np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
     return V, F
+
+
+def spheres_outside_frustum(
+    centers: np.ndarray,
+    radii: np.ndarray,
+    pos: np.ndarray,
+    forward: np.ndarray,
+    up: np.ndarray,
+    window: tuple[float, float, float, float],
+    near: float,
+    far: float,
+) -> np.ndarray:
+    """Which spheres lie wholly outside a perspective view frustum (the render's culling test).
+
+    Args:
+        centers: (N, 3) sphere centres (world, m); radii: (N,) radii (m).
+        pos, forward, up: (3,) the eye and its unit viewing and up directions (world).
+        window: (left, right, bottom, top) of the image window on the near plane, in the
+            eye's (right, up) axes at distance ``near`` (m), as OpenGL's ``glFrustum`` takes.
+        near, far: clip distances along ``forward`` (m).
+    Returns:
+        (N,) bool: True where no point of the sphere is inside the frustum (it draws nothing).
+        A sphere on a boundary plane, or one containing the eye, is never outside.
+    """
+    forward = np.asarray(forward, float)
+    up = np.asarray(up, float)
+    right = np.cross(forward, up)
+    d = np.asarray(centers, float) - np.asarray(pos, float)
+    x, y, z = d @ right, d @ up, d @ forward
+    r = np.asarray(radii, float)
+    left, rgt, bottom, top = (float(v) for v in window)
+    # each side plane through the eye and one window edge; its outward unit normal (x, y, z)
+    out = (z < near - r) | (z > far + r)
+    for nx, ny, nz in ((near, 0.0, -rgt), (-near, 0.0, left), (0.0, near, -top), (0.0, -near, bottom)):
+        out |= (nx * x + ny * y + nz * z) / np.sqrt(nx * nx + ny * ny + nz * nz) > r
+    return out

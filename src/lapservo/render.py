@@ -11,6 +11,11 @@ surface at silhouettes), so the depth is then drawn in its own pass as before. T
 read only when asked (``depth=True``); segmentation is another pass (ID colours), drawn only
 when ``segmentation``/``do_seg`` is set (the closed loop sets it for the vertex selection at
 reset).
+Geoms whose bounding sphere lies wholly outside the view frustum are not drawn (``cull``,
+``[render] cull_outside_view``): the arm and the table outside the abdomen, about two
+fifths of the render time at 320x240, for the same pixels (a geom outside the frustum draws
+none). It is off by itself where such a geom could still show: a light that casts shadows, a
+reflective material, a stereo or non-perspective camera.
 The intrinsics come from the camera's ``fovy`` (``lapservo.camera.PinholeCamera``) and the pose
 is converted to OpenCV axes by ``lapservo.camera.T_world_cam_from_mujoco`` (the only axis
 conversion).
@@ -26,6 +31,7 @@ import mujoco
 import numpy as np
 
 from lapservo.camera import PinholeCamera, T_world_cam_from_mujoco
+from lapservo.geometry import spheres_outside_frustum
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,8 @@ class SceneRenderer:
         depth: read the depth (from the same pass as RGB); False: ``depth_m`` is zeros.
         segmentation: draw the segmentation pass; False: ``seg`` is -1 and ``seg_liver`` False.
             Both can be switched per frame through ``do_depth`` / ``do_seg``.
+        cull: skip the geoms wholly outside the view frustum (the same image); ignored where
+            the model has shadow-casting lights or reflective materials (:attr:`cull`).
     """
 
     def __init__(
@@ -100,6 +108,7 @@ class SceneRenderer:
         segmentation: bool = True,
         max_geom: int = 10000,
         liver_object: tuple[int, str] | None = None,
+        cull: bool = True,
     ) -> None:
         self.model = model
         self.width, self.height = int(width), int(height)
@@ -121,6 +130,16 @@ class SceneRenderer:
         self.do_depth, self.do_seg = bool(depth), bool(segmentation)
         #: depth from the RGB pass (no multisampling), else a pass of its own
         self.one_pass = int(model.vis.quality.offsamples) == 0
+        #: frustum culling of geoms on: asked for, and nothing outside the view can show in it
+        #: (no shadow-casting light, no reflective material)
+        self.cull = bool(cull) and not (
+            np.any(model.light_castshadow) or np.any(model.mat_reflectance > 0)
+        )
+        #: geoms left out of the last frame drawn by the culling
+        self.n_culled = 0
+        # bounding spheres about geom_xpos with a margin; planes (rbound 0: infinite) never culled
+        rb = np.asarray(model.geom_rbound, float)
+        self._cull_radius = np.where(rb > 0, rb * 1.01 + 1e-4, np.inf)
         self._scene = mujoco.MjvScene(model, maxgeom=max_geom)
         self._opt = mujoco.MjvOption()
         self._cam = mujoco.MjvCamera()
@@ -152,6 +171,7 @@ class SceneRenderer:
         mujoco.mjv_updateScene(
             self.model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL.value, scn
         )
+        self.n_culled = self._cull_outside_view(data) if self.cull else 0
         mujoco.mjr_render(self._rect, scn, self._ctx)
         if self.do_depth and self.one_pass:
             mujoco.mjr_readPixels(self._rgb_gl, self._z_gl, self._rect, self._ctx)
@@ -186,6 +206,30 @@ class SceneRenderer:
             t_s=float(data.time),
             index=int(index),
         )
+
+    def _cull_outside_view(self, data: mujoco.MjData) -> int:
+        """Mark the updated scene's geoms wholly outside the view frustum as not drawn
+        (``mjGEOM_NONE``); returns how many. The frustum is the one ``mjr_render`` draws with:
+        the two eyes' average camera, its near-plane window widened to the viewport's aspect."""
+        scn = self._scene
+        if scn.stereo != mujoco.mjtStereo.mjSTEREO_NONE:
+            return 0
+        cam = mujoco.mjv_averageCamera(scn.camera[0], scn.camera[1])
+        if cam.orthographic or cam.projection != 0 or np.any(cam.distortion):
+            return 0
+        half_w = 0.5 * self.width / self.height * (cam.frustum_top - cam.frustum_bottom)
+        window = (cam.frustum_center - half_w, cam.frustum_center + half_w,
+                  cam.frustum_bottom, cam.frustum_top)
+        out = spheres_outside_frustum(data.geom_xpos, self._cull_radius, cam.pos, cam.forward,
+                                      cam.up, window, cam.frustum_near, cam.frustum_far)
+        if not out.any():
+            return 0
+        n, geom_type = 0, int(mujoco.mjtObj.mjOBJ_GEOM)
+        for g in scn.geoms[: scn.ngeom]:
+            if g.objtype == geom_type and out[g.objid]:
+                g.type = mujoco.mjtGeom.mjGEOM_NONE
+                n += 1
+        return n
 
     def _flat_pass(self, out: np.ndarray, depth: bool) -> None:
         """Draw the scene already updated with flat ID colours (no multisampling, no lighting)

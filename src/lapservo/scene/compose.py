@@ -227,7 +227,7 @@ class Scene:
             height or self.cfg.render.height,
             self.camera_name,
             liver_object=self.surface_object,
-            **kw,
+            **{"cull": self.cfg.render.cull_outside_view, **kw},
         )
 
     def region(self, name: str) -> np.ndarray:
