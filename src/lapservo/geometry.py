@@ -6,6 +6,8 @@ in the moving frame (body twist). ``T_world_cam <- T_world_cam @ se3_exp(v * dt)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -202,15 +204,21 @@ def spheres_outside_frustum(
         (N,) bool: True where no point of the sphere is inside the frustum (it draws nothing).
         A sphere on a boundary plane, or one containing the eye, is never outside.
     """
-    forward = np.asarray(forward, float)
-    up = np.asarray(up, float)
-    right = np.cross(forward, up)
-    d = np.asarray(centers, float) - np.asarray(pos, float)
-    x, y, z = d @ right, d @ up, d @ forward
-    r = np.asarray(radii, float)
-    left, rgt, bottom, top = (float(v) for v in window)
-    # each side plane through the eye and one window edge; its outward unit normal (x, y, z)
-    out = (z < near - r) | (z > far + r)
-    for nx, ny, nz in ((near, 0.0, -rgt), (-near, 0.0, left), (0.0, near, -top), (0.0, -near, bottom)):
-        out |= (nx * x + ny * y + nz * z) / np.sqrt(nx * nx + ny * ny + nz * nz) > r
-    return out
+    fx, fy, fz = (float(v) for v in forward)
+    ux, uy, uz = (float(v) for v in up)
+    rx, ry, rz = fy * uz - fz * uy, fz * ux - fx * uz, fx * uy - fy * ux  # right = forward x up
+    left, right, bottom, top = (float(v) for v in window)
+    # outward normals in (right, up, forward) axes: the four side planes through the eye and
+    # one window edge each, then the near and far planes; a sphere whose centre is beyond one
+    # plane by more than its radius is outside (plain floats: 6 planes, one product for all)
+    rows, offsets = [], []
+    for a, b, c, off in ((near, 0.0, -right, 0.0), (-near, 0.0, left, 0.0), (0.0, near, -top, 0.0),
+                         (0.0, -near, bottom, 0.0), (0.0, 0.0, -1.0, near), (0.0, 0.0, 1.0, -far)):
+        k = 1.0 / math.sqrt(a * a + b * b + c * c)
+        n = (k * (a * rx + b * ux + c * fx), k * (a * ry + b * uy + c * fy),
+             k * (a * rz + b * uz + c * fz))
+        rows.append(n)
+        offsets.append(off - (n[0] * pos[0] + n[1] * pos[1] + n[2] * pos[2]))
+    beyond = np.asarray(centers, float) @ np.array(rows).T
+    beyond += np.array(offsets)
+    return (beyond > np.asarray(radii, float)[:, None]).any(axis=1)

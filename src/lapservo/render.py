@@ -215,7 +215,7 @@ class SceneRenderer:
         if scn.stereo != mujoco.mjtStereo.mjSTEREO_NONE:
             return 0
         cam = mujoco.mjv_averageCamera(scn.camera[0], scn.camera[1])
-        if cam.orthographic or cam.projection != 0 or np.any(cam.distortion):
+        if cam.orthographic or cam.projection != 0 or cam.distortion.any():
             return 0
         half_w = 0.5 * self.width / self.height * (cam.frustum_top - cam.frustum_bottom)
         window = (cam.frustum_center - half_w, cam.frustum_center + half_w,
