@@ -111,6 +111,38 @@ def test_feedforward_moves_the_camera_with_the_reference_in_the_camera_frame():
         np.testing.assert_allclose(moved, world_motion @ T_cam, atol=1e-7)
 
 
+def test_the_reference_pose_is_evaluated_once_per_time_and_is_the_same():
+    """The loop's gamma(t) memo: a frame needs gamma at t (twice) and t + dt; each time is
+    evaluated once (t + dt is most often the next frame's t), the poses are the plan's own,
+    read-only, and the feed-forward is the same bit for bit."""
+    obs = Recorder()
+    cfg = make_cfg(0.5, "tracker.kind='truth'", plan={"kind": "circle", "duration_s": 4.0})
+    loop = ClosedLoop(cfg)
+    try:
+        traj, calls = loop.traj, []
+        plain = type(traj).T_world_cam
+
+        def counted(t):
+            calls.append(t)
+            return plain(traj, t)
+
+        traj.T_world_cam = counted
+        run_closed_loop(cfg, observers=[obs], loop=loop)
+        n, dt = len(obs.recs), loop.dt_frame
+        # each time once: the frames' t and t + dt (the next frame's t, but for a last bit in
+        # about a quarter of the frames); 4 per frame without the memo
+        times = {rec.t_s for rec in obs.recs} | {rec.t_s + dt for rec in obs.recs}
+        assert n == 15 and sorted(calls) == sorted(times) and len(calls) < 2 * n
+        for rec in obs.recs:
+            np.testing.assert_array_equal(rec.T_world_ref, plain(traj, rec.t_s))
+            assert not rec.T_world_ref.flags.writeable
+            ff = feedforward_twist(traj, rec.t_s, loop.dt_frame, rec.T_world_cam)
+            memo = feedforward_twist(traj, rec.t_s, loop.dt_frame, rec.T_world_cam, loop._gamma)
+            np.testing.assert_array_equal(ff, memo)
+    finally:
+        loop.close()
+
+
 def test_feedforward_keeps_an_open_loop_camera_on_a_circle_plan():
     obs = Recorder()
     cfg = make_cfg(2.0, "tracker.kind='truth'", "controller.name='open_loop'",

@@ -133,6 +133,7 @@ class ClosedLoop:
         self.shaper = TwistShaper(self.caps, cfg.controller.max_twist_change, self.dt_frame)
         self.latency = LatencyBuffer(int(round(cfg.controller.latency_s / self.dt_frame)))
         self._remote = None  # run.pipeline: the tracker's process (lapservo.tracking.remote)
+        self._gamma_of, self._gamma_memo = None, {}  # _gamma's memo, for self.traj
         if cfg.run.pipeline:
             self._check_pipeline()
         self.timer = StageTimer(STAGES)
@@ -206,6 +207,7 @@ class ClosedLoop:
         self.latency.clear()
         self.timer.reset()
         self._sensed = self._meas = None
+        self._gamma_of = None  # gamma(t) evaluated afresh each episode
         self.renderer.do_seg = True  # segmentation only to choose the vertices
         frame0 = self.renderer.render(self.scene.data, index=0)
         self.renderer.do_seg = False
@@ -470,7 +472,7 @@ class ClosedLoop:
         frame, track = self.sense()
         if self._meas is None:
             t = self.k * self.dt_frame
-            T_cam, T_ref = self.scene.T_world_cam(), self.traj.T_world_cam(t)
+            T_cam, T_ref = self.scene.T_world_cam(), self._gamma(t)
             self._meas = (T_cam, T_ref, *self._measure(t, frame, track, T_cam, T_ref))
         return self._meas[2]
 
@@ -494,13 +496,13 @@ class ClosedLoop:
         frame, track = self.sense()
         with timer("control"):
             if self._meas is None:
-                T_cam, T_ref = self.scene.T_world_cam(), self.traj.T_world_cam(t)
+                T_cam, T_ref = self.scene.T_world_cam(), self._gamma(t)
                 meas, B_rcm = self._measure(t, frame, track, T_cam, T_ref)
             else:
                 T_cam, T_ref, meas, B_rcm = self._meas
             self._sensed = self._meas = None
             out = self._control(meas) if action_twist is None else self._external(action_twist, meas)
-            twist = feedforward_twist(self.traj, t, self.dt_frame, T_cam) + self.shaper(
+            twist = feedforward_twist(self.traj, t, self.dt_frame, T_cam, self._gamma) + self.shaper(
                 out.twist, B_rcm
             )
         with timer("ik"):
@@ -515,6 +517,21 @@ class ClosedLoop:
         self.k += 1
         state.timings_ms = dict(timer.frame_ms)
         return state
+
+    def _gamma(self, t: float) -> np.ndarray:
+        """The plan's reference pose gamma(t) (4, 4), read-only, each t evaluated once: a frame
+        asks for its t twice and for t + dt once, and t + dt is most often the next frame's t
+        to the bit (a pure function of t: the same numbers, a third of the evaluations)."""
+        if self._gamma_of is not self.traj:
+            self._gamma_of, self._gamma_memo = self.traj, {}
+        T = self._gamma_memo.get(t)
+        if T is None:
+            if len(self._gamma_memo) >= 4:  # the last frame's t and t + dt, and this one's
+                self._gamma_memo.clear()
+            T = self.traj.T_world_cam(t)
+            T.flags.writeable = False
+            self._gamma_memo[t] = T
+        return T
 
     def _record(self, s: _FrameState) -> FrameRecord:
         """Frame ``s.index``'s metrics from its state (no live state: any thread, any time after

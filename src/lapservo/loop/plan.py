@@ -38,11 +38,16 @@ def pose_twist(T_from: np.ndarray, T_to: np.ndarray) -> np.ndarray:
     return se3_log(se3_inv(T_from) @ T_to)
 
 
-def feedforward_twist(traj: Trajectory, t: float, dt: float, T_world_cam: np.ndarray) -> np.ndarray:
+def feedforward_twist(
+    traj: Trajectory, t: float, dt: float, T_world_cam: np.ndarray, gamma=None
+) -> np.ndarray:
     """Reference twist over [t, t + dt] (m/s, rad/s), expressed in the CURRENT camera frame
-    ``T_world_cam`` (the IK applies twists in that frame)."""
-    v_ref = pose_twist(traj.T_world_cam(t), traj.T_world_cam(t + dt)) / dt
-    return adjoint(se3_inv(T_world_cam) @ traj.T_world_cam(t)) @ v_ref
+    ``T_world_cam`` (the IK applies twists in that frame). ``gamma``: t -> (4, 4) reference
+    pose, ``traj.T_world_cam`` by default (a memo of it saves re-evaluating the same t)."""
+    gamma = traj.T_world_cam if gamma is None else gamma
+    T_t = gamma(t)
+    v_ref = pose_twist(T_t, gamma(t + dt)) / dt
+    return adjoint(se3_inv(T_world_cam) @ T_t) @ v_ref
 
 
 def roi_visible_fraction(traj: Trajectory, V_roi: np.ndarray, camera: PinholeCamera) -> float:
