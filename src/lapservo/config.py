@@ -136,8 +136,8 @@ class RenderSection:
     )
     cull_outside_view: bool = _f(
         True,
-        doc="skip drawing the geoms wholly outside the view frustum (the arm, the table): "
-        "the same image, 0.6x the render time at 320x240; off by itself with shadow-casting "
+        doc="skip drawing the geoms wholly outside the view frustum (the arm, the trocar): "
+        "the same image, 0.75x the render time at 320x240; off by itself with shadow-casting "
         "lights or reflective materials",
     )
 

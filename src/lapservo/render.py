@@ -12,8 +12,8 @@ read only when asked (``depth=True``); segmentation is another pass (ID colours)
 when ``segmentation``/``do_seg`` is set (the closed loop sets it for the vertex selection at
 reset).
 Geoms whose bounding sphere lies wholly outside the view frustum are not drawn (``cull``,
-``[render] cull_outside_view``): the arm and the table outside the abdomen, about two
-fifths of the render time at 320x240, for the same pixels (a geom outside the frustum draws
+``[render] cull_outside_view``): the arm and the trocar outside the abdomen, about a
+quarter of the render time at 320x240, for the same pixels (a geom outside the frustum draws
 none). It is off by itself where such a geom could still show: a light that casts shadows, a
 reflective material, a stereo or non-perspective camera.
 The intrinsics come from the camera's ``fovy`` (``lapservo.camera.PinholeCamera``) and the pose
