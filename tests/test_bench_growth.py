@@ -67,9 +67,12 @@ def test_tiny_resolution_sweep(bg, tmp_path):
         assert r["runs"] == 1 and r["error"] is None and r["frames"] >= 8
         for st in ("render", "physics", "track", "control", "ik", "metrics"):
             assert r["stages_ms"][st] > 0 and r["stages_mean_ms"][st] > 0
-        # the stages account for the frame's wall time (the rest: the loop's own code)
+        # the stages account for the frame's wall time (the rest: the loop's own code); the
+        # metrics are computed on the observer thread while the next frame steps, so only the
+        # other stages (one thread, one after the other) must fit in the frame
         s = sum(r["stages_mean_ms"].values())
-        assert 0.7 * r["wall_ms"] < s <= 1.05 * r["wall_ms"] + 1.0
+        chain = s - r["stages_mean_ms"]["metrics"]
+        assert 0.7 * r["wall_ms"] < s and chain <= 1.05 * r["wall_ms"] + 1.0
         assert 0.5 * s < r["total_ms"] < 1.5 * s + 1.0  # median frame vs mean frame
         assert r["rtf"] == pytest.approx(1000.0 / 30.0 / r["wall_ms"], rel=0.05)
         assert r["cpu_ms"] > 0
