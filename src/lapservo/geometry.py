@@ -201,8 +201,9 @@ def spheres_outside_frustum(
             eye's (right, up) axes at distance ``near`` (m), as OpenGL's ``glFrustum`` takes.
         near, far: clip distances along ``forward`` (m).
     Returns:
-        (N,) bool: True where no point of the sphere is inside the frustum (it draws nothing).
-        A sphere on a boundary plane, or one containing the eye, is never outside.
+        (N,) bool: True where no point of the sphere is inside the frustum (it draws nothing):
+        its centre is beyond one of the six planes by more than its radius. Conservative: a
+        sphere outside only near an edge or corner of the frustum is kept.
     """
     fx, fy, fz = (float(v) for v in forward)
     ux, uy, uz = (float(v) for v in up)
