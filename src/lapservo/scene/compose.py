@@ -221,13 +221,14 @@ class Scene:
         """A :class:`lapservo.render.SceneRenderer` on the scope camera (default config size)."""
         from lapservo.render import SceneRenderer
 
+        kw.setdefault("cull", self.cfg.render.cull_outside_view)
         return SceneRenderer(
             self.model,
             width or self.cfg.render.width,
             height or self.cfg.render.height,
             self.camera_name,
             liver_object=self.surface_object,
-            **{"cull": self.cfg.render.cull_outside_view, **kw},
+            **kw,
         )
 
     def region(self, name: str) -> np.ndarray:
