@@ -11,7 +11,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "lapservo"
 
 #: Pure-numpy math: no MuJoCo, no Rerun, nothing of the scene, loop or CLI.
 MATH = ["camera.py", "geometry.py", "features", "control", "trajectory.py", "trocar.py",
-        "schema.py", "plugins.py"]
+        "schema.py", "plugins.py", "errors.py"]
 SCENE = ["scene", "render.py", "tracking", "ik"]
 LOOP = ["loop", "recording.py", "metrics.py", "summary.py", "provenance.py"]
 

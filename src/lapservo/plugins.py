@@ -11,9 +11,7 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-
-class PluginError(ValueError):
-    """A plug-in that cannot be found, imported or built; the message says which and why."""
+from lapservo.errors import PluginError  # noqa: F401 - re-exported here
 
 
 def is_import_path(spec: str) -> bool:

@@ -26,14 +26,12 @@ from dataclasses import field
 from pathlib import Path
 from typing import Any
 
+from lapservo.errors import ConfigError  # noqa: F401 - re-exported here
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
-
-
-class ConfigError(ValueError):
-    """A configuration problem; the message names the file, the key and what is allowed."""
 
 
 def param(

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from lapservo.errors import OutputError  # noqa: F401 - re-exported here
 from lapservo.loop.record import STAGES, FrameRecord
 from lapservo.metrics import MetricsLog
 
@@ -174,10 +175,6 @@ class MetricsWriter(Observer):
         return RunResult(
             self.doc, self.out_dir, self.frames, self.completed, self.error, self.log.series
         )
-
-
-class OutputError(OSError):
-    """An output file cannot be written (disk full, read-only, not a folder)."""
 
 
 class RecordingObserver(Observer):

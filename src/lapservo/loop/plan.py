@@ -5,13 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from lapservo.camera import PinholeCamera, world_to_camera
+from lapservo.errors import PlanError  # noqa: F401 - re-exported here
 from lapservo.geometry import adjoint, pose_error, se3_inv, se3_log
 from lapservo.run_config import PlanSection
 from lapservo.trajectory import PlanLimits, RCMFrame, RCMPose, Trajectory
-
-
-class PlanError(ValueError):
-    """The reference plan is infeasible; the message says which limit and by how much."""
 
 
 def make_trajectory(scene, plan: PlanSection) -> Trajectory:

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lapservo.errors import SoftBodyError  # noqa: F401 - re-exported here
 from lapservo.scene import volume
 from lapservo.scene.liver import LiverMesh
 
@@ -332,10 +333,6 @@ def add_surface_skin(spec, mesh: LiverMesh, T_world_liver: np.ndarray, params: F
     sk.vertid = vertid
     sk.vertweight = vertweight
     return names, local, ids, w
-
-
-class SoftBodyError(ValueError):
-    """The compiled soft body cannot be simulated with these settings (says which and why)."""
 
 
 #: Refuse when the explicit-step stability number reaches this: the bound for MuJoCo's

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from lapservo.errors import OrganMeshError  # noqa: F401 - re-exported here
 from lapservo.scene import volume
 from lapservo.scene.liver import LiverMesh, liver_regions, vertex_normals
 
@@ -63,11 +64,6 @@ MIN_VERTICES = 100
 
 #: Holes with at most this many boundary edges are filled (a fan around their centroid).
 MAX_HOLE_EDGES = 24
-
-
-class OrganMeshError(ValueError):
-    """A user mesh that cannot be used; the message names the file, the problem and what is
-    allowed."""
 
 
 def stderr_log(line: str) -> None:
