@@ -87,14 +87,14 @@ def _sweep_case(seconds: float) -> dict:
                    "--set", "randomize.breathing_phase=[0.0, 1.0]"])
         text = (out / "results.csv").read_text()
     rows = list(csv.DictReader(io.StringIO(text)))
-    keep = [k for k in (rows[0] if rows else {}) if "wall" not in k and "time_s" not in k
-            and not k.startswith("t_")]
+    clock = ("real_time_factor", "worker_pid", "run_dir")  # wall clock and where it ran
+    keep = [k for k in (rows[0] if rows else {}) if "wall" not in k and k not in clock]
     canon = json.dumps([[r[k] for k in keep] for r in rows])
     return {"rc": str(rc), "results_csv": hashlib.sha256(canon.encode()).hexdigest()[:16],
             "n_rows": str(len(rows))}
 
 
-def collect(quick: bool, seconds: float, sweep: bool) -> dict:
+def collect(quick: bool, seconds: float, sweep: bool, only: str | None = None) -> dict:
     cases = {"demo/klt": lambda: _run_case(None, "thesis", "klt", seconds)}
     for scene in SCENES[-1:] if quick else SCENES:
         for tr in TRACKERS:
@@ -105,6 +105,8 @@ def collect(quick: bool, seconds: float, sweep: bool) -> dict:
         cases["sweep/2seeds"] = lambda: _sweep_case(seconds)
     out = {}
     for name, fn in cases.items():
+        if only and not name.startswith(only):
+            continue
         out[name] = fn()
         print(f"{name:32s} {hashlib.sha256(json.dumps(out[name], sort_keys=True).encode()).hexdigest()[:12]}",
               flush=True)
@@ -118,8 +120,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=2.0, help="length of each run (s)")
     ap.add_argument("--quick", action="store_true", help="one scene instead of two")
     ap.add_argument("--no-sweep", action="store_true", help="leave out the sweep case")
+    ap.add_argument("--only", default=None, help="run only the cases whose name starts so")
     args = ap.parse_args(argv)
-    got = collect(args.quick, args.seconds, not args.no_sweep)
+    got = collect(args.quick, args.seconds, not args.no_sweep, args.only)
     if args.out:
         args.out.write_text(json.dumps({"seconds": args.seconds, "cases": got}, indent=1))
     if not args.compare:
