@@ -5,6 +5,7 @@ each a frozen dataclass defined once with its defaults, ranges, allowed values a
 (:mod:`lapservo.schema`), next to the code that reads it:
 
     [liver] [placement] [render] [physics] [breathing] [retraction] [[forces]]   (this module)
+    [[occluders]]  lapservo.occluder_config.OccluderItem
     [arm]          lapservo.scene.arm_config.ArmConfig
     [ik]           lapservo.ik.config.IKConfig
     [tracker]      lapservo.tracking.config.TrackerConfig, with [tracker.klt] (KLTConfig)
@@ -28,6 +29,7 @@ from typing import Any
 
 from lapservo.control.config import ControllerConfig
 from lapservo.ik.config import IKConfig
+from lapservo.occluder_config import OccluderItem
 from lapservo.run_config import HealthSection, PlanSection, RecordingSection, RunSection
 from lapservo.scenario import RandomizeSection
 from lapservo.scene.arm_config import ArmConfig
@@ -223,6 +225,7 @@ class SceneConfig:
     breathing: BreathingSection = field(default_factory=BreathingSection)
     retraction: RetractionSection = field(default_factory=RetractionSection)
     forces: list[ForceItem] = field(default_factory=list)
+    occluders: list[OccluderItem] = field(default_factory=list)
     plan: PlanSection = field(default_factory=PlanSection)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
@@ -387,6 +390,8 @@ def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
     d = cfg.retraction.direction_liver
     if sum(x * x for x in d) < 1e-6:
         raise ConfigError(f"{src}: key 'retraction.direction_liver' must be a non-zero vector")
+    for i, o in enumerate(cfg.occluders):
+        o.check(f"occluders[{i}]", src)
     for i, f in enumerate(cfg.forces):
         if f.end_s < f.start_s:
             raise ConfigError(f"{src}: key 'forces[{i}].end_s' = {f.end_s} must be >= start_s")

@@ -37,6 +37,7 @@ from lapservo.resources import model_path
 from lapservo.scene import deform, liver_flex
 from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.scene.liver import LiverMesh, generate_liver_mesh
+from lapservo.scene.occluder import add_occluder_bodies, make_occluders
 from lapservo.scene.texture import make_liver_texture, texture_png_bytes
 
 MODELS_DIR = model_path()  # packaged models/ (lapservo.resources)
@@ -434,6 +435,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         cfg.retraction.paddle_radius_m,
         cfg.retraction.paddle_thickness_m / 2,
     ]
+    add_occluder_bodies(root.worldbody, list(cfg.occluders))
     if cfg.arm.kind == "jaco":
         root.attach(arm_root)
     else:
@@ -540,6 +542,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     drivers = make_drivers(
         cfg, handles, mesh_l, probe_mocap, park_world=model.body_pos[model.body("probe").id].copy()
     )
+    drivers += make_occluders(model, cfg, T_world_cam, camera_name)
     # Orient the probe so its paddle faces the push direction, the shaft pointing back.
     probe = (
         next(d for d in drivers if isinstance(d, deform.Probe))
