@@ -1,0 +1,138 @@
+"""One frame's regularised Gauss-Newton fit of a :class:`SurfaceModel` to tracked pixels (+ depth).
+
+Minimises, over the state x (6 + 3K,)::
+
+    E(x) = sum_i rho(|r_uv,i|) + sum_i r_z,i^2 + sum_j r_s,j^2 + (x - m)^T Lambda (x - m) + x^T D x
+
+rho the Huber loss on whitened pixel residuals (IRLS weights), r_z the depth at the tracked
+pixels, r_s point-to-plane distances of untracked vertices to the surface seen in the depth
+image (projective association, fixed during the frame's iterations), (m, Lambda) a Gaussian prior
+(the Kalman prediction; None: none), D (P, P) the deformation prior's information. Each iteration solves
+the normal equations ``H dx = -g`` with ``H = J^T W J + Lambda + D`` (dense Cholesky: P is
+small), with step halving while E does not decrease. At the end ``H`` is the information
+matrix of the estimate (its inverse the covariance). Pure numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from lapservo.camera import PinholeCamera
+from lapservo.estimation.model import SurfaceModel, camera_residuals
+
+
+@dataclass
+class Observations:
+    """One frame's data: vertex ids (N,), pixels (N, 2), optional depths (N,) (NaN: none)."""
+
+    T_world_cam: np.ndarray
+    camera: PinholeCamera
+    ids: np.ndarray
+    uv_px: np.ndarray
+    sigma_px: float
+    huber_px: float = 0.0
+    depth_m: np.ndarray | None = None
+    sigma_depth_m: float = 1.0
+    #: surface points seen in the depth image near untracked vertices: ids (S,), points Q (S, 3)
+    #: and normals n (S, 3) in the world; residual ``n . (P_id(x) - Q) / sigma_depth_m``
+    surf_ids: np.ndarray | None = None
+    surf_Q: np.ndarray | None = None
+    surf_n: np.ndarray | None = None
+
+
+@dataclass
+class FitResult:
+    """x (P,) the estimate; H (P, P) its information matrix; cost E; iterations run."""
+
+    x: np.ndarray
+    H: np.ndarray
+    cost: float
+    iterations: int
+
+
+def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
+    P, J = model.jacobian(x, obs.ids)
+    out = camera_residuals(P, J, obs.T_world_cam, obs.camera, obs.uv_px, obs.sigma_px,
+                           obs.depth_m, obs.sigma_depth_m)
+    r_uv, J_uv = out[0], out[1]
+    n = np.linalg.norm(r_uv, axis=1)
+    k = obs.huber_px / obs.sigma_px if obs.huber_px > 0 else np.inf
+    w = np.where(n <= k, 1.0, k / np.maximum(n, 1e-300))  # Huber IRLS weights
+    rho = np.where(n <= k, n**2, 2 * k * n - k**2)
+    Jf = J_uv.reshape(-1, model.P)
+    rw = (r_uv * w[:, None]).ravel()
+    H = Jf.T @ (Jf * np.repeat(w, 2)[:, None])
+    g = Jf.T @ rw
+    cost = float(rho.sum())
+    if len(out) == 4:
+        r_z, J_z = out[2], out[3]
+        H += J_z.T @ J_z
+        g += J_z.T @ r_z
+        cost += float(r_z @ r_z)
+    if obs.surf_ids is not None and len(obs.surf_ids):
+        Ps, Js = model.jacobian(x, obs.surf_ids)
+        r_s = np.einsum("ij,ij->i", obs.surf_n, Ps - obs.surf_Q) / obs.sigma_depth_m
+        J_s = np.einsum("ia,iap->ip", obs.surf_n, Js) / obs.sigma_depth_m
+        H += J_s.T @ J_s
+        g += J_s.T @ r_s
+        cost += float(r_s @ r_s)
+    return H, g, cost
+
+
+def _data_cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> float:
+    return _terms(model, x, obs)[2]
+
+
+def gauss_newton(
+    model: SurfaceModel,
+    x0: np.ndarray,
+    obs: Observations,
+    prior_mean: np.ndarray | None = None,
+    prior_info: np.ndarray | None = None,
+    reg: np.ndarray | None = None,
+    max_iters: int = 10,
+    tol: float = 1e-10,
+) -> FitResult:
+    """Regularised Gauss-Newton from ``x0`` (module docstring); stops when the step is below
+    ``tol`` (state units: rad, m), when the cost no longer decreases, or after ``max_iters``."""
+    x = np.array(x0, float)
+    Pn = model.P
+    D = np.zeros((Pn, Pn)) if reg is None else np.asarray(reg, float)
+    Lam = np.zeros((Pn, Pn)) if prior_info is None else prior_info
+    m = np.zeros(Pn) if prior_mean is None else prior_mean
+
+    def prior(xv):
+        dx = xv - m
+        return float(dx @ Lam @ dx + xv @ D @ xv)
+
+    H, g, c = _terms(model, x, obs)
+    cost = c + prior(x)
+    it = 0
+    for it in range(1, max_iters + 1):
+        cost_prev = cost
+        Ht = H + Lam + D
+        gt = g + Lam @ (x - m) + D @ x
+        try:
+            step = -sla.cho_solve(sla.cho_factor(Ht, check_finite=False), gt, check_finite=False)
+        except np.linalg.LinAlgError:
+            step = -np.linalg.lstsq(Ht, gt, rcond=1e-12)[0]
+        if np.max(np.abs(step)) < tol:
+            x = x + step  # converged: the last Newton step, no line search
+            break
+        alpha, accepted = 1.0, False
+        for _ in range(8):  # step halving while the cost does not decrease
+            xn = x + alpha * step
+            Hn, gn, cn = _terms(model, xn, obs)
+            cn += prior(xn)
+            if cn <= cost * (1 + 1e-12) + 1e-18:
+                accepted = True
+                break
+            alpha *= 0.5
+        if accepted:
+            x, H, g, cost = xn, Hn, gn, cn
+        if not accepted or cost_prev - cost <= 1e-12 * cost_prev:
+            break
+    return FitResult(x, H + Lam + D, cost, it)

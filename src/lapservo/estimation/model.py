@@ -1,0 +1,155 @@
+"""The parametrised surface and its residuals: rigid motion of the rest mesh plus mode displacements.
+
+State ``x = (w, t, vec(C))`` of size ``P = 6 + 3K``: w (3,) rotation vector (rad), t (3,)
+translation (m), C (K, 3) mode coefficients (m) in the organ's rest axes, row-major. With
+``R = exp(w)``, rest points X (M, 3), their centroid c and modes phi (M, K)::
+
+    P_i(x) = R (X_i - c + phi_i C) + c + t                                  (world, m)
+
+Residuals of one frame (camera pose T_world_cam = (R_wc, t_wc), P_cam = R_wc^T (P - t_wc)):
+
+    r_uv = (pi(P_cam,i) - uv_i) / sigma_px            tracked pixels (2 per vertex)
+    r_z  = (Z_cam,i - d_i) / sigma_d                  depth image at the tracked pixel
+
+Jacobians (tested against finite differences): ``dP/dw = -[R y]_x J_l(w)``, ``dP/dt = I``,
+``dP/dC_ka = phi_ik R e_a``; ``d pi / dP_cam = [[fx/Z, 0, -fx X/Z^2], [0, fy/Z, -fy Y/Z^2]]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lapservo.camera import PinholeCamera
+from lapservo.geometry import _left_jacobian, skew, so3_exp
+
+
+class SurfaceModel:
+    """Rest points X (M, 3) and modes phi (M, K): positions and Jacobians of state x (6 + 3K,).
+
+    ``centre`` (3,): the centre c of the rigid rotation (None: the centroid of X); the
+    estimators put it at the ROI's centroid, where the camera looks, so that a rotation does
+    not move the viewed surface the way a translation does."""
+
+    def __init__(self, X: np.ndarray, phi: np.ndarray, centre: np.ndarray | None = None) -> None:
+        self.X = np.asarray(X, float)
+        self.c = self.X.mean(axis=0) if centre is None else np.asarray(centre, float)
+        self.Xc = self.X - self.c
+        self.phi = np.asarray(phi, float)
+        self.K = self.phi.shape[1]
+        self.P = 6 + 3 * self.K
+
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(R (3, 3), t (3,), C (K, 3)) of state x."""
+        return so3_exp(x[:3]), x[3:6], x[6:].reshape(self.K, 3)
+
+    def local(self, x: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
+        """(N, 3) rotated offsets ``z = R (X - c + phi C)`` of vertices ``ids`` (None: all)."""
+        R, _, C = self.split(x)
+        Xc = self.Xc if ids is None else self.Xc[ids]
+        phi = self.phi if ids is None else self.phi[ids]
+        y = Xc + phi @ C if self.K else Xc
+        return y @ R.T
+
+    def positions(self, x: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
+        """(N, 3) world positions P(x) of vertices ``ids`` (None: all M)."""
+        return self.local(x, ids) + (self.c + x[3:6])
+
+    def jacobian(self, x: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P (N, 3) world positions, J (N, 3, 6 + 3K) = dP/dx) of vertices ``ids``."""
+        R = so3_exp(x[:3])
+        z = self.local(x, ids)
+        N = len(ids)
+        J = np.empty((N, 3, self.P))
+        Jl = _left_jacobian(x[:3])
+        # -[z]_x Jl: cross-product matrices of all z at once
+        Zx = np.zeros((N, 3, 3))
+        Zx[:, 0, 1], Zx[:, 0, 2], Zx[:, 1, 2] = -z[:, 2], z[:, 1], -z[:, 0]
+        Zx[:, 1, 0], Zx[:, 2, 0], Zx[:, 2, 1] = z[:, 2], -z[:, 1], z[:, 0]
+        J[:, :, :3] = -Zx @ Jl
+        J[:, :, 3:6] = np.eye(3)
+        if self.K:
+            ph = self.phi[ids]  # (N, K)
+            J[:, :, 6:] = (ph[:, None, :, None] * R[None, :, None, :]).reshape(N, 3, 3 * self.K)
+        return z + (self.c + x[3:6]), J
+
+
+def camera_residuals(
+    P_world: np.ndarray,
+    J_world: np.ndarray,
+    T_world_cam: np.ndarray,
+    camera: PinholeCamera,
+    uv_px: np.ndarray,
+    sigma_px: float,
+    depth_m: np.ndarray | None = None,
+    sigma_depth_m: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Whitened residuals and Jacobians of N observed vertices.
+
+    Args:
+        P_world (N, 3), J_world (N, 3, P): positions and dP/dx; uv_px (N, 2) observed pixels;
+        depth_m (N,) observed depths (NaN: none) or None.
+    Returns:
+        (r_uv (N, 2), J_uv (N, 2, P), r_z (N,)) and, when depth is given, J_z (N, P) appended
+        as a 4th element; points at Z <= 1 mm get zero residual rows.
+    """
+    T = np.asarray(T_world_cam, float)
+    Rwc = T[:3, :3]
+    Pc = (P_world - T[:3, 3]) @ Rwc
+    Jc = np.einsum("ba,nbp->nap", Rwc, J_world)  # R_wc^T J
+    ok = Pc[:, 2] > 1e-3
+    Z = np.where(ok, Pc[:, 2], 1.0)
+    fx, fy = camera.fx, camera.fy
+    u = fx * Pc[:, 0] / Z + camera.cx
+    v = fy * Pc[:, 1] / Z + camera.cy
+    r_uv = np.stack([u - uv_px[:, 0], v - uv_px[:, 1]], 1) / sigma_px
+    Jp = np.zeros((len(Pc), 2, 3))
+    Jp[:, 0, 0] = fx / Z
+    Jp[:, 0, 2] = -fx * Pc[:, 0] / Z**2
+    Jp[:, 1, 1] = fy / Z
+    Jp[:, 1, 2] = -fy * Pc[:, 1] / Z**2
+    J_uv = (Jp @ Jc) / sigma_px
+    r_uv[~ok] = 0.0
+    J_uv[~ok] = 0.0
+    if depth_m is None:
+        return r_uv, J_uv, np.zeros(len(Pc))
+    d = np.asarray(depth_m, float)
+    has = ok & np.isfinite(d)
+    r_z = np.where(has, Pc[:, 2] - np.where(has, d, 0.0), 0.0) / sigma_depth_m
+    J_z = np.where(has[:, None], Jc[:, 2, :], 0.0) / sigma_depth_m
+    return r_uv, J_uv, r_z, J_z  # type: ignore[return-value]
+
+
+def sample_depth(depth_m: np.ndarray, uv_px: np.ndarray) -> np.ndarray:
+    """(N,) depth (m) at the nearest pixel of each (u, v); NaN outside the image or where the
+    image holds no depth (<= 0 or non-finite)."""
+    D = np.asarray(depth_m, float)
+    H, W = D.shape
+    ij = np.rint(np.asarray(uv_px, float)).astype(np.int64)
+    inside = (ij[:, 0] >= 0) & (ij[:, 0] < W) & (ij[:, 1] >= 0) & (ij[:, 1] < H)
+    out = np.full(len(ij), np.nan)
+    out[inside] = D[ij[inside, 1], ij[inside, 0]]
+    out[~(out > 0)] = np.nan
+    return out
+
+
+def vertex_sigma(model: SurfaceModel, x: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(M,) ``sqrt(trace Cov(P_i))`` (m) of every vertex from the state covariance (P, P).
+
+    Exact for the linearised model: ``dP_i = [u]_x z_i + dt + sum_k phi_ik R dc_k`` (u = J_l dw)
+    is ``G(dx) f_i`` with features ``f_i = (z_i, 1, phi_i)`` and G linear in dx, so
+    ``E|dP_i|^2 = f_i^T S f_i`` with ``S = sum_a A_a cov A_a^T``: O(M (4 + K)^2) per frame.
+    """
+    K, Pn = model.K, model.P
+    R = so3_exp(x[:3])
+    Jl = _left_jacobian(x[:3])
+    A = np.zeros((3, 4 + K, Pn))
+    E = np.stack([skew(e) for e in np.eye(3)], axis=-1)  # E[a, b, c] = skew(e_c)[a, b]
+    A[:, :3, :3] = np.einsum("abc,cd->abd", E, Jl)
+    for a in range(3):
+        A[a, 3, 3 + a] = 1.0
+        for b in range(3):
+            A[a, 4:, 6 + b :: 3][np.arange(K), np.arange(K)] = R[a, b]
+    S = sum(A[a] @ cov @ A[a].T for a in range(3))
+    z = model.local(x)
+    F = np.concatenate([z, np.ones((len(z), 1)), model.phi], axis=1)
+    return np.sqrt(np.maximum(np.einsum("ij,ij->i", F @ S, F), 0.0))

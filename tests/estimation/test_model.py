@@ -1,0 +1,115 @@
+"""The estimator's math: basis, Jacobians against finite differences, sigma, depth sampling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from synthetic import CAMERA, make_case, rest_surface
+
+from lapservo.estimation.basis import eigenmodes, laplacian, strain_matrix
+from lapservo.estimation.model import SurfaceModel, camera_residuals, sample_depth, vertex_sigma
+
+
+@pytest.fixture(scope="module")
+def setup():
+    rest, _ = rest_surface(1500)
+    basis = eigenmodes(rest.V_world_m, rest.faces, 12)
+    model = SurfaceModel(rest.V_world_m, basis.phi, rest.V_world_m[rest.roi_mask].mean(axis=0))
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.normal(0, 0.1, 3), rng.normal(0, 0.01, 3), rng.normal(0, 0.004, 36)])
+    return rest, basis, model, x
+
+
+def test_laplacian_is_symmetric_psd_and_kills_constants(setup):
+    rest, *_ = setup
+    L, area = laplacian(rest.V_world_m, rest.faces)
+    assert abs(L - L.T).max() < 1e-9
+    assert np.abs(L @ np.ones(L.shape[0])).max() < 1e-9
+    v = np.random.default_rng(0).normal(size=L.shape[0])
+    assert v @ (L @ v) > 0
+    # lumped areas add up to the surface area of the generated liver (~0.1 m^2 at 21 x 16 x 11 cm)
+    assert 0.05 < area.sum() < 0.2
+
+
+def test_eigenmodes_are_mass_orthonormal_smooth_and_ascending(setup):
+    rest, basis, *_ = setup
+    _, area = laplacian(rest.V_world_m, rest.faces)
+    G = basis.phi.T @ (area[:, None] * basis.phi) / area.sum()
+    assert np.abs(G - np.eye(12)).max() < 1e-6  # area-weighted RMS 1, orthogonal
+    assert np.all(np.diff(basis.mu) >= -1e-9) and basis.mu[0] > 0
+    # the first mode varies over the organ's size (~0.2 m): mu_1 ~ (pi / 0.2 m)^2 within 10x
+    assert 20 < basis.mu[0] < 2000
+    again = eigenmodes(rest.V_world_m, rest.faces, 12)
+    assert np.array_equal(again.phi, basis.phi)  # deterministic
+
+
+def test_strain_matrix_is_the_mean_square_edge_strain(setup):
+    rest, basis, *_ = setup
+    V, F = rest.V_world_m, rest.faces
+    Q = strain_matrix(V, F, basis.phi)
+    C = np.random.default_rng(1).normal(0, 0.002, (12, 3))
+    d = basis.phi @ C
+    # direct: the same area weights, strain of each edge from the displaced rest positions
+    e = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1),
+                  axis=0)
+    L0 = np.linalg.norm(V[e[:, 1]] - V[e[:, 0]], axis=1)
+    L1 = np.linalg.norm((V + 1e-3 * d)[e[:, 1]] - (V + 1e-3 * d)[e[:, 0]], axis=1)
+    eps = (L1 - L0) / L0 / 1e-3  # linearised strain (small step)
+    fa = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    va = np.zeros(len(V))
+    np.add.at(va, F.ravel(), np.repeat(fa / 3, 3))
+    w = va[e[:, 0]] + va[e[:, 1]]
+    direct = np.sum(w / w.sum() * eps**2)
+    assert C.ravel() @ Q @ C.ravel() == pytest.approx(direct, rel=1e-3)
+    assert np.all(np.linalg.eigvalsh(Q) > -1e-12)  # an energy: positive semi-definite
+
+
+def test_position_jacobian_matches_finite_differences(setup):
+    rest, basis, model, x = setup
+    ids = np.arange(0, 1500, 37)
+    P, J = model.jacobian(x, ids)
+    assert np.allclose(P, model.positions(x, ids))
+    h = 1e-7
+    Jn = np.stack([(model.positions(x + h * e, ids) - model.positions(x - h * e, ids)) / (2 * h)
+                   for e in np.eye(model.P)], axis=-1)
+    assert np.abs(Jn - J).max() < 1e-7 * max(1.0, np.abs(J).max())
+
+
+def test_residual_jacobians_match_finite_differences(setup):
+    _, _, model, x = setup
+    case = make_case("push")
+    ids = case.ids
+    d = np.random.default_rng(2).normal(0.12, 0.01, len(ids))
+    d[::7] = np.nan  # missing depth samples give zero rows
+
+    def f(xv):
+        P, J = model.jacobian(xv, ids)
+        r_uv, J_uv, r_z, J_z = camera_residuals(P, J, case.T_world_cam, CAMERA, case.uv, 0.7,
+                                                d, 0.002)
+        return np.concatenate([r_uv.ravel(), r_z]), np.concatenate([J_uv.reshape(-1, model.P), J_z])
+
+    r0, J0 = f(x)
+    h = 1e-7
+    Jn = np.stack([(f(x + h * e)[0] - f(x - h * e)[0]) / (2 * h) for e in np.eye(model.P)], -1)
+    assert np.abs(Jn - J0).max() < 1e-6 * np.abs(J0).max()
+    assert np.all(J0[2 * len(ids)::7][:, :] == 0) and np.all(r0[2 * len(ids)::7] == 0)
+
+
+def test_vertex_sigma_is_the_trace_of_the_propagated_covariance(setup):
+    _, _, model, x = setup
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(model.P, model.P)) * 1e-3
+    cov = A @ A.T
+    ids = np.arange(0, 1500, 101)
+    _, J = model.jacobian(x, ids)
+    ref = np.sqrt(np.einsum("nap,pq,naq->n", J, cov, J))
+    assert np.allclose(vertex_sigma(model, x, cov)[ids],
+                       ref, rtol=1e-9)
+
+
+def test_sample_depth_takes_the_nearest_pixel_and_flags_missing():
+    D = np.arange(12, dtype=float).reshape(3, 4) / 10
+    D[0, 0] = 0.0
+    out = sample_depth(D, np.array([[1.2, 0.7], [3.4, 2.4], [0.1, 0.2], [-1.0, 0.0], [4.6, 1.0]]))
+    assert out[0] == pytest.approx(D[1, 1]) and out[1] == pytest.approx(D[2, 3])
+    assert np.isnan(out[2:]).all()  # no depth, outside, outside
