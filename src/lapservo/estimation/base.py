@@ -130,6 +130,7 @@ class NormalOperator:
         rows = F.ravel()
         cols = np.repeat(np.arange(len(F)), 3)
         self._A = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n_vertices, len(F)))
+        self.last: np.ndarray | None = None  # the normals :func:`make_estimate` computed last
 
     def __call__(self, V: np.ndarray) -> np.ndarray:
         """(M, 3) positions -> (M, 3) unit outward normals (zeros for isolated vertices)."""
@@ -218,5 +219,7 @@ def make_estimate(
     """A :class:`SurfaceEstimate` of positions V (M, 3): projections and visibility of the
     estimated surface itself (its own normals) in the camera ``T_world_cam``."""
     uv, P_cam = project_all(V_world, T_world_cam, camera)
-    vis = visibility(uv, P_cam, normals(V_world), T_world_cam, camera, zbuffer_cell_px)
+    N = normals(V_world)
+    vis = visibility(uv, P_cam, N, T_world_cam, camera, zbuffer_cell_px)
+    normals.last = N  # the estimate's normals, for the next frame's data association
     return SurfaceEstimate(V_world, np.asarray(sigma_m, float), uv, vis, V_next_world)

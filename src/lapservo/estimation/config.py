@@ -77,14 +77,14 @@ class DeformConfig:
     )
     depth_sigma_m: float = param(0.001, range=(1e-6, 1.0), doc="depth noise, 1-sigma (m)")
     depth_gate_m: float = param(
-        0.01, range=(1e-4, 1.0), doc="depth samples further than this from the estimate: unused"
+        0.004, range=(1e-4, 1.0), doc="depth samples further than this from the estimate: unused"
     )
     surface_points: int = param(
         200,
         range=(0, 100_000),
         doc="deform_depth: untracked visible vertices held to the depth image's surface per frame",
     )
-    max_iters: int = param(4, range=(1, 100), doc="Gauss-Newton iterations per frame at most")
+    max_iters: int = param(3, range=(1, 100), doc="Gauss-Newton iterations per frame at most")
     accel_m_s2: float = param(
         1.0, range=(1e-6, 1e3), doc="Kalman process noise: acceleration 1-sigma, m/s^2 (t, modes)"
     )
@@ -99,7 +99,7 @@ class DeformConfig:
     )
     min_points: int = param(3, range=(1, 100_000), doc="fewer valid tracks: prediction only")
     zbuffer_cell_px: float = param(
-        0.0, range=(0.0, 64.0), doc="visibility z-buffer cell (px) on the estimate; 0: off"
+        4.0, range=(0.0, 64.0), doc="visibility z-buffer cell (px) on the estimate; 0: off"
     )
 
     def __post_init__(self) -> None:

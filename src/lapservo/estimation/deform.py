@@ -153,7 +153,8 @@ class DeformEstimator:
         ray = np.column_stack([inp.camera.pixel_to_normalized(np.where(np.isfinite(uv), uv, 0.0)),
                                np.ones(len(cand))])
         Q = (ray * d[:, None]) @ T[:3, :3].T + T[:3, 3]
-        n = self._normals(m.positions(x_p))[cand]
+        last = self._normals.last
+        n = (last if last is not None else self._normals(m.positions(x_p)))[cand]
         ok = np.isfinite(d) & (np.abs(np.einsum("ij,ij->i", n, P - Q)) <= c.depth_gate_m)
         obs.surf_ids, obs.surf_Q, obs.surf_n = cand[ok], Q[ok], n[ok]
 
@@ -173,7 +174,8 @@ class DeformEstimator:
             self.x, self.Pxx, self.Pxv, self.Pvv = x_p, Pxx, Pxv, Pvv
         else:
             info_p = _spd_inv(Pxx)
-            fit = gauss_newton(m, x_p, obs, x_p, info_p, self.reg, c.max_iters, tol=1e-9)
+            fit = gauss_newton(m, x_p, obs, x_p, info_p, self.reg, c.max_iters, tol=1e-9,
+                               rtol=1e-4)
             self.last_fit = fit
             Sigma = _spd_inv(fit.H)
             Kg = Pxv.T @ info_p

@@ -95,9 +95,11 @@ def gauss_newton(
     reg: np.ndarray | None = None,
     max_iters: int = 10,
     tol: float = 1e-10,
+    rtol: float = 1e-12,
 ) -> FitResult:
     """Regularised Gauss-Newton from ``x0`` (module docstring); stops when the step is below
-    ``tol`` (state units: rad, m), when the cost no longer decreases, or after ``max_iters``."""
+    ``tol`` (state units: rad, m), when an iteration lowers the cost by less than ``rtol`` of
+    it, or after ``max_iters``."""
     x = np.array(x0, float)
     Pn = model.P
     D = np.zeros((Pn, Pn)) if reg is None else np.asarray(reg, float)
@@ -111,7 +113,8 @@ def gauss_newton(
     H, g, c = _terms(model, x, obs)
     cost = c + prior(x)
     it = 0
-    for it in range(1, max_iters + 1):
+    while it < max_iters:
+        it += 1
         cost_prev = cost
         Ht = H + Lam + D
         gt = g + Lam @ (x - m) + D @ x
@@ -133,6 +136,6 @@ def gauss_newton(
             alpha *= 0.5
         if accepted:
             x, H, g, cost = xn, Hn, gn, cn
-        if not accepted or cost_prev - cost <= 1e-12 * cost_prev:
+        if not accepted or cost_prev - cost <= rtol * cost_prev:
             break
     return FitResult(x, H + Lam + D, cost, it)
