@@ -75,6 +75,32 @@ def test_position_jacobian_matches_finite_differences(setup):
     assert np.abs(Jn - J).max() < 1e-7 * max(1.0, np.abs(J).max())
 
 
+def test_row_jacobian_is_rows_times_the_position_jacobian(setup):
+    _, _, model, x = setup
+    ids = np.arange(3, 1500, 53)
+    A = np.random.default_rng(5).normal(size=(len(ids), 2, 3))
+    _, J = model.jacobian(x, ids)
+    assert np.allclose(model.row_jacobian(x, ids, A), A @ J, atol=1e-12)
+
+
+def test_surface_residual_jacobian_matches_finite_differences(setup):
+    from lapservo.estimation.fit import Observations, _terms
+
+    _, _, model, x = setup
+    ids = np.arange(0, 1500, 97)
+    rng = np.random.default_rng(6)
+    n = rng.normal(size=(len(ids), 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    Q = model.positions(x, ids) + rng.normal(0, 0.002, (len(ids), 3))
+    obs = Observations(np.eye(4), CAMERA, np.zeros(0, int), np.zeros((0, 2)), 1.0,
+                       sigma_depth_m=0.001, surf_ids=ids, surf_Q=Q, surf_n=n)
+    H, g, cost = _terms(model, x, obs)
+    h = 1e-7
+    g_fd = np.array([(_terms(model, x + h * e, obs)[2] - _terms(model, x - h * e, obs)[2])
+                     / (2 * h) for e in np.eye(model.P)])
+    assert np.allclose(2 * g, g_fd, rtol=1e-5, atol=1e-6 * np.abs(g_fd).max())
+
+
 def test_residual_jacobians_match_finite_differences(setup):
     _, _, model, x = setup
     case = make_case("push")
@@ -83,9 +109,8 @@ def test_residual_jacobians_match_finite_differences(setup):
     d[::7] = np.nan  # missing depth samples give zero rows
 
     def f(xv):
-        P, J = model.jacobian(xv, ids)
-        r_uv, J_uv, r_z, J_z = camera_residuals(P, J, case.T_world_cam, CAMERA, case.uv, 0.7,
-                                                d, 0.002)
+        r_uv, J_uv, r_z, J_z = camera_residuals(model, xv, ids, case.T_world_cam, CAMERA, case.uv,
+                                                0.7, d, 0.002)
         return np.concatenate([r_uv.ravel(), r_z]), np.concatenate([J_uv.reshape(-1, model.P), J_z])
 
     r0, J0 = f(x)

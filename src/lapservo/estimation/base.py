@@ -131,14 +131,19 @@ class NormalOperator:
         cols = np.repeat(np.arange(len(F)), 3)
         self._A = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n_vertices, len(F)))
         self.last: np.ndarray | None = None  # the normals :func:`make_estimate` computed last
+        self._F = tuple(np.ascontiguousarray(F[:, k]) for k in range(3))
 
     def __call__(self, V: np.ndarray) -> np.ndarray:
         """(M, 3) positions -> (M, 3) unit outward normals (zeros for isolated vertices)."""
-        F = self.faces
-        n_f = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        x, y, z = V[:, 0], V[:, 1], V[:, 2]
+        F0, F1, F2 = self._F
+        ax, ay, az = x[F0], y[F0], z[F0]
+        e1x, e1y, e1z = x[F1] - ax, y[F1] - ay, z[F1] - az
+        e2x, e2y, e2z = x[F2] - ax, y[F2] - ay, z[F2] - az
+        n_f = np.stack([e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x], 1)
         n = self._A @ n_f
-        norm = np.linalg.norm(n, axis=1, keepdims=True)
-        return n / np.maximum(norm, 1e-300)
+        n /= np.maximum(np.sqrt((n * n).sum(axis=1)), 1e-300)[:, None]
+        return n
 
 
 def project_all(

@@ -184,8 +184,9 @@ class DeformEstimator:
             self.Pvv = 0.5 * (self.Pvv + self.Pvv.T)
             self.Pxv = Sigma @ Kg.T
             self.x, self.Pxx = fit.x, Sigma
-        V = m.positions(self.x)
-        sigma = np.sqrt(vertex_sigma(m, self.x, self.Pxx) ** 2 + c.sigma_floor_m**2)
+        z = m.local(self.x)
+        V = z + (m.c + self.x[3:6])
+        sigma = np.sqrt(vertex_sigma(m, self.x, self.Pxx, z) ** 2 + c.sigma_floor_m**2)
         V_next = m.positions(self.x + self.dt * self.xdot)
         est = make_estimate(V, sigma, inp.T_world_cam, inp.camera, self._normals,
                             c.zbuffer_cell_px, V_next)

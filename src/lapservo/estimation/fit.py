@@ -54,9 +54,8 @@ class FitResult:
 
 
 def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
-    P, J = model.jacobian(x, obs.ids)
-    out = camera_residuals(P, J, obs.T_world_cam, obs.camera, obs.uv_px, obs.sigma_px,
-                           obs.depth_m, obs.sigma_depth_m)
+    out = camera_residuals(model, x, obs.ids, obs.T_world_cam, obs.camera, obs.uv_px,
+                           obs.sigma_px, obs.depth_m, obs.sigma_depth_m)
     r_uv, J_uv = out[0], out[1]
     n = np.linalg.norm(r_uv, axis=1)
     k = obs.huber_px / obs.sigma_px if obs.huber_px > 0 else np.inf
@@ -64,7 +63,7 @@ def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
     rho = np.where(n <= k, n**2, 2 * k * n - k**2)
     Jf = J_uv.reshape(-1, model.P)
     rw = (r_uv * w[:, None]).ravel()
-    H = Jf.T @ (Jf * np.repeat(w, 2)[:, None])
+    H = Jf.T @ (J_uv * w[:, None, None]).reshape(-1, model.P)
     g = Jf.T @ rw
     cost = float(rho.sum())
     if len(out) == 4:
@@ -73,9 +72,9 @@ def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
         g += J_z.T @ r_z
         cost += float(r_z @ r_z)
     if obs.surf_ids is not None and len(obs.surf_ids):
-        Ps, Js = model.jacobian(x, obs.surf_ids)
+        Ps = model.positions(x, obs.surf_ids)
         r_s = np.einsum("ij,ij->i", obs.surf_n, Ps - obs.surf_Q) / obs.sigma_depth_m
-        J_s = np.einsum("ia,iap->ip", obs.surf_n, Js) / obs.sigma_depth_m
+        J_s = model.row_jacobian(x, obs.surf_ids, obs.surf_n[:, None, :])[:, 0] / obs.sigma_depth_m
         H += J_s.T @ J_s
         g += J_s.T @ r_s
         cost += float(r_s @ r_s)

@@ -72,42 +72,61 @@ class SurfaceModel:
             J[:, :, 6:] = (ph[:, None, :, None] * R[None, :, None, :]).reshape(N, 3, 3 * self.K)
         return z + (self.c + x[3:6]), J
 
+    def row_jacobian(self, x: np.ndarray, ids: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """(N, r, P) ``A_i dP_i/dx`` for row vectors A (N, r, 3) of vertices ``ids``, formed
+        from the structure of dP/dx: ``[-(a x z) J_l, a, (a R) (x) phi_i]`` per row a."""
+        R = so3_exp(x[:3])
+        z = self.local(x, ids)
+        N, r = A.shape[:2]
+        out = np.empty((N, r, self.P))
+        out[:, :, :3] = np.cross(A, z[:, None, :]) @ (-_left_jacobian(x[:3]))
+        out[:, :, 3:6] = A
+        if self.K:
+            AR = A @ R  # (N, r, 3)
+            ph = self.phi[ids]
+            out[:, :, 6:] = (ph[:, None, :, None] * AR[:, :, None, :]).reshape(N, r, 3 * self.K)
+        return out
+
 
 def camera_residuals(
-    P_world: np.ndarray,
-    J_world: np.ndarray,
+    model: SurfaceModel,
+    x: np.ndarray,
+    ids: np.ndarray,
     T_world_cam: np.ndarray,
     camera: PinholeCamera,
     uv_px: np.ndarray,
     sigma_px: float,
     depth_m: np.ndarray | None = None,
     sigma_depth_m: float = 1.0,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Whitened residuals and Jacobians of N observed vertices.
+) -> tuple:
+    """Whitened residuals and Jacobians of N observed vertices ``ids`` at state x.
 
     Args:
-        P_world (N, 3), J_world (N, 3, P): positions and dP/dx; uv_px (N, 2) observed pixels;
-        depth_m (N,) observed depths (NaN: none) or None.
+        uv_px (N, 2) observed pixels; depth_m (N,) observed depths (NaN: none) or None.
     Returns:
         (r_uv (N, 2), J_uv (N, 2, P), r_z (N,)) and, when depth is given, J_z (N, P) appended
-        as a 4th element; points at Z <= 1 mm get zero residual rows.
+        as a 4th element; points at Z <= 1 mm get zero residual rows. The Jacobian rows are
+        ``d pi / dP_cam R_wc^T dP/dx`` (and ``e_z^T R_wc^T dP/dx``), formed by
+        :meth:`SurfaceModel.row_jacobian` without the (N, 3, P) position Jacobian.
     """
     T = np.asarray(T_world_cam, float)
     Rwc = T[:3, :3]
+    P_world = model.positions(x, ids)
     Pc = (P_world - T[:3, 3]) @ Rwc
-    Jc = np.einsum("ba,nbp->nap", Rwc, J_world)  # R_wc^T J
     ok = Pc[:, 2] > 1e-3
     Z = np.where(ok, Pc[:, 2], 1.0)
-    fx, fy = camera.fx, camera.fy
-    u = fx * Pc[:, 0] / Z + camera.cx
-    v = fy * Pc[:, 1] / Z + camera.cy
-    r_uv = np.stack([u - uv_px[:, 0], v - uv_px[:, 1]], 1) / sigma_px
-    Jp = np.zeros((len(Pc), 2, 3))
-    Jp[:, 0, 0] = fx / Z
-    Jp[:, 0, 2] = -fx * Pc[:, 0] / Z**2
-    Jp[:, 1, 1] = fy / Z
-    Jp[:, 1, 2] = -fy * Pc[:, 1] / Z**2
-    J_uv = (Jp @ Jc) / sigma_px
+    fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
+    r_uv = np.stack([fx * Pc[:, 0] / Z + cx - uv_px[:, 0], fy * Pc[:, 1] / Z + cy - uv_px[:, 1]],
+                    1) / sigma_px
+    Jp = np.zeros((len(Pc), 3, 3))  # rows: d u / dP_cam, d v / dP_cam, d Z / dP_cam
+    Jp[:, 0, 0] = fx / Z / sigma_px
+    Jp[:, 0, 2] = -fx * Pc[:, 0] / Z**2 / sigma_px
+    Jp[:, 1, 1] = fy / Z / sigma_px
+    Jp[:, 1, 2] = -fy * Pc[:, 1] / Z**2 / sigma_px
+    Jp[:, 2, 2] = 1.0 / sigma_depth_m
+    rows = 2 if depth_m is None else 3
+    AJ = model.row_jacobian(x, ids, Jp[:, :rows] @ Rwc.T)
+    J_uv = AJ[:, :2]
     r_uv[~ok] = 0.0
     J_uv[~ok] = 0.0
     if depth_m is None:
@@ -115,8 +134,8 @@ def camera_residuals(
     d = np.asarray(depth_m, float)
     has = ok & np.isfinite(d)
     r_z = np.where(has, Pc[:, 2] - np.where(has, d, 0.0), 0.0) / sigma_depth_m
-    J_z = np.where(has[:, None], Jc[:, 2, :], 0.0) / sigma_depth_m
-    return r_uv, J_uv, r_z, J_z  # type: ignore[return-value]
+    J_z = np.where(has[:, None], AJ[:, 2], 0.0)
+    return r_uv, J_uv, r_z, J_z
 
 
 def sample_depth(depth_m: np.ndarray, uv_px: np.ndarray) -> np.ndarray:
@@ -132,12 +151,15 @@ def sample_depth(depth_m: np.ndarray, uv_px: np.ndarray) -> np.ndarray:
     return out
 
 
-def vertex_sigma(model: SurfaceModel, x: np.ndarray, cov: np.ndarray) -> np.ndarray:
+def vertex_sigma(
+    model: SurfaceModel, x: np.ndarray, cov: np.ndarray, z: np.ndarray | None = None
+) -> np.ndarray:
     """(M,) ``sqrt(trace Cov(P_i))`` (m) of every vertex from the state covariance (P, P).
 
     Exact for the linearised model: ``dP_i = [u]_x z_i + dt + sum_k phi_ik R dc_k`` (u = J_l dw)
     is ``G(dx) f_i`` with features ``f_i = (z_i, 1, phi_i)`` and G linear in dx, so
     ``E|dP_i|^2 = f_i^T S f_i`` with ``S = sum_a A_a cov A_a^T``: O(M (4 + K)^2) per frame.
+    ``z`` (M, 3): ``model.local(x)`` when the caller has it.
     """
     K, Pn = model.K, model.P
     R = so3_exp(x[:3])
@@ -150,6 +172,6 @@ def vertex_sigma(model: SurfaceModel, x: np.ndarray, cov: np.ndarray) -> np.ndar
         for b in range(3):
             A[a, 4:, 6 + b :: 3][np.arange(K), np.arange(K)] = R[a, b]
     S = sum(A[a] @ cov @ A[a].T for a in range(3))
-    z = model.local(x)
+    z = model.local(x) if z is None else z
     F = np.concatenate([z, np.ones((len(z), 1)), model.phi], axis=1)
     return np.sqrt(np.maximum(np.einsum("ij,ij->i", F @ S, F), 0.0))
