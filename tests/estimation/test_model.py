@@ -132,9 +132,12 @@ def test_vertex_sigma_is_the_trace_of_the_propagated_covariance(setup):
                        ref, rtol=1e-9)
 
 
-def test_sample_depth_takes_the_nearest_pixel_and_flags_missing():
-    D = np.arange(12, dtype=float).reshape(3, 4) / 10
+def test_sample_depth_is_bilinear_on_smooth_depth_and_nearest_at_steps():
+    D = 0.1 + np.arange(12, dtype=float).reshape(3, 4) * 1e-4  # a smooth slanted plane
     D[0, 0] = 0.0
-    out = sample_depth(D, np.array([[1.2, 0.7], [3.4, 2.4], [0.1, 0.2], [-1.0, 0.0], [4.6, 1.0]]))
-    assert out[0] == pytest.approx(D[1, 1]) and out[1] == pytest.approx(D[2, 3])
+    out = sample_depth(D, np.array([[1.2, 0.7], [3.4, 1.6], [0.1, 0.2], [-1.0, 0.0], [4.6, 1.0]]))
+    assert out[0] == pytest.approx(0.1 + (0.7 * 4 + 1.2) * 1e-4)  # bilinear = the plane
+    assert out[1] == pytest.approx(D[2, 3])  # the last column: nearest
     assert np.isnan(out[2:]).all()  # no depth, outside, outside
+    D[1, 2] = 0.2  # a depth step (a silhouette): the nearest pixel, not a blend
+    assert sample_depth(D, np.array([[1.4, 1.4]]))[0] == pytest.approx(D[1, 1])

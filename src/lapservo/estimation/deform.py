@@ -103,6 +103,7 @@ class DeformEstimator:
         self.dt = c.frame_period_s
         self.last_fit = None
         self._visible = np.zeros(len(V), bool)
+        self._roi = rest.roi_mask
 
     # ------------------------------------------------------------------ frame
 
@@ -137,15 +138,18 @@ class DeformEstimator:
     def _surface_observations(self, obs: Observations, inp: EstimatorInput, x_p: np.ndarray,
                               tracked: np.ndarray) -> None:
         """Point-to-plane constraints of up to ``surface_points`` untracked vertices visible in
-        the last estimate: the depth image's surface point Q on the ray through the predicted
+        the last estimate (the ROI's first, then others evenly spread): the depth image's surface point Q on the ray through the predicted
         pixel, the predicted normal n; dropped when ``|n . (P - Q)| > depth_gate_m``."""
         c, m = self.cfg, self.model
         vis = self._visible.copy()
         vis[tracked] = False
-        cand = np.flatnonzero(vis)
+        roi = np.flatnonzero(vis & self._roi)  # the ROI's first (what the controller servoes)
+        rest = np.flatnonzero(vis & ~self._roi)
+        n_rest = max(0, c.surface_points - roi.size)
+        cand = np.concatenate([roi[: c.surface_points],
+                               rest[np.linspace(0, rest.size - 1, min(n_rest, rest.size)).astype(int)]])
         if cand.size == 0:
             return
-        cand = cand[np.linspace(0, cand.size - 1, min(c.surface_points, cand.size)).astype(int)]
         T = obs.T_world_cam
         P = m.positions(x_p, cand)
         uv, P_cam = project_all(P, T, inp.camera)

@@ -138,16 +138,30 @@ def camera_residuals(
     return r_uv, J_uv, r_z, J_z
 
 
-def sample_depth(depth_m: np.ndarray, uv_px: np.ndarray) -> np.ndarray:
-    """(N,) depth (m) at the nearest pixel of each (u, v); NaN outside the image or where the
-    image holds no depth (<= 0 or non-finite)."""
+def sample_depth(depth_m: np.ndarray, uv_px: np.ndarray, max_step_m: float = 0.002) -> np.ndarray:
+    """(N,) depth (m) at sub-pixel (u, v): bilinear between the 4 nearest pixel centres where
+    they all hold depth within ``max_step_m`` of each other, else the nearest pixel (at
+    silhouettes and depth steps); NaN outside the image or where the image holds no depth
+    (<= 0 or non-finite)."""
     D = np.asarray(depth_m, float)
     H, W = D.shape
-    ij = np.rint(np.asarray(uv_px, float)).astype(np.int64)
+    uv = np.asarray(uv_px, float)
+    out = np.full(len(uv), np.nan)
+    ij = np.rint(uv).astype(np.int64)
     inside = (ij[:, 0] >= 0) & (ij[:, 0] < W) & (ij[:, 1] >= 0) & (ij[:, 1] < H)
-    out = np.full(len(ij), np.nan)
     out[inside] = D[ij[inside, 1], ij[inside, 0]]
     out[~(out > 0)] = np.nan
+    i0 = np.floor(uv).astype(np.int64)
+    ok = np.isfinite(out) & (i0[:, 0] >= 0) & (i0[:, 0] < W - 1) & (i0[:, 1] >= 0) & (i0[:, 1] < H - 1)
+    if ok.any():
+        u0, v0 = i0[ok, 0], i0[ok, 1]
+        q = np.stack([D[v0, u0], D[v0, u0 + 1], D[v0 + 1, u0], D[v0 + 1, u0 + 1]], 1)
+        smooth = (q.min(axis=1) > 0) & (q.max(axis=1) - q.min(axis=1) <= max_step_m)
+        a = uv[ok, 0] - u0
+        b = uv[ok, 1] - v0
+        bil = (1 - a) * (1 - b) * q[:, 0] + a * (1 - b) * q[:, 1] + (1 - a) * b * q[:, 2] + a * b * q[:, 3]
+        idx = np.flatnonzero(ok)
+        out[idx[smooth]] = bil[smooth]
     return out
 
 
