@@ -52,6 +52,7 @@ DRAWS = {
 DRAWS["combined"] = DRAWS["retraction"] + ["randomize.breathing_phase=[0.0, 1.0]",
                                            "randomize.breathing_amplitude_m=[0.008, 0.012]",
                                            "randomize.force_scale=[0.5, 1.5]"]
+DRAWS["thesis_liver"] = DRAWS["combined"]  # the combined scenario on the 12,226-vertex liver
 
 
 class Collector:

@@ -84,7 +84,7 @@ class DeformConfig:
         range=(0, 100_000),
         doc="deform_depth: untracked visible vertices held to the depth image's surface per frame",
     )
-    max_iters: int = param(3, range=(1, 100), doc="Gauss-Newton iterations per frame at most")
+    max_iters: int = param(2, range=(1, 100), doc="Gauss-Newton iterations per frame at most")
     accel_m_s2: float = param(
         1.0, range=(1e-6, 1e3), doc="Kalman process noise: acceleration 1-sigma, m/s^2 (t, modes)"
     )
