@@ -79,6 +79,8 @@ def test_the_section_reaches_the_built_in():
     assert make_estimator(None, sec).cfg.n_modes == 7
     assert make_estimator("deform_depth", sec).cfg.n_modes == 9
     assert make_estimator("deform", DeformConfig(n_modes=5)).cfg.n_modes == 5
+    with pytest.raises(ConfigError, match="estimator.rigid: expected an EstimatorConfig"):
+        make_estimator("rigid", DeformConfig())
 
 
 def test_config_keys_are_validated_with_the_key_named():

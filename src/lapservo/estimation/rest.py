@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from lapservo.camera import PinholeCamera
-from lapservo.errors import ResetNeeded
+from lapservo.errors import ConfigError, ResetNeeded
 from lapservo.estimation.base import (
     EstimatorInput,
     NormalOperator,
@@ -30,7 +30,10 @@ def section_of(section: Any, cls: type, key: str) -> Any:
         return getattr(section, key)
     if isinstance(section, cls):
         return section
-    raise TypeError(f"expected an EstimatorConfig or a {cls.__name__}, got {type(section).__name__}")
+    raise ConfigError(
+        f"estimator.{key}: expected an EstimatorConfig or a {cls.__name__}, got "
+        f"{type(section).__name__}"
+    )
 
 
 def rest_centre(rest: RestSurface) -> np.ndarray:
