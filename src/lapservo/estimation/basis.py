@@ -63,8 +63,8 @@ def laplacian(V: np.ndarray, F: np.ndarray, kind: str = "cotan") -> tuple[sp.csr
 def eigenmodes(V: np.ndarray, F: np.ndarray, n_modes: int, kind: str = "cotan") -> ModeBasis:
     """The ``n_modes`` lowest non-constant Laplacian eigenfunctions of the surface (V, F).
 
-    Deterministic (fixed start vector). Cost: one sparse shift-invert Lanczos, ~0.1 s at 1,500
-    vertices, ~1 s at 12,226 (docs/estimation.md). Raises InputError when the mesh has fewer
+    Deterministic (fixed start vector). Cost: one sparse shift-invert Lanczos, ~0.15 s at 1,500
+    vertices, ~2.5 s at 12,226 (docs/estimation.md). Raises InputError when the mesh has fewer
     vertices than modes + 2."""
     M = len(V)
     K = int(n_modes)
