@@ -9,8 +9,9 @@ pixels, r_s point-to-plane distances of untracked vertices to the surface seen i
 image (projective association, fixed during the frame's iterations), (m, Lambda) a Gaussian prior
 (the Kalman prediction; None: none), D (P, P) the deformation prior's information. Each iteration solves
 the normal equations ``H dx = -g`` with ``H = J^T W J + Lambda + D`` (dense Cholesky: P is
-small), with step halving while E does not decrease. At the end ``H`` is the information
-matrix of the estimate (its inverse the covariance). Pure numpy.
+small), with step halving while E does not decrease (evaluated without Jacobians). At the
+end ``H`` is the information matrix of the estimate (its inverse the covariance), linearised
+at the last iterate before the final step (one Jacobian fewer per frame). Pure numpy.
 """
 
 from __future__ import annotations
@@ -81,8 +82,27 @@ def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
     return H, g, cost
 
 
-def _data_cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> float:
-    return _terms(model, x, obs)[2]
+def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> float:
+    """The data part of E at x (no Jacobians: the line search's evaluation)."""
+    T = obs.T_world_cam
+    cam = obs.camera
+    Pc = (model.positions(x, obs.ids) - T[:3, 3]) @ T[:3, :3]
+    ok = Pc[:, 2] > 1e-3
+    Z = np.where(ok, Pc[:, 2], 1.0)
+    r_uv = np.stack([cam.fx * Pc[:, 0] / Z + cam.cx - obs.uv_px[:, 0],
+                     cam.fy * Pc[:, 1] / Z + cam.cy - obs.uv_px[:, 1]], 1) / obs.sigma_px
+    n = np.where(ok, np.linalg.norm(r_uv, axis=1), 0.0)
+    k = obs.huber_px / obs.sigma_px if obs.huber_px > 0 else np.inf
+    cost = float(np.where(n <= k, n**2, 2 * k * n - k**2).sum())
+    if obs.depth_m is not None:
+        has = ok & np.isfinite(obs.depth_m)
+        r_z = (Pc[has, 2] - obs.depth_m[has]) / obs.sigma_depth_m
+        cost += float(r_z @ r_z)
+    if obs.surf_ids is not None and len(obs.surf_ids):
+        Ps = model.positions(x, obs.surf_ids)
+        r_s = np.einsum("ij,ij->i", obs.surf_n, Ps - obs.surf_Q) / obs.sigma_depth_m
+        cost += float(r_s @ r_s)
+    return cost
 
 
 def gauss_newton(
@@ -127,14 +147,14 @@ def gauss_newton(
         alpha, accepted = 1.0, False
         for _ in range(8):  # step halving while the cost does not decrease
             xn = x + alpha * step
-            Hn, gn, cn = _terms(model, xn, obs)
-            cn += prior(xn)
+            cn = _cost(model, xn, obs) + prior(xn)
             if cn <= cost * (1 + 1e-12) + 1e-18:
                 accepted = True
                 break
             alpha *= 0.5
         if accepted:
-            x, H, g, cost = xn, Hn, gn, cn
-        if not accepted or cost_prev - cost <= rtol * cost_prev:
+            x, cost = xn, cn
+        if not accepted or cost_prev - cost <= rtol * cost_prev or it == max_iters:
             break
+        H, g, _ = _terms(model, x, obs)  # linearise again for the next iteration
     return FitResult(x, H + Lam + D, cost, it)

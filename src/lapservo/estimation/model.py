@@ -22,6 +22,9 @@ import numpy as np
 from lapservo.camera import PinholeCamera
 from lapservo.geometry import _left_jacobian, skew, so3_exp
 
+#: E[a, b, c] = skew(e_c)[a, b]: the cross-product tensor
+_E = np.stack([skew(e) for e in np.eye(3)], axis=-1)
+
 
 class SurfaceModel:
     """Rest points X (M, 3) and modes phi (M, K): positions and Jacobians of state x (6 + 3K,).
@@ -37,10 +40,19 @@ class SurfaceModel:
         self.phi = np.asarray(phi, float)
         self.K = self.phi.shape[1]
         self.P = 6 + 3 * self.K
+        self._w_key: bytes | None = None
+
+    def rotation(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(R = exp(w), J_l(w)) of state x, cached for the last w (a frame calls it often)."""
+        key = np.asarray(x[:3], float).tobytes()
+        if key != self._w_key:
+            self._R, self._Jl = so3_exp(x[:3]), _left_jacobian(x[:3])
+            self._w_key = key
+        return self._R, self._Jl
 
     def split(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(R (3, 3), t (3,), C (K, 3)) of state x."""
-        return so3_exp(x[:3]), x[3:6], x[6:].reshape(self.K, 3)
+        return self.rotation(x)[0], x[3:6], x[6:].reshape(self.K, 3)
 
     def local(self, x: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
         """(N, 3) rotated offsets ``z = R (X - c + phi C)`` of vertices ``ids`` (None: all)."""
@@ -56,11 +68,10 @@ class SurfaceModel:
 
     def jacobian(self, x: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(P (N, 3) world positions, J (N, 3, 6 + 3K) = dP/dx) of vertices ``ids``."""
-        R = so3_exp(x[:3])
+        R, Jl = self.rotation(x)
         z = self.local(x, ids)
         N = len(ids)
         J = np.empty((N, 3, self.P))
-        Jl = _left_jacobian(x[:3])
         # -[z]_x Jl: cross-product matrices of all z at once
         Zx = np.zeros((N, 3, 3))
         Zx[:, 0, 1], Zx[:, 0, 2], Zx[:, 1, 2] = -z[:, 2], z[:, 1], -z[:, 0]
@@ -75,11 +86,14 @@ class SurfaceModel:
     def row_jacobian(self, x: np.ndarray, ids: np.ndarray, A: np.ndarray) -> np.ndarray:
         """(N, r, P) ``A_i dP_i/dx`` for row vectors A (N, r, 3) of vertices ``ids``, formed
         from the structure of dP/dx: ``[-(a x z) J_l, a, (a R) (x) phi_i]`` per row a."""
-        R = so3_exp(x[:3])
+        R, Jl = self.rotation(x)
         z = self.local(x, ids)
         N, r = A.shape[:2]
         out = np.empty((N, r, self.P))
-        out[:, :, :3] = np.cross(A, z[:, None, :]) @ (-_left_jacobian(x[:3]))
+        zx, zy, zz = z[:, None, 0], z[:, None, 1], z[:, None, 2]
+        ax, ay, az = A[:, :, 0], A[:, :, 1], A[:, :, 2]
+        axz = np.stack([ay * zz - az * zy, az * zx - ax * zz, ax * zy - ay * zx], axis=-1)
+        out[:, :, :3] = axz @ (-Jl)
         out[:, :, 3:6] = A
         if self.K:
             AR = A @ R  # (N, r, 3)
@@ -176,11 +190,9 @@ def vertex_sigma(
     ``z`` (M, 3): ``model.local(x)`` when the caller has it.
     """
     K, Pn = model.K, model.P
-    R = so3_exp(x[:3])
-    Jl = _left_jacobian(x[:3])
+    R, Jl = model.rotation(x)
     A = np.zeros((3, 4 + K, Pn))
-    E = np.stack([skew(e) for e in np.eye(3)], axis=-1)  # E[a, b, c] = skew(e_c)[a, b]
-    A[:, :3, :3] = np.einsum("abc,cd->abd", E, Jl)
+    A[:, :3, :3] = np.einsum("abc,cd->abd", _E, Jl)
     for a in range(3):
         A[a, 3, 3 + a] = 1.0
         for b in range(3):
