@@ -8,12 +8,16 @@ summarised as ``{"mean", "p95", "max"}`` over the frames where it is defined.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
+import secrets
 from pathlib import Path
 
 import numpy as np
+
+from lapservo.faults import fault_point
 
 REQUIRED = (
     "roi_view_error_px",
@@ -54,49 +58,110 @@ class MetricsLog:
             out.setdefault(k, summarize([]))
         return out
 
-    def write(self, path: Path, extra: dict | None = None, series: bool = False) -> dict:
-        """Atomically write ``metrics.json`` (summary + ``extra``); returns what was written."""
+    def write(self, path: Path, extra: dict | None = None, series: bool = False,
+              final: bool = False) -> dict:
+        """Atomically write ``metrics.json`` (summary + ``extra``); returns what was written.
+        ``final``: the run's last write (it may use the reserved space, :func:`reserve_space`)."""
         doc = dict(extra or {})
         doc.update(self.summary())
         if series:
             doc["series"] = {
                 k: [None if not math.isfinite(x) else x for x in v] for k, v in self.series.items()
             }
-        atomic_write_text(Path(path), json.dumps(doc, indent=1))
+        atomic_write_text(Path(path), json.dumps(doc, indent=1), reserve=final,
+                          fault="metrics_final" if final else "metrics")
         return doc
 
 
+#: errno values of a full disk or an exhausted quota.
+NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
+_RESERVES: dict[Path, Path] = {}
+
+
 @contextlib.contextmanager
-def atomic_target(path: Path, suffix: str = ".tmp"):
+def atomic_target(path: Path, suffix: str = ".tmp", fault: str | None = None):
     """Yield a uniquely named temp path in ``path``'s folder; on success it is renamed onto
     ``path`` atomically (readers see the old file or the new one, never a part; two writers
-    never share a temp file), on an error (disk full) it is removed and the old file stays."""
-    import tempfile
-
+    never share a temp file), on an error (disk full) it is removed and the old file stays.
+    The temp file is created with mode 0666 less the user's umask (0644 typically), as
+    ``open()`` creates files. ``fault``: a :mod:`lapservo.faults` point, after the write."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
-    os.close(fd)
+    while True:
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}{suffix}"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
+        except FileExistsError:
+            continue
     try:
-        yield tmp
+        yield str(tmp)
+        if fault:
+            fault_point(fault)
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
-        except OSError:
-            pass
         raise
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``path`` atomically (:func:`atomic_target`)."""
-    with atomic_target(path) as tmp:
-        Path(tmp).write_text(text)
+def _atomic(path: Path, write, suffix: str, fault: str | None, reserve: bool) -> None:
+    """``write(tmp)`` through :func:`atomic_target`; with ``reserve``, a full disk releases the
+    folder's :func:`reserve_space` and the write is tried once more."""
+    try:
+        with atomic_target(path, suffix, fault) as tmp:
+            write(tmp)
+    except OSError as e:
+        if not (reserve and e.errno in NO_SPACE and release_space(Path(path).parent)):
+            raise
+        with atomic_target(path, suffix, fault) as tmp:
+            write(tmp)
 
 
-def atomic_save_figure(fig, path: Path, dpi: int = 80) -> None:
+def atomic_write_text(path: Path, text: str, *, reserve: bool = False, fault: str | None = None) -> None:
+    """Write ``path`` atomically (:func:`atomic_target`); ``reserve``: a final file, that may
+    use the folder's reserved space when the disk is full."""
+    _atomic(Path(path), lambda tmp: Path(tmp).write_text(text), ".tmp", fault, reserve)
+
+
+def atomic_save_figure(fig, path: Path, dpi: int = 80, *, reserve: bool = False,
+                       fault: str | None = None) -> None:
     """Save a matplotlib figure to ``path`` atomically (:func:`atomic_target`)."""
-    with atomic_target(path, suffix=Path(path).suffix) as tmp:
-        fig.savefig(tmp, dpi=dpi)
+    _atomic(Path(path), lambda tmp: fig.savefig(tmp, dpi=dpi), Path(path).suffix, fault, reserve)
+
+
+def reserve_space(folder: Path, nbytes: int) -> bool:
+    """Keep ``nbytes`` of ``folder``'s disk (at most half of what is free) for a run's final
+    files, in a hidden file ``.reserve``: a final write that finds the disk full releases it
+    and tries again (:func:`atomic_write_text` with ``reserve``). False when it cannot be made."""
+    folder = Path(folder)
+    path = folder / RESERVE_NAME
+    try:
+        st = os.statvfs(folder)
+        n = int(min(nbytes, st.f_bavail * st.f_frsize // 2))
+        with open(path, "wb") as f:
+            f.write(bytes(n))  # real blocks (a sparse file or tmpfs would reserve nothing)
+            f.flush()
+            os.fsync(f.fileno())
+    except OSError:
+        with contextlib.suppress(OSError):
+            path.unlink()
+        return False
+    _RESERVES[folder.resolve()] = path
+    return True
+
+
+def release_space(folder: Path) -> bool:
+    """Delete ``folder``'s reserve (True when there was one)."""
+    path = _RESERVES.pop(Path(folder).resolve(), None)
+    if path is None:
+        return False
+    with contextlib.suppress(OSError):
+        path.unlink()
+    return True
+
+
+#: The file name of :func:`reserve_space`.
+RESERVE_NAME = ".reserve"
 
 
 def read_metrics(run_dir: Path) -> dict | None:

@@ -11,7 +11,7 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from lapservo.errors import PluginError  # noqa: F401 - re-exported here
+from lapservo.errors import LapservoError, PluginError
 
 
 def is_import_path(spec: str) -> bool:
@@ -88,7 +88,8 @@ class Registry:
     def build(self, spec: Any, section: Any, **context: Any) -> Any:
         """An instance from a name, an import path, a class/factory, or an object (as is)."""
         if isinstance(spec, str) and spec in self._items:
-            return self._items[spec](section, **context)
+            return build_plugin(self._items[spec], section, context, f"{self.kind} {spec!r}",
+                                registered=True)
         if isinstance(spec, str):
             if is_import_path(spec):
                 factory = load_object(spec, self.kind)
@@ -98,21 +99,49 @@ class Registry:
             factory = spec
         else:
             return spec
-        try:
-            return _construct(factory, section, context)
-        except PluginError:
-            raise
-        except TypeError as e:
-            raise PluginError(
-                f"{self.kind} {_name_of(spec)}: cannot build it ({e}); a plug-in class needs a "
-                "no-argument constructor or a classmethod from_config(section, **context)"
-            ) from e
+        return build_plugin(factory, section, context, f"{self.kind} {_name_of(spec)}")
 
 
 def _construct(factory: Any, section: Any, context: dict) -> Any:
     if hasattr(factory, "from_config"):
         return factory.from_config(section, **context)
     return factory()
+
+
+def build_plugin(factory: Any, section: Any, context: dict, what: str,
+                 registered: bool = False) -> Any:
+    """``factory`` built (:func:`_construct`); whatever its constructor raises, other than
+    lapservo's own errors, is a :class:`PluginError` naming ``what`` and the class: bad input."""
+    try:
+        if registered:
+            return factory(section, **context)
+        return _construct(factory, section, context)
+    except LapservoError:
+        raise
+    except TypeError as e:
+        if registered:
+            raise PluginError(f"{what}: its constructor raised TypeError: {e}") from e
+        raise PluginError(
+            f"{what}: cannot build it ({e}); a plug-in class needs a no-argument constructor "
+            "or a classmethod from_config(section, **context)"
+        ) from e
+    except Exception as e:  # noqa: BLE001 - a plug-in's own code: its error is named as its
+        raise PluginError(f"{what}: its constructor raised {type(e).__name__}: {e}") from e
+
+
+def check_kind(obj: Any, kind: str, methods: tuple[str, ...], spec: Any) -> Any:
+    """``obj`` (an object or a class) if it has every method of its protocol, else a
+    :class:`PluginError` that names its class and what it lacks (e.g. a tracker given as a
+    controller)."""
+    missing = [m for m in methods if not callable(getattr(obj, m, None))]
+    if missing:
+        cls = obj if isinstance(obj, type) else type(obj)
+        raise PluginError(
+            f"{kind} {_name_of(spec)}: {cls.__module__}:{cls.__qualname__} is not a {kind}: it "
+            f"has no {', '.join(m + '()' for m in missing)} (a {kind} has "
+            f"{', '.join(m + '()' for m in methods)})"
+        )
+    return obj
 
 
 def _looks_built(obj: Any) -> bool:

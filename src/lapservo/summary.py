@@ -52,6 +52,7 @@ def summary_figure(series: dict, info: dict, path: Path) -> None:
     from lapservo.metrics import atomic_save_figure
 
     try:
-        atomic_save_figure(fig, Path(path), dpi=80)  # never a half-written summary.png
+        # never a half-written summary.png; a full disk may use the run's reserved space
+        atomic_save_figure(fig, Path(path), dpi=80, reserve=True, fault="summary")
     finally:
         plt.close(fig)

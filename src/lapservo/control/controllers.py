@@ -41,7 +41,7 @@ from lapservo.control.weighted_ls import weighted_ls_correction_points
 from lapservo.control.weights import combine_weights, deformation_ratio_weights, thesis_weights
 from lapservo.features.points import point_interaction_matrices
 from lapservo.geometry import triangle_areas_2d
-from lapservo.plugins import Registry
+from lapservo.plugins import Registry, check_kind
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,8 @@ def make_controller(spec: Any = None, cfg: ControllerConfig | None = None) -> Co
     """A controller from a registered name, an import path, a class, or an object (returned as
     is). ``spec`` None: ``cfg.name``."""
     cfg = cfg or ControllerConfig()
-    return CONTROLLERS.build(cfg.name if spec is None else spec, cfg)
+    spec = cfg.name if spec is None else spec
+    return check_kind(CONTROLLERS.build(spec, cfg), "controller", ("reset", "compute"), spec)
 
 
 def usable_triangles(m: Measurement, min_area_px2: float) -> tuple[np.ndarray, np.ndarray]:

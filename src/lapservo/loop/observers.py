@@ -83,6 +83,8 @@ class MetricsWriter(Observer):
         self.status = "running"
         self.notes: list[str] = []
         self.signal: str | None = None
+        self.wall_end: float | None = None
+        self.output_error: OutputError | None = None
 
     def warn(self, message: str) -> None:
         """A problem an observer met (e.g. the recording could not be written)."""
@@ -98,6 +100,7 @@ class MetricsWriter(Observer):
         self.frames = 0
         self.dt_frame = loop.dt_frame
         self.status, self.error, self.completed = "running", None, False
+        self.wall_end, self.output_error = None, None
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -113,35 +116,70 @@ class MetricsWriter(Observer):
             try:
                 self._write(loop, final=False)
             except OSError as e:  # disk full: keep running, the last good file stays
+                self.output_error = self.output_error or OutputError(
+                    f"metrics.json could not be rewritten during the run ({e})")
                 self.warn(f"metrics.json could not be rewritten during the run: {e}")
 
     def on_end(self, loop, error: BaseException | None) -> None:
+        """summary.png, then the final metrics.json. A file that cannot be written (a full
+        disk) makes the run ``failed`` with an :class:`OutputError` named (the last good
+        metrics.json stays when even a slim final one cannot be written: then it raises)."""
         from lapservo.loop.health import assess, status_of
 
+        out_err = self.output_error
+        self.wall_end = time.perf_counter()  # the stepping's end (before the summary is drawn)
         self.completed = error is None and loop.done
-        self.error = None if error is None else f"{type(error).__name__}: {error}".rstrip(": ")
-        self.signal = getattr(error, "signal_name", None) or (
-            "SIGINT" if isinstance(error, KeyboardInterrupt) else None
-        )
-        self.health_warnings = assess(self.log.series, self.dt_frame, loop.cfg.health)
-        self.status = status_of(self.completed, error, self.health_warnings + self.notes)
-        try:
-            self.doc = self._write(loop, final=True)
-        except OSError as e:
-            self.doc = self._doc(loop, final=True)
-            raise OutputError(f"{self.out_dir / 'metrics.json'}: cannot be written: {e}") from e
+        late = None  # a Ctrl-C while the summary was drawn (the CLI defers signals instead)
         if self.out_dir is not None and self.frames > 1:
             try:
                 from lapservo.summary import summary_figure
 
                 summary_figure(self.log.series, self.info, self.out_dir / "summary.png")
+            except KeyboardInterrupt as e:
+                late = e
+            except OSError as fig_err:
+                out_err = out_err or OutputError(f"summary.png could not be written ({fig_err})")
+                self.warn(f"summary.png could not be written: {fig_err}")
             except Exception as fig_err:  # noqa: BLE001 - a figure must not hide the run's error
-                sys.stderr.write(f"summary.png not written: {fig_err}\n")
+                self.warn(f"summary.png could not be drawn: {type(fig_err).__name__}: {fig_err}")
+        cause = error or late or out_err
+        self.error = None if cause is None else f"{type(cause).__name__}: {cause}".rstrip(": ")
+        self.signal = getattr(cause, "signal_name", None) or (
+            "SIGINT" if isinstance(cause, KeyboardInterrupt) else None
+        )
+        self.health_warnings = assess(self.log.series, self.dt_frame, loop.cfg.health)
+        self.status = status_of(self.completed and cause is None, cause,
+                                self.health_warnings + self.notes)
+        self._write_final(loop)
+        if late is not None:
+            raise late
+
+    def _write_final(self, loop) -> None:
+        """The final metrics.json with its series; on a full disk one without them; else the
+        last good file stays and :class:`OutputError` says so."""
+        try:
+            self.doc = self._write(loop, final=True)
+            return
+        except OSError as e:
+            first = e
+        self.doc = self._doc(loop, final=True)
+        self.status, self.doc["status"] = "failed", "failed"
+        err = f"OutputError: metrics.json could not be written with its series ({first})"
+        if self.error is None or self.error.startswith("OutputError"):
+            self.error = self.doc["error"] = err
+        try:
+            self.log.write(self.out_dir / "metrics.json", self.doc, series=False, final=True)
+        except OSError as e:
+            raise OutputError(
+                f"{self.out_dir / 'metrics.json'}: cannot be written ({e}); the file there holds "
+                f"the run up to its last periodic write (status 'running')"
+            ) from e
 
     def _doc(self, loop, final: bool) -> dict:
         # wall time of the stepping only: from after every observer's setup (the Rerun import
         # and recorder start are not the loop's cost) to now
-        wall = time.perf_counter() - getattr(loop, "t_start", self.wall0)
+        end = self.wall_end if final and self.wall_end is not None else time.perf_counter()
+        wall = end - getattr(loop, "t_start", self.wall0)
         sim = self.frames * self.dt_frame
         s = self.log.series
         clear = [x for x in s.get("scope_liver_clearance_mm", []) if np.isfinite(x)]
@@ -161,6 +199,7 @@ class MetricsWriter(Observer):
             joint_limit_violations=int(np.nansum(s.get("joint_limit_violation", []))),
             min_scope_liver_clearance_mm=(min(clear) if clear else None),
             stage_time_ms=loop.timer.mean_ms(),
+            notes=_input_notes(self.info, self.extra),
         )
         doc.update(self.extra)
         return doc
@@ -169,12 +208,22 @@ class MetricsWriter(Observer):
         extra = self._doc(loop, final)
         if self.out_dir is None:
             return {**extra, **self.log.summary()}
-        return self.log.write(self.out_dir / "metrics.json", extra, series=final)
+        return self.log.write(self.out_dir / "metrics.json", extra, series=final, final=final)
 
     def result(self) -> RunResult:
         return RunResult(
             self.doc, self.out_dir, self.frames, self.completed, self.error, self.log.series
         )
+
+
+def _input_notes(info: dict, extra: dict) -> list[str]:
+    """What the run did other than asked, without degrading it (``notes`` of metrics.json)."""
+    asked = (extra.get("config") or {}).get("tracker", {}).get("n_vertices")
+    got = info.get("n_tracked")
+    if asked is None or got is None or got >= asked:
+        return []
+    return [f"tracker.n_vertices = {asked} asked, {got} tracked: the well-spread liver vertices "
+            "visible in the home view"]
 
 
 class RecordingObserver(Observer):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from lapservo.plugins import Registry
+from lapservo.plugins import Registry, check_kind, is_import_path, load_object
 from lapservo.tracking.config import TrackerConfig
 
 TRACKERS = Registry("tracker")
@@ -41,13 +41,26 @@ TRACKERS.add("truth", _truth)
 def make_tracker(spec: Any, cfg: TrackerConfig | None = None, **context: Any):
     """A tracker from a registered name, an import path, a class, or an object (as is);
     wrapped in :class:`lapservo.tracking.noise.NoisyTracker` when the section asks for pixel
-    noise or dropout."""
+    noise or dropout. A constructor that raises, or an object without ``register()`` and
+    ``update()``, is a :class:`PluginError` naming the class."""
     from lapservo.tracking.noise import NoiseConfig, NoisyTracker
 
     cfg = cfg or TrackerConfig()
-    tracker = TRACKERS.build(cfg.kind if spec is None else spec, cfg, **context)
+    spec = cfg.kind if spec is None else spec
+    tracker = check_kind(TRACKERS.build(spec, cfg, **context), "tracker", ("register", "update"),
+                         spec)
     if cfg.dropout > 0 or cfg.pixel_noise_px > 0:
         tracker = NoisyTracker(
             tracker, NoiseConfig(sigma_px=cfg.pixel_noise_px, dropout_prob=cfg.dropout)
         )
     return tracker
+
+
+def check_tracker_spec(spec: Any) -> None:
+    """Refuse before any scene is built: an import path that cannot be loaded, or a class
+    without ``register()`` and ``update()`` (e.g. a controller given as ``--tracker``);
+    PluginError naming the class. Names and objects are checked when built."""
+    if isinstance(spec, str) and is_import_path(spec):
+        obj = load_object(spec, "tracker")
+        if isinstance(obj, type):
+            check_kind(obj, "tracker", ("register", "update"), spec)
