@@ -205,3 +205,150 @@ def test_health_bounds_each_give_their_warning():
     assert status_of(True, None, []) == "ok" and status_of(True, None, ["x"]) == "degraded"
     assert status_of(False, RuntimeError("x"), []) == "failed"
     assert status_of(False, KeyboardInterrupt(), []) == "interrupted"
+
+
+# ----------------------------------------------------------------------------- inputs (issue 21)
+
+_PLUGINS = '''
+import numpy as np
+
+class Boom:
+    def __init__(self):
+        raise RuntimeError("boom in the constructor")
+
+class MyTracker:
+    def register(self, frame, ids, uv, **kw):
+        pass
+    def update(self, frame):
+        raise AssertionError("never called")
+
+class MyController:
+    def reset(self):
+        pass
+    def compute(self, m):
+        return np.zeros(6)
+
+class BoomTracker(MyTracker):
+    def __init__(self):
+        raise RuntimeError("boom in the constructor")
+
+class ShapeBugTracker(MyTracker):
+    def register(self, frame, ids, uv, **kw):
+        np.zeros(3) @ np.zeros(4)  # a numpy shape error: a bug, not bad input
+'''
+
+
+@pytest.mark.parametrize("args,needles", [
+    (["--controller", "plug:Boom"], ["plug:Boom", "constructor raised RuntimeError: boom"]),
+    (["--tracker", "plug:BoomTracker"], ["plug:BoomTracker", "constructor raised RuntimeError"]),
+    (["--tracker", "plug:Boom"], ["plug:Boom is not a tracker", "register(), update()"]),
+    (["--controller", "plug:MyTracker"], ["plug:MyTracker is not a controller", "compute()"]),
+    (["--tracker", "plug:MyController"], ["plug:MyController is not a tracker", "update()"]),
+    (["--set", "render.width=16", "--set", "render.height=16"], ["trackable in the home view"]),
+])
+def test_bad_plugins_and_a_tiny_render_exit_2_with_one_line_and_no_folder(tmp_path, args, needles):
+    (tmp_path / "plug.py").write_text(_PLUGINS)
+    p = cli("run", "breathing", "--seconds", "0.3", "--no-record", *args, "--out", "r",
+            cwd=tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
+    assert p.stderr.startswith("lapservo: error: ") and p.stderr.count("\n") == 1, p.stderr
+    for n in needles:
+        assert n in p.stderr, p.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_plugin_bug_at_reset_is_a_failure_not_bad_input(tmp_path):
+    (tmp_path / "plug.py").write_text(_PLUGINS)
+    p = cli("run", "breathing", "--seconds", "0.3", "--no-record", "--tracker",
+            "plug:ShapeBugTracker", "--out", "r", cwd=tmp_path)
+    assert p.returncode == 1, (p.returncode, p.stderr[-2000:])
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["status"] == "failed" and m["frames"] == 0 and "matmul" in m["error"]
+    tb = (tmp_path / "r" / "traceback.txt").read_text()
+    assert 'plug.py", line' in tb and "in register" in tb  # the plug-in's own line
+
+
+def test_an_empty_out_is_refused(tmp_path):
+    p = cli("run", "breathing", "--out", "", cwd=tmp_path)
+    assert p.returncode == 2 and "argument --out" in p.stderr and "is not a folder" in p.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_replicate_parses_like_the_other_subcommands(tmp_path):
+    from lapservo.cli import build_parser
+
+    p = cli("replicate", "--help", cwd=tmp_path)
+    assert p.returncode == 0 and "--out OUT" in p.stdout and "--quick" in p.stdout
+    for argv in (["replicate", "--out", "x", "--quick", "ch2", "ch3"],
+                 ["replicate", "ch2", "ch3", "--out", "x", "--quick"]):
+        ns = build_parser().parse_args(argv)
+        assert ns.chapters == ["ch2", "ch3"] and ns.out == Path("x") and ns.quick
+    p = cli("replicate", "ch9", "--out", "x", cwd=tmp_path)
+    assert p.returncode == 2 and "invalid choice: 'ch9'" in p.stderr
+
+
+def test_a_clamped_tracked_subset_is_a_note_not_a_degradation(tmp_path):
+    p = cli("run", "breathing", "--seconds", "0.3", "--no-record", "--quiet", "--set",
+            "tracker.n_vertices=5000", "--out", "r", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr[-2000:]
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    n = m["n_tracked"]
+    assert 6 <= n < 5000 and m["status"] == "ok"
+    note = f"tracker.n_vertices = 5000 asked, {n} tracked"
+    assert any(note in x for x in m["notes"]) and f"note: {note}" in p.stdout
+
+
+def test_files_are_written_with_the_users_umask(tmp_path):
+    run = subprocess.run(
+        [sys.executable, "-m", "lapservo.cli", "run", "breathing", "--seconds", "0.3", "--quiet",
+         "--out", "r"], cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=600,
+        preexec_fn=lambda: os.umask(0o027))
+    assert run.returncode == 0, run.stderr[-2000:]
+    modes = {f.name: f.stat().st_mode & 0o777 for f in (tmp_path / "r").iterdir()}
+    assert modes == {"metrics.json": 0o640, "summary.png": 0o640, "recording.rrd": 0o640}, modes
+
+
+def test_compare_table_has_a_status_column(tmp_path):
+    from lapservo.cli import write_comparison
+
+    ok = {"status": "ok", "controller_fallbacks": 0, "roi_view_error_px": {"mean": 1.0, "p95": 2.0}}
+    write_comparison(tmp_path, {"thesis": ok, "mine": {"status": "failed", "error": "x"}})
+    head, rule, *rows = (tmp_path / "comparison.md").read_text().splitlines()
+    assert head.startswith("| controller | status |") and rule.count("|---") == head.count("|") - 1
+    assert rows[0].startswith("| thesis | ok | 1.00 / 2.00 | n/a |") and rows[0].endswith("| 0 |")
+    assert rows[1].startswith("| mine | failed |")
+    assert json.loads((tmp_path / "comparison.json").read_text())["controllers"]["mine"]["status"] == "failed"
+
+
+def test_liver_source_from_set_resolves_against_the_current_directory(tmp_path, monkeypatch):
+    from lapservo.cli import load_cli_config
+
+    (tmp_path / "my.obj").write_text("v 0 0 0\n")
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "here.obj").write_text("v 0 0 0\n")
+    (tmp_path / "scenes" / "s.toml").write_text('name = "s"\n[liver]\nsource = "here.obj"\n')
+    monkeypatch.chdir(tmp_path)
+    cfg = load_cli_config("breathing", ["liver.source='my.obj'"])
+    assert cfg.liver.source == str(tmp_path / "my.obj")
+    cfg = load_cli_config("scenes/s.toml", [])  # a file's path: against the file's folder
+    assert cfg.liver.source == str(tmp_path / "scenes" / "here.obj")
+    cfg = load_cli_config("scenes/s.toml", ["liver.source='my.obj'"])
+    assert cfg.liver.source == str(tmp_path / "my.obj")
+
+
+def test_stability_advice_names_only_settings_that_pass():
+    import re
+
+    from lapservo.config import config_from_dict
+    from lapservo.errors import SoftBodyError
+    from lapservo.scene import build_scene
+
+    data = {"name": "stiff", "physics": {"timestep_s": 0.005}, "liver": {"young_pa": 100000.0}}
+    with pytest.raises(SoftBodyError) as e:
+        build_scene(config_from_dict(data))
+    advice = re.findall(r"(physics\.timestep_s|liver\.damping|liver\.young_pa) <= ([0-9.e+-]+)",
+                        str(e.value))
+    assert {k for k, _ in advice} >= {"physics.timestep_s", "liver.young_pa"}, str(e.value)
+    assert "liver.damping <= 0," not in str(e.value)
+    for key, value in advice:  # each, applied alone, compiles a soft body the step integrates
+        build_scene(config_from_dict(data, overrides=[f"{key}={value}"]))

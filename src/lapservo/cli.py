@@ -25,6 +25,9 @@ from pathlib import Path
 # thread: 15-20 % faster per frame than two). Set before numpy is imported; a user's setting wins.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENCV_FOR_THREADS_NUM"):
     os.environ.setdefault(_var, "1")
+# Rerun's file sink logs its own lines when a write fails (a full disk); the CLI names an
+# incomplete recording itself, in one line (cli_outputs.finish_run_files). A user's RUST_LOG wins.
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
 
 from lapservo import interrupts  # noqa: E402 - after the thread settings
 from lapservo.cli_outputs import (  # noqa: E402, F401 - re-exported (the CLI's API)
@@ -259,8 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ns = build_parser().parse_args(argv)
     choose_gl_backend()
-    if ns.command in ("run", "demo", "compare"):
-        interrupts.install()
+    previous = interrupts.install() if ns.command in ("run", "demo", "compare") else {}
     try:
         return _COMMANDS[ns.command](ns)
     except InputError as e:  # ConfigError, PluginError, PlanError, OrganMeshError, ...
@@ -275,6 +277,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lapservo: interrupted by {getattr(e, 'signal_name', 'SIGINT')} {when}",
               file=sys.stderr)
         return 128 + getattr(e, "signum", 2)
+    finally:
+        interrupts.restore(previous)  # main() called in-process (tests) leaves them as found
 
 
 if __name__ == "__main__":

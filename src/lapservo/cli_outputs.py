@@ -116,14 +116,23 @@ INCOMPLETE = ("recording.rrd is incomplete: its footer could not be written (a f
               "`rerun rrd verify` refuses it and `rerun rrd merge` recovers the frames it holds")
 
 
-def finish_run_files(out: Path, recording: bool, late: BaseException | None) -> dict | None:
-    """After a run: name an incomplete recording (a warning: ``degraded``, or ``failed``
-    stays) and a signal that came while the outputs were written (``interrupted``); rewrite
-    metrics.json when that changed it. Returns the metrics (None: there are none)."""
+def finish_run_files(out: Path, recording: bool, late: BaseException | None,
+                     error: BaseException | None = None) -> dict | None:
+    """After a run: a metrics.json the run could not finish (still ``running``) gets the
+    ``error`` that stopped it; an incomplete recording is named (a warning: ``degraded``, or
+    ``failed`` stays); a signal that came while the outputs were written makes it
+    ``interrupted``. metrics.json is rewritten when that changed it. Returns the metrics (None:
+    there are none)."""
     m = read_metrics(out)
     if m is None:
         return None
     changed = False
+    if m.get("status") == "running" and error is not None:
+        interrupted = isinstance(error, KeyboardInterrupt)
+        m.update(status="interrupted" if interrupted else "failed", completed=False,
+                 error=f"{type(error).__name__}: {error}",
+                 signal=getattr(error, "signal_name", "SIGINT") if interrupted else None)
+        changed = True
     rec = out / "recording.rrd"
     if recording and rec.exists() and not recording_complete(rec):
         m.setdefault("warnings", []).append(INCOMPLETE)

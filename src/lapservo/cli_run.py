@@ -122,8 +122,9 @@ def report_build_failure(out: Path, cfg, e: BaseException) -> int:
     """A failure before the first frame: metrics.json (``status: failed``) and traceback.txt in
     the prepared ``out``, one line; the exit code."""
     write_failure(out, cfg, e)
-    print(f"lapservo: error: the run failed before its first frame: {type(e).__name__}: {e} "
-          f"({written_files(out, None) or 'no file'} in {out})", file=sys.stderr)
+    print(f"lapservo: error: the run failed before its first frame: {type(e).__name__}: {e}",
+          file=sys.stderr)
+    print(f"wrote {out}/: {written_files(out, None) or 'nothing'}")
     return EXIT_FAILED
 
 
@@ -146,7 +147,8 @@ def run_one(cfg, out: Path, quiet: bool, loop) -> tuple[dict | None, int]:
                 error = e
                 write_traceback(out, e)
             late = interrupts.take_pending()
-            m = finish_run_files(out, cfg.recording.enabled, late if error is None else None)
+            m = finish_run_files(out, cfg.recording.enabled, late if error is None else None,
+                                 error)
     finally:
         release_space(out)
     status = (m or {}).get("status")
@@ -159,8 +161,7 @@ def run_one(cfg, out: Path, quiet: bool, loop) -> tuple[dict | None, int]:
     if error is not None or status == "failed":
         what = f"{type(error).__name__}: {error}" if error is not None else m.get("error")
         frames = (m or {}).get("frames", 0)
-        print(f"lapservo: error: the run failed after {frames} frames: {what} "
-              f"({written_files(out, m) or 'no file'} in {out})", file=sys.stderr)
+        print(f"lapservo: error: the run failed after {frames} frames: {what}", file=sys.stderr)
         return m, EXIT_FAILED
     sig = getattr(late, "signum", None) if status == "interrupted" else None
     return m, exit_code(status or "failed", sig)

@@ -291,7 +291,7 @@ def config_from_dict(
                 from_dict(SceneConfig, apply_overrides(data, [item]), src=f"--set {item}")
             raise
     cfg = dataclasses.replace(cfg, base_dir=str(Path(base_dir).resolve()))
-    cfg = _resolve_paths(cfg)
+    cfg = _resolve_paths(cfg, overrides)
     validate_scene_config(cfg, src)
     return cfg
 
@@ -330,10 +330,15 @@ def with_overrides(cfg: SceneConfig, overrides: typing.Iterable[str]) -> SceneCo
     return config_from_dict(config_to_dict(cfg), f"<config {cfg.name}>", cfg.base_dir, overrides)
 
 
-def _resolve_paths(cfg: SceneConfig) -> SceneConfig:
+def _resolve_paths(cfg: SceneConfig, overrides: typing.Sequence[str] = ()) -> SceneConfig:
+    """``liver.source`` made absolute: a path given in a file resolves against the file's
+    folder, one given by ``--set liver.source=...`` against the current directory (as any
+    command-line path)."""
     src = cfg.liver.source
     if src != "generated" and not Path(src).is_absolute():
-        liver = dataclasses.replace(cfg.liver, source=str((Path(cfg.base_dir) / src).resolve()))
+        from_set = any(item.partition("=")[0].strip() == "liver.source" for item in overrides)
+        base = Path.cwd() if from_set else Path(cfg.base_dir)
+        liver = dataclasses.replace(cfg.liver, source=str((base / src).resolve()))
         cfg = dataclasses.replace(cfg, liver=liver)
     return cfg
 

@@ -41,11 +41,17 @@ def _handler(signum, frame) -> None:
     raise RunInterrupted(signum)
 
 
-def install() -> None:
-    """The CLI's handlers for SIGINT, SIGTERM and SIGHUP (main thread only)."""
+def install() -> dict:
+    """The CLI's handlers for SIGINT, SIGTERM and SIGHUP (main thread only); returns the
+    previous ones (for :func:`restore`)."""
     _state.update(defer=False, pending=None, raised=False, ran=False)
-    for s in SIGNALS:
-        signal.signal(s, _handler)
+    return {s: signal.signal(s, _handler) for s in SIGNALS}
+
+
+def restore(previous: dict) -> None:
+    """Put back the handlers :func:`install` replaced."""
+    for s, h in previous.items():
+        signal.signal(s, h)
 
 
 @contextlib.contextmanager

@@ -150,9 +150,13 @@ def _looks_built(obj: Any) -> bool:
 
 
 def _name_of(spec: Any) -> str:
+    """``'name'`` or ``'pkg.module:Class'`` of a spec, a class or a factory (``module:Class``)."""
     if isinstance(spec, str):
         return repr(spec)
-    return getattr(spec, "__qualname__", type(spec).__name__)
+    qual = getattr(spec, "__qualname__", None)
+    if qual is None:
+        qual = type(spec).__qualname__
+    return f"{getattr(spec, '__module__', None) or type(spec).__module__}:{qual}"
 
 
 def plugin_name(obj: Any) -> str:

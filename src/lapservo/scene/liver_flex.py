@@ -47,6 +47,8 @@ Stiffness defaults come from docs/method.md, parameters (E = 5 kPa, nu = 0.4, 10
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -403,19 +405,50 @@ def check_stability(model, flex_id: int, params: FlexParams, timestep_s: float, 
     if out is None or out[0] < STABILITY_LIMIT:
         return None if out is None else out[0]
     S, w = out
-    lam = w * w
-    target = 0.8 * STABILITY_LIMIT
-    beta = params.damping
-    dt_ok = (-beta + np.sqrt(beta * beta + 2.0 * target / lam)) if lam > 0 else timestep_s
-    damp_ok = max((target - 0.5 * timestep_s**2 * lam) / (timestep_s * lam), 0.0)
     raise SoftBodyError(
         f"{organ}: the soft body would diverge at physics.timestep_s = {timestep_s:g} s: its "
         f"stiffest mode ({w:.0f} rad/s, from liver.cellcount = {tuple(params.cellcount)}, "
-        f"liver.young_pa = {params.young_pa:g} and the organ's size) with liver.damping = {beta:g} s "
-        f"gives a step stability number {S:.2f} (it must stay below {STABILITY_LIMIT:g}); "
-        f"use physics.timestep_s <= {dt_ok:.2g}, or liver.damping <= {damp_ok:.2g}, or fewer "
-        "cells along the organ's thinnest axis (liver.cellcount)"
+        f"liver.young_pa = {params.young_pa:g} and the organ's size) with liver.damping = "
+        f"{params.damping:g} s gives a step stability number {S:.2f} (it must stay below "
+        f"{STABILITY_LIMIT:g}); {stability_advice(S, w, params, timestep_s)}"
     )
+
+
+def _allowed(section: type, key: str) -> tuple[float, float]:
+    """The range a config key allows (its field's metadata)."""
+    return next(f for f in dataclasses.fields(section) if f.name == key).metadata["range"]
+
+
+def _floor2(x: float) -> float:
+    """``x`` rounded down to 2 significant digits (a bound printed this way still passes)."""
+    if x <= 0:
+        return 0.0
+    e = math.floor(math.log10(x)) - 1
+    return math.floor(x / 10.0**e * (1 + 1e-12)) * 10.0**e
+
+
+def stability_advice(S: float, w: float, params: FlexParams, timestep_s: float) -> str:
+    """The settings that would each bring the stability number to 80 % of the limit, only those
+    that reach it within their allowed ranges (each bound rounded down, so it passes as
+    printed), and always the cell count."""
+    from lapservo.config import LiverSection, PhysicsSection  # scene -> config, not at import
+
+    lam, beta, dt = w * w, params.damping, timestep_s
+    target = 0.8 * STABILITY_LIMIT
+    ways = []
+    dt_ok = _floor2((-beta + math.sqrt(beta * beta + 2.0 * target / lam)) if lam > 0 else dt)
+    if dt_ok >= _allowed(PhysicsSection, "timestep_s")[0]:
+        ways.append(f"physics.timestep_s <= {dt_ok:g}")
+    undamped = 0.5 * dt * dt * lam  # S with no damping at all
+    if undamped < target and beta > 0:
+        damp_ok = _floor2((target - undamped) / (dt * lam))
+        if damp_ok > 0:
+            ways.append(f"liver.damping <= {damp_ok:g}")
+    young_ok = _floor2(params.young_pa * target / S)  # S is proportional to the modulus
+    if young_ok >= _allowed(LiverSection, "young_pa")[0]:
+        ways.append(f"liver.young_pa <= {young_ok:g}")
+    ways.append("fewer cells along the organ's thinnest axis (liver.cellcount)")
+    return "use " + ", or ".join(ways)
 
 
 def surface_vertex_offset(flexvert_xpos: np.ndarray, surface_world: np.ndarray) -> int:
