@@ -40,7 +40,7 @@ from lapservo.cli_outputs import (  # noqa: E402, F401 - re-exported (the CLI's 
     write_comparison,
 )
 from lapservo.cli_run import DEMO, cmd_compare, cmd_run, load_cli_config  # noqa: E402, F401
-from lapservo.errors import InputError  # noqa: E402
+from lapservo.errors import InputError, LapservoError  # noqa: E402
 from lapservo.interrupts import RunInterrupted  # noqa: E402, F401 - re-exported
 
 _SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
@@ -271,6 +271,9 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as e:  # resources.scene_path's documented error (the sweep's scenes)
         print(f"lapservo: error: {e}", file=sys.stderr)
         return 2
+    except LapservoError as e:  # RunError, OutputError, ... outside a run (a run reports its own)
+        print(f"lapservo: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt as e:  # outside a run's deferred signals (e.g. the scene's build)
         when = ("outside a run; every run that started has its files finished"
                 if interrupts.ran() else "before the run started; nothing written")

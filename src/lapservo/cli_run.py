@@ -135,12 +135,13 @@ def run_one(cfg, out: Path, quiet: bool, loop) -> tuple[dict | None, int]:
     from lapservo.loop.health import exit_code
 
     error: BaseException | None = None
+    gate = interrupts.FrameGate()
     reserve_space(out, 512 * 1024 + 2048 * loop.n_frames)  # the final files on a full disk
     try:
         with interrupts.deferred():
             try:
                 run_closed_loop(cfg, out, progress=not quiet, loop=loop,
-                                observers=(interrupts.FrameGate(),))
+                                observers=(gate,))
             except KeyboardInterrupt as e:
                 error = e
             except Exception as e:  # noqa: BLE001 - a failed run: one line, the trace in a file
@@ -154,14 +155,13 @@ def run_one(cfg, out: Path, quiet: bool, loop) -> tuple[dict | None, int]:
     status = (m or {}).get("status")
     if isinstance(error, KeyboardInterrupt):
         sig = getattr(error, "signal_name", "SIGINT")
-        held = f"{out}/{written_files(out, m)} hold them" if m else "nothing was written"
-        print(f"lapservo: interrupted by {sig} after {(m or {}).get('frames', 0)} frames; {held}",
-              file=sys.stderr)
+        held = f"{written_files(out, m)} in {out}/ hold them" if m else "nothing was written"
+        print(f"lapservo: interrupted by {sig} after {gate.frames} frames; {held}", file=sys.stderr)
         return m, exit_code("interrupted", getattr(error, "signum", 2))
     if error is not None or status == "failed":
         what = f"{type(error).__name__}: {error}" if error is not None else m.get("error")
-        frames = (m or {}).get("frames", 0)
-        print(f"lapservo: error: the run failed after {frames} frames: {what}", file=sys.stderr)
+        print(f"lapservo: error: the run failed after {gate.frames} frames: {what}",
+              file=sys.stderr)
         return m, EXIT_FAILED
     sig = getattr(late, "signum", None) if status == "interrupted" else None
     return m, exit_code(status or "failed", sig)

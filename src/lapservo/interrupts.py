@@ -90,10 +90,14 @@ class FrameGate:
     every other observer has seen the frame). It also holds the test hook's run points
     (:mod:`lapservo.faults`)."""
 
+    frames = 0  # frames every observer has seen
+
     def on_start(self, loop) -> None:
+        self.frames = 0
         fault_point("start")
 
     def on_frame(self, loop, rec) -> None:
+        self.frames = rec.index + 1
         raise_pending()
         fault_point(f"frame:{rec.index}")
         if rec.index + 1 >= loop.n_frames:

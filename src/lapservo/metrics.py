@@ -164,6 +164,17 @@ def release_space(folder: Path) -> bool:
 RESERVE_NAME = ".reserve"
 
 
+def input_notes(info: dict, config: dict | None) -> list[str]:
+    """What a run did other than asked without degrading it (``notes`` of metrics.json): a
+    tracked subset smaller than ``tracker.n_vertices``. ``info``: the episode's info."""
+    asked = (config or {}).get("tracker", {}).get("n_vertices")
+    got = info.get("n_tracked")
+    if asked is None or got is None or got >= asked:
+        return []
+    return [f"tracker.n_vertices = {asked} asked, {got} tracked: the well-spread liver vertices "
+            "visible in the home view"]
+
+
 def read_metrics(run_dir: Path) -> dict | None:
     """The metrics.json of a run folder, or None when it is missing or unreadable."""
     try:

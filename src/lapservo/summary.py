@@ -56,3 +56,18 @@ def summary_figure(series: dict, info: dict, path: Path) -> None:
         atomic_save_figure(fig, Path(path), dpi=80, reserve=True, fault="summary")
     finally:
         plt.close(fig)
+
+
+def try_summary_figure(series: dict, info: dict, path: Path):
+    """:func:`summary_figure` that never raises: ``(problem, disk, interrupt)``, the problem
+    as a warning line (None: written), ``disk`` True when it is an OSError (a full disk: the
+    run fails), ``interrupt`` a KeyboardInterrupt met meanwhile (the caller re-raises it)."""
+    try:
+        summary_figure(series, info, path)
+    except KeyboardInterrupt as e:
+        return None, False, e
+    except OSError as e:
+        return f"summary.png could not be written: {e}", True, None
+    except Exception as e:  # noqa: BLE001 - a figure must not hide the run's error
+        return f"summary.png could not be drawn: {type(e).__name__}: {e}", False, None
+    return None, False, None

@@ -15,7 +15,7 @@ import numpy as np
 
 from lapservo.errors import OutputError  # noqa: F401 - re-exported here
 from lapservo.loop.record import STAGES, FrameRecord
-from lapservo.metrics import MetricsLog
+from lapservo.metrics import MetricsLog, input_notes
 
 
 class Observer:
@@ -121,9 +121,8 @@ class MetricsWriter(Observer):
                 self.warn(f"metrics.json could not be rewritten during the run: {e}")
 
     def on_end(self, loop, error: BaseException | None) -> None:
-        """summary.png, then the final metrics.json. A file that cannot be written (a full
-        disk) makes the run ``failed`` with an :class:`OutputError` named (the last good
-        metrics.json stays when even a slim final one cannot be written: then it raises)."""
+        """summary.png, then the final metrics.json; a file that cannot be written (a full
+        disk) makes the run ``failed``, its :class:`OutputError` named."""
         from lapservo.loop.health import assess, status_of
 
         out_err = self.output_error
@@ -131,17 +130,13 @@ class MetricsWriter(Observer):
         self.completed = error is None and loop.done
         late = None  # a Ctrl-C while the summary was drawn (the CLI defers signals instead)
         if self.out_dir is not None and self.frames > 1:
-            try:
-                from lapservo.summary import summary_figure
+            from lapservo.summary import try_summary_figure  # defers matplotlib
 
-                summary_figure(self.log.series, self.info, self.out_dir / "summary.png")
-            except KeyboardInterrupt as e:
-                late = e
-            except OSError as fig_err:
-                out_err = out_err or OutputError(f"summary.png could not be written ({fig_err})")
-                self.warn(f"summary.png could not be written: {fig_err}")
-            except Exception as fig_err:  # noqa: BLE001 - a figure must not hide the run's error
-                self.warn(f"summary.png could not be drawn: {type(fig_err).__name__}: {fig_err}")
+            problem, disk, late = try_summary_figure(self.log.series, self.info,
+                                                     self.out_dir / "summary.png")
+            if problem:
+                self.warn(problem)
+            out_err = out_err or (OutputError(problem) if disk else None)
         cause = error or late or out_err
         self.error = None if cause is None else f"{type(cause).__name__}: {cause}".rstrip(": ")
         self.signal = getattr(cause, "signal_name", None) or (
@@ -155,8 +150,8 @@ class MetricsWriter(Observer):
             raise late
 
     def _write_final(self, loop) -> None:
-        """The final metrics.json with its series; on a full disk one without them; else the
-        last good file stays and :class:`OutputError` says so."""
+        """The final metrics.json; on a full disk one without series; else the last good file
+        stays and :class:`OutputError` says so."""
         try:
             self.doc = self._write(loop, final=True)
             return
@@ -199,7 +194,7 @@ class MetricsWriter(Observer):
             joint_limit_violations=int(np.nansum(s.get("joint_limit_violation", []))),
             min_scope_liver_clearance_mm=(min(clear) if clear else None),
             stage_time_ms=loop.timer.mean_ms(),
-            notes=_input_notes(self.info, self.extra),
+            notes=input_notes(self.info, self.extra.get("config")),
         )
         doc.update(self.extra)
         return doc
@@ -214,16 +209,6 @@ class MetricsWriter(Observer):
         return RunResult(
             self.doc, self.out_dir, self.frames, self.completed, self.error, self.log.series
         )
-
-
-def _input_notes(info: dict, extra: dict) -> list[str]:
-    """What the run did other than asked, without degrading it (``notes`` of metrics.json)."""
-    asked = (extra.get("config") or {}).get("tracker", {}).get("n_vertices")
-    got = info.get("n_tracked")
-    if asked is None or got is None or got >= asked:
-        return []
-    return [f"tracker.n_vertices = {asked} asked, {got} tracked: the well-spread liver vertices "
-            "visible in the home view"]
 
 
 class RecordingObserver(Observer):
