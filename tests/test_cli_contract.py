@@ -228,6 +228,10 @@ class MyController:
     def compute(self, m):
         return np.zeros(6)
 
+class NaNController(MyController):
+    def compute(self, m):
+        return np.full(6, np.nan)
+
 class BoomTracker(MyTracker):
     def __init__(self):
         raise RuntimeError("boom in the constructor")
@@ -266,6 +270,20 @@ def test_a_plugin_bug_at_reset_is_a_failure_not_bad_input(tmp_path):
     assert m["status"] == "failed" and m["frames"] == 0 and "matmul" in m["error"]
     tb = (tmp_path / "r" / "traceback.txt").read_text()
     assert 'plug.py", line' in tb and "in register" in tb  # the plug-in's own line
+
+
+def test_a_controller_returning_nan_fails_the_run_with_one_line(tmp_path):
+    (tmp_path / "plug.py").write_text(_PLUGINS)
+    p = cli("run", "breathing", "--seconds", "0.3", "--no-record", "--quiet", "--controller",
+            "plug:NaNController", "--out", "r", cwd=tmp_path)
+    assert p.returncode == 1, (p.returncode, p.stderr[-2000:])
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["status"] == "failed" and not m["completed"]
+    assert "nan" in m["error"] and m["frames"] == 0
+    line = "lapservo: error: the run failed after 0 frames: "
+    assert p.stderr.startswith(line) and p.stderr.count("\n") == 1, p.stderr
+    assert m["error"] in p.stderr  # the error type and message, as metrics.json has them
+    # (the loop's ControllerOutputError naming the class, issue 19, is tested with the loop)
 
 
 def test_an_empty_out_is_refused(tmp_path):
