@@ -186,3 +186,13 @@ def test_a_real_full_disk_fails_clearly_and_keeps_what_was_written(small_disk):
         assert any("recording.rrd is incomplete" in w for w in m["warnings"])
     tb = run_dir / "traceback.txt"
     assert not tb.exists() or tb.stat().st_size > 0
+
+
+def test_a_signal_during_compare_stops_it_with_a_true_table(tmp_path):
+    p = cli("compare", "breathing", "--controllers", "open_loop,thesis", "--seconds", "0.5",
+            "--no-record", "--quiet", "--out", "c", cwd=tmp_path, fault="frame:3=SIGTERM")
+    assert p.returncode == 143, p.stderr[-2000:]
+    doc = json.loads((tmp_path / "c" / "comparison.json").read_text())["controllers"]
+    assert list(doc) == ["open_loop"] and doc["open_loop"]["status"] == "interrupted"
+    assert "| open_loop | interrupted |" in (tmp_path / "c" / "comparison.md").read_text()
+    assert not (tmp_path / "c" / "thesis").exists()

@@ -130,26 +130,24 @@ def report_build_failure(out: Path, cfg, e: BaseException) -> int:
 
 def run_one(cfg, out: Path, quiet: bool, loop) -> tuple[dict | None, int]:
     """One run into the prepared ``out`` with the standard observers; (metrics, exit code).
-    Signals are deferred to a frame's end, or to after the last file (:mod:`lapservo.interrupts`)."""
+    Called inside :func:`lapservo.interrupts.deferred`: a signal stops the run at a frame's end,
+    or, after the last frame, once every file is finished."""
     from lapservo.loop import run_closed_loop  # defers MuJoCo and OpenCV
     from lapservo.loop.health import exit_code
 
     error: BaseException | None = None
     gate = interrupts.FrameGate()
-    reserve_space(out, 512 * 1024 + 2048 * loop.n_frames)  # the final files on a full disk
     try:
-        with interrupts.deferred():
-            try:
-                run_closed_loop(cfg, out, progress=not quiet, loop=loop,
-                                observers=(gate,))
-            except KeyboardInterrupt as e:
-                error = e
-            except Exception as e:  # noqa: BLE001 - a failed run: one line, the trace in a file
-                error = e
-                write_traceback(out, e)
-            late = interrupts.take_pending()
-            m = finish_run_files(out, cfg.recording.enabled, late if error is None else None,
-                                 error)
+        reserve_space(out, 512 * 1024 + 2048 * loop.n_frames)  # the final files on a full disk
+        try:
+            run_closed_loop(cfg, out, progress=not quiet, loop=loop, observers=(gate,))
+        except KeyboardInterrupt as e:
+            error = e
+        except Exception as e:  # noqa: BLE001 - a failed run: one line, the trace in a file
+            error = e
+            write_traceback(out, e)
+        late = interrupts.take_pending()
+        m = finish_run_files(out, cfg.recording.enabled, late if error is None else None, error)
     finally:
         release_space(out)
     status = (m or {}).get("status")
@@ -178,17 +176,19 @@ def cmd_run(ns) -> int:
         if note:
             print(f"lapservo: {note}", file=sys.stderr)
     loop, err = build_checked(cfg)
-    try:
-        prepare_out_dir(out, ns.overwrite)
-        if err is not None:
-            return report_build_failure(out, cfg, err)
-        m, code = run_one(cfg, out, ns.quiet, loop)
-    finally:
-        if loop is not None:
-            loop.close()
-    if m and "frames" in m:
-        print_summary(m)
-    print(f"wrote {out}/: {written_files(out, m) or 'nothing'}")
+    with interrupts.deferred():  # from here until the report (see run_one)
+        try:
+            prepare_out_dir(out, ns.overwrite)
+            if err is not None:
+                return report_build_failure(out, cfg, err)
+            m, code = run_one(cfg, out, ns.quiet, loop)
+        finally:
+            if loop is not None:
+                loop.close()
+        if m and "frames" in m:
+            print_summary(m)
+        print(f"wrote {out}/: {written_files(out, m) or 'nothing'}")
+        interrupts.take_pending()  # every file finished and reported: the exit code is the run's
     return code
 
 
@@ -212,23 +212,29 @@ def cmd_compare(ns) -> int:
         sub = out / name.replace(":", "_")
         loop, err = build_checked(cfg)  # the first one before any folder is made
         m = None
-        try:
-            prepare_out_dir(out, ns.overwrite and i == 0)
-            prepare_out_dir(sub, True)
-            print(f"== {name}")
-            if err is not None:
-                code = report_build_failure(sub, cfg, err)
-                table[name] = {"status": "failed", "error": f"{type(err).__name__}: {err}"}
-            else:
-                m, code = run_one(cfg, sub, ns.quiet, loop)
-        finally:
-            if loop is not None:
-                loop.close()
-        if m and "frames" in m:
-            print_summary(m)
-            table[name] = m
+        with interrupts.deferred():
+            try:
+                prepare_out_dir(out, ns.overwrite and i == 0)
+                prepare_out_dir(sub, True)
+                print(f"== {name}")
+                if err is not None:
+                    code = report_build_failure(sub, cfg, err)
+                    table[name] = {"status": "failed", "error": f"{type(err).__name__}: {err}"}
+                else:
+                    m, code = run_one(cfg, sub, ns.quiet, loop)
+            finally:
+                if loop is not None:
+                    loop.close()
+            if m and "frames" in m:
+                print_summary(m)
+                table[name] = m
+            late = interrupts.take_pending()  # after this run's files: stop before the next
         worst = max(worst, code)
-        if code > 3:  # interrupted: stop the comparison
+        if late is not None:
+            print(f"lapservo: interrupted by {late.signal_name} after {name}; the comparison "
+                  "stops", file=sys.stderr)
+            worst = max(worst, late.signum + 128)
+        if worst > 3:  # interrupted: stop the comparison
             break
     write_comparison(out, table)
     print(f"wrote {out / 'comparison.md'} and {out / 'comparison.json'}")

@@ -139,7 +139,7 @@ def reserve_space(folder: Path, nbytes: int) -> bool:
         st = os.statvfs(folder)
         n = int(min(nbytes, st.f_bavail * st.f_frsize // 2))
         with open(path, "wb") as f:
-            f.write(bytes(n))  # real blocks (a sparse file or tmpfs would reserve nothing)
+            f.write(bytes(n))  # written zeros: real blocks (a sparse file would reserve none)
             f.flush()
             os.fsync(f.fileno())
     except OSError:
