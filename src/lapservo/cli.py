@@ -52,6 +52,8 @@ _BENCHES = {
     "loop": "bench_loop.py",
     "growth": "bench_growth.py",
 }
+
+
 def choose_gl_backend(environ=os.environ) -> str | None:
     """Pick ``MUJOCO_GL=egl`` when there is no display (a headless shell), unless the user set
     it; returns the backend chosen (None: left alone)."""
