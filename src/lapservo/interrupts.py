@@ -71,9 +71,10 @@ def ran() -> bool:
 
 def take_pending() -> RunInterrupted | None:
     """The signal noted and not yet acted on (None: none), cleared."""
-    s, _state["pending"] = _state["pending"], None
-    if s is None:
+    s = _state["pending"]
+    if s is None:  # cleared only when set: a signal noted meanwhile (main thread) is not lost
         return None
+    _state["pending"] = None
     _state["raised"] = True
     return RunInterrupted(s)
 
