@@ -249,9 +249,11 @@ class ShapeBugTracker(MyTracker):
     (["--controller", "plug:MyTracker"], ["plug:MyTracker is not a controller", "compute()"]),
     (["--tracker", "plug:MyController"], ["plug:MyController is not a tracker", "update()"]),
     (["--set", "render.width=16", "--set", "render.height=16"], ["trackable in the home view"]),
+    (["--controller", "plugbad:X"], ["importing module 'plugbad' raised RuntimeError: at import"]),
 ])
 def test_bad_plugins_and_a_tiny_render_exit_2_with_one_line_and_no_folder(tmp_path, args, needles):
     (tmp_path / "plug.py").write_text(_PLUGINS)
+    (tmp_path / "plugbad.py").write_text('raise RuntimeError("at import")\n')
     p = cli("run", "breathing", "--seconds", "0.3", "--no-record", *args, "--out", "r",
             cwd=tmp_path)
     assert p.returncode == 2, (p.returncode, p.stderr[-2000:])

@@ -38,6 +38,10 @@ def load_object(spec: str, what: str = "plug-in") -> Any:
             f"{what} {spec!r}: cannot import module {mod_name!r} ({e}); is it on sys.path "
             "(installed, or run from its directory)?"
         ) from e
+    except Exception as e:  # noqa: BLE001 - the plug-in module's own code failed on import
+        raise PluginError(
+            f"{what} {spec!r}: importing module {mod_name!r} raised {type(e).__name__}: {e}"
+        ) from e
     for part in attr.split("."):
         if not hasattr(obj, part):
             raise PluginError(f"{what} {spec!r}: module {mod_name!r} has no attribute {attr!r}")
