@@ -184,6 +184,10 @@ def test_a_real_full_disk_fails_clearly_and_keeps_what_was_written(small_disk):
     else:  # named as incomplete, in the output and in metrics.json
         assert "recording.rrd (incomplete)" in p.stdout
         assert any("recording.rrd is incomplete" in w for w in m["warnings"])
+        merged = small_disk.parent / "merged.rrd"  # as the warning says: merge recovers it
+        subprocess.run([str(RERUN), "rrd", "merge", str(rec), "-o", str(merged)],
+                       capture_output=True, check=True, timeout=120)
+        assert rrd_verifies(merged)
     tb = run_dir / "traceback.txt"
     assert not tb.exists() or tb.stat().st_size > 0
 
