@@ -5,6 +5,9 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -38,6 +41,101 @@ def test_paired_difference_cancels_the_scenario_spread():
     assert paired_difference({0: 1.0}, {1: 2.0}).n == 0  # no common seed
 
 
+def test_no_interval_and_never_significant_without_spread_or_below_three_values():
+    same = mean_interval([2.6, 2.6, 2.6])  # the issue's "2.60 [2.60, 2.60]"
+    assert same.lo is None and same.hi is None and not same.excludes_zero()
+    assert same.fmt() == "2.60 (n=3, all equal: no spread)" and "[" not in same.fmt()
+    assert mean_interval([0.0] * 5).lo is None  # all zero: no spread either
+    # a constant paired difference (identical scenarios, different controllers): zero variance
+    a = {s: 2.6 for s in range(5)}
+    b = {s: 1.1 for s in range(5)}
+    d = paired_difference(a, b)
+    assert d.mean == pytest.approx(1.5) and d.std == 0.0 and not d.excludes_zero()
+    # two seeds, however far from 0: no interval (t = 12.7, one difference as the spread)
+    two = paired_difference({0: 10.0, 1: 10.2}, {0: 1.0, 1: 1.1})
+    assert two.n == 2 and two.lo is None and not two.excludes_zero()
+    assert two.fmt() == "9.05 (n=2, no interval below 3)"
+    # three values with a spread: a real interval, marked when it excludes 0
+    three = paired_difference({0: 10.0, 1: 10.2, 2: 10.1}, {0: 1.0, 1: 1.1, 2: 1.3})
+    assert three.n == 3 and three.lo is not None and three.excludes_zero()
+    assert not mean_interval([1.0, 2.0, 3.0]).excludes_zero()  # [-0.48, 4.48] holds 0
+
+
+#: An interval as the report prints it, e.g. "[2.41, 2.79]".
+INTERVAL = re.compile(r"\[-?\d+\.\d+, -?\d+\.\d+\]")
+
+
+def _rows(values: dict) -> list[dict]:
+    """results.csv rows: controller -> per-seed ROI/tracked/whole-view means."""
+    return [{"scene": "breathing", "variant": "none", "controller": c, "seed": s, "run_id": f"{c}{s}",
+             "status": "ok", "roi_view_error_px_mean": v, "roi_tracked_view_error_px_mean": v,
+             "view_error_px_mean": v, "pose_deviation_mm_mean": 1.0, "rcm_error_mm_max": 0.1}
+            for c, vs in values.items() for s, v in enumerate(vs)]
+
+
+def test_a_degenerate_sweep_report_shows_no_interval_and_marks_nothing(tmp_path):
+    from lapservo.sweep.report import summary_markdown, write_reports
+
+    rows = _rows({"thesis": [2.6, 2.6, 2.6], "stacked": [3.1, 3.1, 3.1]})  # identical seeds
+    md = summary_markdown(rows, ["thesis", "stacked"]).split("## breathing")[1]  # the tables
+    assert "**" not in md and not INTERVAL.search(md)
+    assert "| thesis - stacked | -0.50 (n=3, all equal: no spread) |" in md
+    two = summary_markdown(_rows({"thesis": [2.0, 2.2], "stacked": [9.0, 9.1]}),
+                           ["thesis", "stacked"]).split("## breathing")[1]
+    assert "**" not in two and "(n=2, no interval below 3)" in two
+    spread = summary_markdown(_rows({"thesis": [2.0, 2.2, 2.1], "stacked": [9.0, 9.1, 9.3]}),
+                              ["thesis", "stacked"]).split("## breathing")[1]
+    assert "| thesis - stacked | -7.03 [" in spread and "**" in spread  # the same code marks it
+    write_reports(rows, ["thesis", "stacked"], tmp_path)  # figures without error bars
+    assert (tmp_path / "summary.png").stat().st_size > 5_000
+    assert (tmp_path / "paired.png").stat().st_size > 5_000
+
+
+def _spec(scene="breathing", sets=(), seeds="0-2"):
+    return expand(SweepSpec(scenes=[scene], controllers=["thesis", "stacked"], seeds=seeds,
+                            set=list(sets), seconds=1.0))
+
+
+def test_identical_seeds_are_found_from_the_drawn_scenarios():
+    from lapservo.sweep.seeds import (
+        check_seeds_differ,
+        identical_seed_groups,
+        randomized_packaged_scenes,
+    )
+
+    on = "randomize.enabled=true"
+    (g,) = identical_seed_groups(_spec())
+    assert (g.scene, g.variant, g.seeds) == ("breathing", "none", (0, 1, 2))
+    assert "not enabled" in g.why
+    assert "sets no range" in identical_seed_groups(_spec(sets=[on]))[0].why
+    # an empty range draws the same value for every seed
+    assert identical_seed_groups(_spec(sets=[on, "randomize.breathing_phase=[0.3, 0.3]"]))
+    # a drawn breathing phase changes nothing in a scene without breathing
+    assert identical_seed_groups(_spec("retraction", [on, "randomize.breathing_phase=[0.0, 1.0]"]))
+    assert not identical_seed_groups(_spec(sets=[on, "randomize.breathing_phase=[0.0, 1.0]"]))
+    assert not identical_seed_groups(_spec("randomized"))
+    assert not identical_seed_groups(_spec(seeds="4"))  # one seed: nothing to compare
+    assert "randomized" in randomized_packaged_scenes()
+    assert "breathing" not in randomized_packaged_scenes()
+    with pytest.raises(ConfigError, match=r"seeds 0-2 all draw the same scenario for scene "
+                       r"'breathing'.*packaged: randomized.*--allow-identical-seeds"):
+        check_seeds_differ(_spec())
+
+
+def test_the_cli_refuses_identical_seeds_with_one_line(tmp_path, capsys):
+    pytest.importorskip("ray")
+    from lapservo.cli import main
+
+    out = tmp_path / "s"
+    rc = main(["sweep", "breathing", "--controllers", "thesis,stacked", "--seeds", "0-2",
+               "--seconds", "2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and not out.exists()
+    assert err.startswith("lapservo: error: sweep: seeds 0-2 all draw the same scenario")
+    assert len(err.strip().splitlines()) == 1 and "randomized" in err
+    assert "--allow-identical-seeds" in err
+
+
 def test_specs_seeds_variants_and_hashes():
     assert parse_seeds("0-3,7") == [0, 1, 2, 3, 7] and parse_seeds([2, 1, 2]) == [1, 2]
     for bad in ("a-b", "", "-1"):
@@ -57,11 +155,76 @@ def test_specs_seeds_variants_and_hashes():
 
 
 @pytest.fixture(scope="module")
-def ray_local():
+def other_ray():
+    """Another Ray instance running on the machine for the whole module (a user's `ray start
+    --head`, started from the venv's bin), announced through RAY_ADDRESS: what a plain
+    ``ray.init()`` reads first, so code that joined a running instance would join this one and
+    then fail ("num_cpus and num_gpus must not be provided"). It lives in its own temp folder
+    (not /tmp/ray's ray_current_cluster) so that it disturbs no other Ray user of the machine,
+    and is stopped by ending its process group (not `ray stop`, which stops every instance).
+    Yields its address and temp folder."""
+    import shutil
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    pytest.importorskip("ray")
+    ray_bin = os.path.join(os.path.dirname(sys.executable), "ray")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    temp = tempfile.mkdtemp(prefix="rayo", dir="/tmp")  # short: Ray's socket paths are limited
+    log = open(os.path.join(temp, "start.log"), "w+")  # noqa: SIM115 - closed below
+    env = dict(os.environ, MUJOCO_GL="egl", OPENBLAS_NUM_THREADS="1")
+    env.pop("RAY_ADDRESS", None)
+    head = subprocess.Popen(
+        [ray_bin, "start", "--head", f"--port={port}", "--num-cpus=1", "--block",
+         "--node-ip-address=127.0.0.1", "--disable-usage-stats", "--include-dashboard=false",
+         f"--temp-dir={temp}"], env=env, stdout=log, stderr=subprocess.STDOUT,
+        start_new_session=True)
+    address = f"127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:  # ready when its GCS accepts connections and it says so
+            log.seek(0)
+            if "Ray runtime started" in log.read():
+                break
+            if head.poll() is not None or time.monotonic() > deadline:
+                log.seek(0)
+                pytest.fail(f"ray start --head did not come up: {log.read()[-2000:]}")
+            time.sleep(0.5)
+        old = os.environ.get("RAY_ADDRESS")
+        os.environ["RAY_ADDRESS"] = address
+        yield SimpleNamespace(address=address, temp=Path(temp))
+    finally:
+        if "old" in locals():
+            if old is None:
+                os.environ.pop("RAY_ADDRESS", None)
+            else:
+                os.environ["RAY_ADDRESS"] = old
+        for sig, wait in ((signal.SIGTERM, 60), (signal.SIGKILL, 30)):
+            try:
+                os.killpg(head.pid, sig)
+                head.wait(timeout=wait)
+                break
+            except ProcessLookupError:
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        log.close()
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def ray_local(other_ray):
     ray = pytest.importorskip("ray")
     os.environ.setdefault("MUJOCO_GL", "egl")
-    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False,
+    ray.init(address="local", num_cpus=1, include_dashboard=False, log_to_driver=False,
              _node_ip_address="127.0.0.1", runtime_env={"env_vars": {"MUJOCO_GL": "egl", "OPENBLAS_NUM_THREADS": "1"}})
+    assert ray.get_runtime_context().gcs_address != other_ray.address  # its own instance
     yield ray
     ray.shutdown()
 
@@ -70,12 +233,12 @@ def test_sweep_runs_on_ray_resumes_and_reports(ray_local, tmp_path):
     from lapservo.sweep.report import write_reports
     from lapservo.sweep.runner import run_sweep
 
-    spec = SweepSpec(scenes=["breathing"], controllers=["open_loop", "thesis"], seeds="0-1",
+    spec = SweepSpec(scenes=["breathing"], controllers=["open_loop", "thesis"], seeds="0-2",
                      set=["tracker.kind='truth'", "tracker.pixel_noise_px=1.0"], seconds=0.6)
     runs = expand(spec)
     logs: list[str] = []
-    rows = run_sweep(runs, tmp_path, log=logs.append)
-    assert len(rows) == 4 and {r["status"] for r in rows} <= {"ok", "degraded"}
+    rows = run_sweep(runs, tmp_path, log=logs.append)  # on its own Ray, another one running
+    assert len(rows) == 6 and {r["status"] for r in rows} <= {"ok", "degraded"}
     assert any("ETA" in line for line in logs)
     for r in runs:  # one folder per resolved configuration, named by its hash
         m = json.loads((tmp_path / "runs" / r.run_id / "metrics.json").read_text())
@@ -84,14 +247,14 @@ def test_sweep_runs_on_ray_resumes_and_reports(ray_local, tmp_path):
     assert noisy[0] != noisy[1]  # the seed reaches the noise stream
     logs.clear()
     again = run_sweep(runs, tmp_path, log=logs.append)
-    assert len(again) == 4 and "4 already finished (skipped), 0 to run" in logs[0]
+    assert len(again) == 6 and "6 already finished (skipped), 0 to run" in logs[0]
     write_reports(rows, spec.controllers, tmp_path)
     with (tmp_path / "results.csv").open() as fh:
         table = list(csv.DictReader(fh))
-    assert len(table) == 4 and {"scene", "controller", "seed", "variant", "status",
+    assert len(table) == 6 and {"scene", "controller", "seed", "variant", "status",
                                 "roi_view_error_px_mean", "real_time_factor", "run_dir"} <= set(table[0])
-    md = (tmp_path / "summary.md").read_text()
-    assert "| thesis - open_loop |" in md and "**" in md  # servoing helps, interval excludes 0
+    md = (tmp_path / "summary.md").read_text().split("## breathing")[1]  # the tables
+    assert "| thesis - open_loop |" in md and " **" in md  # servoing helps, 3 seeds, a spread
     assert (tmp_path / "summary.png").stat().st_size > 5_000
 
 
@@ -108,13 +271,17 @@ def _cli(*args, cwd, **kw):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
 
 
-def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(tmp_path):
+#: A randomized breathing phase: the seeds draw different scenarios (else the sweep refuses).
+PHASE = ("--set", "randomize.enabled=true", "--set", "randomize.breathing_phase=[0.0, 1.0]")
+
+
+def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(other_ray, tmp_path):
     import signal
     import time
 
     pytest.importorskip("ray")
     p = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
-             "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
+             *PHASE, "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
     deadline = time.time() + 300
     done = []
     while time.time() < deadline and not done:
@@ -130,36 +297,61 @@ def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(tmp_path):
     assert 1 <= len(table) < 6 and all(r["status"] == "ok" for r in table)
     # started again, the sweep skips what was kept
     q = _cli("sweep", "breathing", "--controllers", "thesis", "--seeds", "0-5", "--seconds", "1.5",
-             "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
+             *PHASE, "--set", "tracker.kind='truth'", "--workers", "1", "--out", "s", cwd=tmp_path)
     out, err = q.communicate(timeout=600)
     assert q.returncode == 0, err[-2000:]
     assert f"{len(table)} already finished (skipped)" in out + err
 
 
-def test_the_address_path_runs_on_a_separately_started_ray_cluster(tmp_path):
-    """The --address path (a cluster): a Ray head started by `ray start`, as on a cluster's
-    head node, and the sweep connects to it."""
-    import socket
-    import subprocess
-    import sys
+def test_the_address_path_joins_the_given_cluster(other_ray, tmp_path):
+    """--address joins the given cluster (here the module's `ray start --head`, as on a
+    cluster's head node): the runs land in the sweep folder, not the cluster's working folder."""
+    before = _workers_of(other_ray)
+    p = _cli("sweep", "breathing", "--controllers", "open_loop", "--seeds", "0-1", *PHASE,
+             "--seconds", "0.5", "--address", other_ray.address, "--out", "s", cwd=tmp_path)
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err[-3000:]
+    assert "2 to run" in out + err and (tmp_path / "s" / "results.csv").exists()
+    assert len(list((tmp_path / "s" / "runs").glob("*/metrics.json"))) == 2
+    assert _workers_of(other_ray) > before  # the tasks ran on that cluster's workers
 
-    pytest.importorskip("ray")
-    ray_bin = os.path.join(os.path.dirname(sys.executable), "ray")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = dict(os.environ, MUJOCO_GL="egl", OPENBLAS_NUM_THREADS="1")
-    subprocess.run([ray_bin, "start", "--head", f"--port={port}", "--num-cpus=1",
-                    "--node-ip-address=127.0.0.1", "--disable-usage-stats",
-                    "--include-dashboard=false"], check=True, env=env, capture_output=True,
-                   timeout=120)
-    try:
-        p = _cli("sweep", "breathing", "--controllers", "open_loop", "--seeds", "0-1",
-                 "--seconds", "0.5", "--address", f"127.0.0.1:{port}", "--out", "s", cwd=tmp_path)
-        out, err = p.communicate(timeout=600)
-        assert p.returncode == 0, err[-3000:]
-        assert "2 to run" in out + err and (tmp_path / "s" / "results.csv").exists()
-        # the runs land in the sweep folder, not in the cluster workers' working folder
-        assert len(list((tmp_path / "s" / "runs").glob("*/metrics.json"))) == 2
-    finally:
-        subprocess.run([ray_bin, "stop", "--force"], env=env, capture_output=True, timeout=120)
+
+def _workers_of(ray_instance) -> int:
+    """How many worker processes the instance has started (their log files)."""
+    return len(list(ray_instance.temp.glob("session_*/logs/python-core-worker-*.log")))
+
+
+def test_an_allowed_degenerate_sweep_runs_on_its_own_ray_and_claims_nothing(other_ray, tmp_path):
+    """--allow-identical-seeds: the degenerate sweep of the issue runs (without --address, on a
+    private Ray while another instance is announced) and its report shows no interval and no
+    significance for the identical seeds."""
+    before = _workers_of(other_ray)
+    p = _cli("sweep", "breathing", "--controllers", "thesis,stacked", "--seeds", "0-2",
+             "--seconds", "0.3", "--set", "tracker.kind='truth'", "--workers", "1",
+             "--allow-identical-seeds", "--out", "s", cwd=tmp_path)
+    out, err = p.communicate(timeout=600)
+    assert p.returncode == 0, err[-3000:]
+    md = (tmp_path / "s" / "summary.md").read_text().split("## breathing")[1]  # the tables
+    assert "all equal: no spread" in md and "**" not in md
+    assert not INTERVAL.search(md)  # no interval anywhere: every seed is the same run
+    assert _workers_of(other_ray) == before  # it never joined the running instance
+
+
+def test_failed_runs_name_their_error_type(ray_local, tmp_path):
+    from lapservo.sweep.report import summary_markdown
+    from lapservo.sweep.runner import run_one, run_sweep
+    from lapservo.sweep.spec import RunSpec
+
+    # a lapservo error (bad soft-body settings, found when the scene is built): no retry
+    (r,) = expand(SweepSpec(scenes=["breathing"], controllers=["thesis"], seeds="0",
+                            set=["physics.timestep_s=0.005", "liver.young_pa=100000.0"],
+                            seconds=0.3))
+    row = run_one(r.config, r.seed, str(tmp_path / "a"), r.labels)
+    assert row["status"] == "failed" and row["error_type"] == "SoftBodyError", row
+    assert "young_pa" in row["error"] or "timestep" in row["error"]
+    # a bug in a task (a built-in error), retried once by Ray, then named by its type
+    bug = RunSpec("breathing", "thesis", 0, "none", None, "0badc0ffee00")
+    (got,) = run_sweep([bug], tmp_path / "b", log=lambda s: None)
+    assert got["status"] == "failed" and got["error_type"] == "TypeError", got
+    md = summary_markdown([row, got], ["thesis"])
+    assert "| breathing thesis seed 0 none | SoftBodyError: " in md and "TypeError" in md

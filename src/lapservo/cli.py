@@ -153,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
     p.add_argument("--workers", type=int, default=None,
                    help="parallel runs on the local Ray (default: the machine's cores)")
+    p.add_argument("--allow-identical-seeds", action="store_true",
+                   help="run seeds that all draw the same scenario (refused by default: a "
+                   "scene without [randomize] repeats one run, and intervals over it mean nothing)")
     p = sub.add_parser("replicate", help="replicate the thesis's experiments (free camera)",
                        add_help=False)
     p.add_argument("args", nargs=argparse.REMAINDER)
@@ -428,6 +431,7 @@ def cmd_sweep(ns) -> int:
     from lapservo.sweep import SweepSpec, expand, load_spec
     from lapservo.sweep.report import write_reports
     from lapservo.sweep.runner import run_sweep
+    from lapservo.sweep.seeds import check_seeds_differ
 
     given = {k: getattr(ns, k) for k in ("controllers", "seeds", "variants", "seconds")
              if getattr(ns, k) is not None}
@@ -451,6 +455,8 @@ def cmd_sweep(ns) -> int:
         except ValueError as e:
             raise BadInput(f"sweep: {e}") from None
     runs = expand(spec)
+    if not (ns.allow_identical_seeds or spec.allow_identical_seeds):
+        check_seeds_differ(runs)  # ConfigError: exit 2, one line
     rows = []
     try:
         rows = run_sweep(runs, ns.out, address=ns.address, workers=ns.workers)

@@ -8,7 +8,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from lapservo.metrics import atomic_save_figure, atomic_write_text
-from lapservo.sweep.stats import mean_interval, paired_difference
+from lapservo.sweep.stats import MIN_N, mean_interval, paired_difference
 
 #: The metrics summary.md reports (per-run mean over frames, then intervals over seeds).
 SUMMARY = (
@@ -55,11 +55,20 @@ def summary_markdown(rows: list[dict], controllers: list[str]) -> str:
     lines = ["# Sweep summary", "",
              "Mean over seeds with the 95 % t-interval in brackets; each run's value is its mean "
              "over frames (RCM: its maximum). Paired differences are taken seed by seed (the same "
-             "scenario for both controllers); an interval that excludes 0 is marked **.", ""]
+             "scenario for both controllers); an interval that excludes 0 is marked **. No "
+             f"interval is given for fewer than {MIN_N} seeds or for values without spread "
+             "(the reason is in parentheses), and such a difference is never marked.", ""]
     status = defaultdict(int)
     for r in rows:
         status[r.get("status")] += 1
     lines += ["Runs: " + ", ".join(f"{v} {k}" for k, v in sorted(status.items(), key=str)), ""]
+    failed = [r for r in rows if r.get("status") == "failed"]
+    if failed:
+        lines += ["| failed run | error |", "|---|---|"]
+        lines += [f"| {r['scene']} {r['controller']} seed {r['seed']} {r['variant']} | "
+                  f"{r.get('error_type', '?')}: {str(r.get('error', '')).replace('|', '/')} |"
+                  for r in sorted(failed, key=lambda r: (r["scene"], r["controller"], r["seed"]))]
+        lines.append("")
     for (scene, variant), by_c in sorted(_groups(rows).items()):
         ctrls = [c for c in controllers if c in by_c] + [c for c in by_c if c not in controllers]
         lines += [f"## {scene}, variant {variant}", "",

@@ -1,6 +1,14 @@
 """Run a sweep on Ray: one task per run, resumable, retried once, interrupted cleanly.
 
-Local: ``ray.init(num_cpus=workers)`` (the machine's cores by default); a cluster: ``address``.
+Local (no ``address``): ``ray.init(address="local", num_cpus=workers)`` always starts a private
+Ray instance for this sweep (the machine's cores by default) and never joins one already
+running on the machine (``ray start``, another sweep, a test); it is shut down at the end. A
+cluster: ``ray.init(address=address)`` joins it (its resources are the cluster's).
+
+A run that fails with one of lapservo's errors (:mod:`lapservo.errors`: a run error, bad input
+found late, an output error) is a ``failed`` row naming the error's type and message, without a
+retry (it is deterministic); anything else raised in a task (a bug, a dead worker) is retried
+once by Ray, then is a ``failed`` row naming the original error's type.
 Each task runs with one BLAS/OpenCV thread and ``MUJOCO_GL=egl``; a worker process keeps the
 scenes (and closed loops) it built, so runs of the same scene on one worker reuse them and only
 ``reset`` between seeds.
@@ -14,6 +22,7 @@ import time
 from collections import OrderedDict
 from pathlib import Path
 
+from lapservo.errors import LapservoError
 from lapservo.sweep.spec import RunSpec
 
 #: Environment of every task (one thread per task: the runs are the parallelism).
@@ -55,18 +64,23 @@ def run_one(config: dict, seed: int, run_dir: str, labels: dict) -> dict:
     # the other workers (both give the same numbers without them)
     config = {**config, "run": {**config.get("run", {}), "observer_thread": False,
                                 "pipeline": False}}
-    cfg = config_from_dict(config, f"<sweep run {labels.get('run_id')}>")
     scene_key = json.dumps({k: config.get(k) for k in _SCENE_KEYS}, sort_keys=True)
     loop_cfg = {k: v for k, v in config.items() if k != "run"}
     loop_key = json.dumps({**loop_cfg, "run": {**config["run"], "seed": 0}}, sort_keys=True)
-    scene = _cached(_scenes, scene_key, lambda: build_scene(cfg))
-    loop = _cached(_loops, loop_key, lambda: ClosedLoop(cfg, scene=scene), close=lambda lp: lp.close())
     out = Path(run_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "run.json").write_text(json.dumps(labels, indent=1))
     t0 = time.perf_counter()
-    res = run_closed_loop(cfg, out, loop=loop, seed=seed)
-    row = result_row(res.metrics, labels, str(out))
+    try:
+        cfg = config_from_dict(config, f"<sweep run {labels.get('run_id')}>")
+        scene = _cached(_scenes, scene_key, lambda: build_scene(cfg))
+        loop = _cached(_loops, loop_key, lambda: ClosedLoop(cfg, scene=scene),
+                       close=lambda lp: lp.close())
+        res = run_closed_loop(cfg, out, loop=loop, seed=seed)
+    except LapservoError as e:  # deterministic: a failed row, no retry
+        row = failed_row(labels, str(out), type(e).__name__, str(e))
+    else:
+        row = result_row(res.metrics, labels, str(out))
     row["task_wall_s"] = time.perf_counter() - t0
     row["worker_pid"] = os.getpid()
     return row
@@ -92,6 +106,26 @@ def result_row(m: dict, labels: dict, run_dir: str) -> dict:
     row["warnings"] = len(m.get("warnings") or [])
     row["run_dir"] = run_dir
     return row
+
+
+def failed_row(labels: dict, run_dir: str, error_type: str, message: str) -> dict:
+    """The row of a run that failed: its labels, ``status: failed``, the error's type and the
+    last line of its message."""
+    lines = [ln for ln in str(message).splitlines() if ln.strip()]
+    return {**{k: labels[k] for k in ("scene", "controller", "seed", "variant", "run_id")},
+            "status": "failed", "error_type": error_type,
+            "error": (lines[-1] if lines else "")[:300], "run_dir": run_dir}
+
+
+def _ray_init(ray, address: str | None, workers: int | None) -> None:
+    """A private local Ray (``address="local"``: never a running one), or join ``address``."""
+    kw: dict = {"address": address} if address else {"address": "local",
+                                                       "num_cpus": workers or os.cpu_count()}
+    if not address or address.split(":")[0] in ("127.0.0.1", "localhost"):
+        # a local Ray stays on the loopback interface (no traffic on the machine's network)
+        kw["_node_ip_address"] = "127.0.0.1"
+    ray.init(include_dashboard=False, log_to_driver=False,
+             runtime_env={"env_vars": TASK_ENV}, **kw)
 
 
 def finished(run_dir: Path) -> dict | None:
@@ -126,14 +160,9 @@ def run_sweep(
     log(f"sweep: {len(runs)} runs, {len(rows)} already finished (skipped), {len(todo)} to run")
     if not todo:
         return rows
-    started = not ray.is_initialized()
+    started = not ray.is_initialized()  # a caller's own ray.init() is used as it is
     if started:
-        kw = {"address": address} if address else {"num_cpus": workers or os.cpu_count()}
-        if not address or address.split(":")[0] in ("127.0.0.1", "localhost"):
-            # a local Ray stays on the loopback interface (no traffic on the machine's network)
-            kw["_node_ip_address"] = "127.0.0.1"
-        ray.init(include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": TASK_ENV}, **kw)
+        _ray_init(ray, address, workers)
     task = ray.remote(num_cpus=1, max_retries=1, retry_exceptions=True)(run_one)
     pending = {
         task.remote(r.config, r.seed, str(out / "runs" / r.run_id), r.labels): r for r in todo
@@ -146,16 +175,20 @@ def run_sweep(
             r = pending.pop(ref)
             try:
                 row = ray.get(ref)
-                rows.append(row)
+            except ray.exceptions.RayError as e:  # Ray's family: a task's bug (retried once
+                # already), a dead worker; the original error's type is named
+                cause = getattr(e, "cause", None)
+                kind = type(cause).__name__ if cause is not None else type(e).__name__
+                row = failed_row(r.labels, str(out / "runs" / r.run_id), kind,
+                                 str(cause if cause is not None else e))
+            rows.append(row)
+            if row["status"] == "failed":
+                n_fail += 1
+                what = f"FAILED ({row['error_type']}: {row['error'][:120]})"
+            else:
                 n_done += 1
                 what = (f"{row['status']:9s} roi {row['roi_view_error_px_mean'] or float('nan'):6.2f} px"
                         f" rcm max {row['rcm_error_mm_max'] or float('nan'):.3f} mm")
-            except Exception as e:  # noqa: BLE001 - retried once by Ray already
-                n_fail += 1
-                what = f"FAILED ({type(e).__name__}: {str(e).splitlines()[-1][:120]})"
-                rows.append({**{k: r.labels[k] for k in ("scene", "controller", "seed",
-                                                        "variant", "run_id")},
-                             "status": "failed", "run_dir": str(out / "runs" / r.run_id)})
             el = time.perf_counter() - t0
             k = n_done + n_fail
             eta = el / k * (len(todo) - k)

@@ -9,6 +9,7 @@ A spec comes from the command line or a TOML file (``studies/*.toml``)::
     variants = ["none", "noise:3", "latency:0.1"]
     set = ["randomize.enabled=true"]    # --set overrides for every run
     seconds = 10.0
+    allow_identical_seeds = false       # refuse seeds that all draw the same scenario
 
     [sweep.scene_set]                   # more overrides for one scene's runs
     breathing = ["randomize.breathing_phase=[0.0, 1.0]"]
@@ -86,6 +87,10 @@ class SweepSpec:
     scene_set: dict = param({}, doc="scene name -> more --set overrides for that scene's runs")
     seconds: float = param(10.0, range=(0.1, 3600.0), doc="sim time of each run")
     record: bool = param(False, doc="write each run's Rerun recording")
+    allow_identical_seeds: bool = param(
+        False, doc="run seeds that all draw the same scenario (refused by default: intervals "
+        "over identical runs mean nothing)"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -2,8 +2,13 @@
 
 Intervals are Student-t intervals of the mean (two-sided 95 %) over the seeds; a paired
 difference is computed seed by seed (the same scenario for both controllers) and gets the same
-interval, so that scenario-to-scenario spread cancels. With fewer than 2 values the interval is
-undefined (None).
+interval, so that scenario-to-scenario spread cancels.
+
+An interval is given only where the data can carry one: at least :data:`MIN_N` values with a
+spread. With fewer values, or with values that are all the same (zero variance: the seeds drew
+the same scenario, or a metric that cannot vary), ``lo`` and ``hi`` are None, ``reason`` says
+why, and :meth:`Interval.excludes_zero` is False, so the report never marks such a difference
+as significant.
 """
 
 from __future__ import annotations
@@ -18,6 +23,13 @@ _T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 
          2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
          2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
 
+#: The fewest values an interval is given for (with 2 the t-interval is 12.7 standard errors
+#: wide and the spread estimate itself is one difference: no basis for a claim).
+MIN_N = 3
+#: Values whose spread (max - min) is at most this fraction of their magnitude count as equal
+#: (bit-identical runs give exactly 0; the tolerance covers rounding in a difference).
+ZERO_SPREAD_RTOL = 1e-12
+
 
 def t975(df: int) -> float:
     """Two-sided 95 % quantile of Student's t with ``df`` degrees of freedom."""
@@ -28,33 +40,39 @@ def t975(df: int) -> float:
 
 @dataclass(frozen=True)
 class Interval:
-    """mean, 95 % interval [lo, hi] (None when n < 2), n values, sample std."""
+    """mean, 95 % interval [lo, hi] (None when the data cannot carry one: ``reason`` says why),
+    n values, sample std (nan when n < 2)."""
 
     mean: float
     lo: float | None
     hi: float | None
     n: int
     std: float
+    reason: str = ""
 
     def excludes_zero(self) -> bool:
-        return self.lo is not None and (self.lo > 0 or self.hi < 0)
+        """True only for a real interval (n >= MIN_N, a spread) that excludes 0."""
+        return self.lo is not None and self.hi is not None and (self.lo > 0 or self.hi < 0)
 
     def fmt(self, digits: int = 2) -> str:
         if self.lo is None:
-            return f"{self.mean:.{digits}f} (n={self.n})"
+            return f"{self.mean:.{digits}f} ({self.reason or f'n={self.n}'})"
         return f"{self.mean:.{digits}f} [{self.lo:.{digits}f}, {self.hi:.{digits}f}]"
 
 
 def mean_interval(values) -> Interval:
-    """Mean and 95 % t-interval of the finite ``values``."""
+    """Mean and 95 % t-interval of the finite ``values`` (no interval for n < MIN_N or zero
+    spread)."""
     x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
     n = int(x.size)
     if n == 0:
-        return Interval(float("nan"), None, None, 0, float("nan"))
+        return Interval(float("nan"), None, None, 0, float("nan"), "n=0")
     m = float(x.mean())
-    if n < 2:
-        return Interval(m, None, None, n, float("nan"))
-    s = float(x.std(ddof=1))
+    s = float(x.std(ddof=1)) if n >= 2 else float("nan")
+    if n < MIN_N:
+        return Interval(m, None, None, n, s, f"n={n}, no interval below {MIN_N}")
+    if float(np.ptp(x)) <= ZERO_SPREAD_RTOL * float(np.abs(x).max()):
+        return Interval(m, None, None, n, 0.0, f"n={n}, all equal: no spread")
     h = t975(n - 1) * s / math.sqrt(n)
     return Interval(m, m - h, m + h, n, s)
 
