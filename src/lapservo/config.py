@@ -90,6 +90,12 @@ class LiverSection:
         doc="user mesh: decimate to this many faces (0 = automatic: above the 25,000-face "
         "budget, to 25,000)",
     )
+    repair: str = _f(
+        "auto",
+        choices=("auto", "off"),
+        doc="user mesh that crosses itself or is not manifold: auto = remesh it (a voxel "
+        "re-wrap, its distance from the original noted), off = refuse it",
+    )
     young_pa: float = _f(5000.0, range=(500.0, 100_000.0), doc="docs/method.md parameters: 5 kPa (2-10)")
     poisson: float = _f(0.4, range=(0.0, 0.45), doc="docs/method.md parameters: 0.3-0.45 is stable")
     density_kg_m3: float = _f(1060.0, range=(500.0, 2000.0))

@@ -317,6 +317,7 @@ def load_liver_mesh(cfg: SceneConfig, log=None) -> LiverMesh:
         decimate_to_faces=cfg.liver.decimate_to_faces or None,
         cellcount=tuple(cfg.liver.cellcount),
         log=stderr_log if log is None else log,
+        repair=cfg.liver.repair,
     )
 
 

@@ -6,7 +6,8 @@ soft-body build needs is checked here, before anything is built; a mesh that can
 
 1. read with trimesh (a multi-body file keeps its largest connected component);
 2. repair where that is safe: merge duplicate vertices, drop degenerate/duplicate faces and
-   unreferenced vertices, fill small holes, make the winding consistent and outward;
+   unreferenced vertices, fill small holes, make the winding consistent and outward (each a
+   note);
 3. check: watertight, edge-manifold (every edge in exactly two faces), positive volume;
 4. units: metres, centimetres or millimetres, guessed from the size (the guess is a note) unless
    ``unit_m`` (``liver.mesh_unit_m``) is given; an organ size outside 3-60 cm is refused, a size
@@ -15,7 +16,11 @@ soft-body build needs is checked here, before anything is built; a mesh that can
    with fast-simplification (quadric edge collapse), with a progress note, and checked again;
 6. no self-intersections (the enclosed volume, hence the mass and the stiffness of the cells,
    would be undefined);
-7. centre on the bounding box, add planar UVs (anterior view) and the liver regions, which must
+7. a surface that is not manifold (3) or crosses itself (6): with ``repair="auto"``
+   (``liver.repair``, the default) it is remeshed by a voxel re-wrap decimated back to the face
+   target (:func:`lapservo.scene.mesh_repair.remesh`), with a note giving its distance from the
+   original (max and RMS, mm); with ``"off"`` it is refused;
+8. centre on the bounding box, add planar UVs (anterior view) and the liver regions, which must
    all be non-empty.
 
 Concave surfaces that are not star-shaped (real livers) are fine: the soft body embeds the
@@ -38,8 +43,15 @@ import numpy as np
 import trimesh
 
 from lapservo.errors import OrganMeshError  # noqa: F401 - re-exported here
-from lapservo.scene import volume
+from lapservo.scene import mesh_repair, volume
 from lapservo.scene.liver import LiverMesh, liver_regions, vertex_normals
+from lapservo.scene.mesh_repair import decimate, fill_small_holes  # noqa: F401 - re-exported
+from lapservo.scene.mesh_repair import edge_counts as _edge_counts
+from lapservo.scene.mesh_repair import largest_component as _largest_component
+
+#: ``liver.repair`` values: ``auto`` remeshes a self-intersecting or non-manifold surface
+#: (:func:`lapservo.scene.mesh_repair.remesh`), ``off`` refuses it.
+REPAIR_MODES = ("auto", "off")
 
 #: Plausible organ bounding-box diagonal range (m) after unit conversion; outside it the mesh is
 #: refused (the units are wrong).
@@ -71,35 +83,6 @@ def stderr_log(line: str) -> None:
     print(f"lapservo: organ mesh: {line}", file=sys.stderr, flush=True)
 
 
-def _largest_component(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, int]:
-    """The connected component (faces sharing vertices) with the most faces, and the count."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    F = np.asarray(mesh.faces)
-    nv = len(mesh.vertices)
-    rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
-    cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
-    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(nv, nv))
-    n, label = connected_components(g, directed=False)
-    face_label = label[F[:, 0]]
-    counts = np.bincount(face_label, minlength=n)
-    n_parts = int((counts > 0).sum())
-    if n_parts <= 1:
-        return mesh, 1
-    keep = face_label == np.argmax(counts)
-    m = trimesh.Trimesh(mesh.vertices, F[keep], process=False)
-    m.remove_unreferenced_vertices()
-    return m, n_parts
-
-
-def _edge_manifold(mesh: trimesh.Trimesh) -> tuple[bool, int, int]:
-    """(every edge in exactly two faces, #boundary edges, #edges in more than two faces)."""
-    e = np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, counts = np.unique(e, axis=0, return_counts=True)
-    return bool((counts == 2).all()), int((counts == 1).sum()), int((counts > 2).sum())
-
-
 def _repair(mesh: trimesh.Trimesh, notes: list[str]) -> trimesh.Trimesh:
     n0v, n0f = len(mesh.vertices), len(mesh.faces)
     mesh.merge_vertices()
@@ -111,63 +94,31 @@ def _repair(mesh: trimesh.Trimesh, notes: list[str]) -> trimesh.Trimesh:
             f"cleaned {n0v}->{len(mesh.vertices)} vertices, {n0f}->{len(mesh.faces)} faces"
         )
     if not mesh.is_watertight:
-        before = _edge_manifold(mesh)[1]
+        before = _edge_counts(mesh.faces)[1]
         mesh = fill_small_holes(mesh, MAX_HOLE_EDGES)
-        after = _edge_manifold(mesh)[1]
+        after = _edge_counts(mesh.faces)[1]
         if after < before:
             notes.append(f"filled holes: boundary edges {before}->{after}")
+    F0 = _rotated(np.asarray(mesh.faces))
     trimesh.repair.fix_winding(mesh)
     trimesh.repair.fix_inversion(mesh)
+    flipped = int((_rotated(np.asarray(mesh.faces)) != F0).any(axis=1).sum())
+    if flipped:
+        notes.append(f"fixed the face winding: {flipped} of {len(mesh.faces)} faces flipped to "
+                     "one consistent, outward orientation")
     return mesh
 
 
-def fill_small_holes(mesh: trimesh.Trimesh, max_edges: int) -> trimesh.Trimesh:
-    """Close each boundary loop of at most ``max_edges`` edges with a fan around its centroid.
-
-    The fan triangles follow the loop's orientation so the winding stays consistent.
-    """
-    F = np.asarray(mesh.faces)
-    directed = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    und = np.sort(directed, axis=1)
-    _, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
-    boundary = directed[counts[inv.reshape(-1)] == 1]
-    if len(boundary) == 0:
-        return mesh
-    nxt: dict[int, int] = {}
-    for a, b in boundary:
-        if a in nxt:  # a vertex on two boundary loops: leave it to the checks
-            return mesh
-        nxt[int(a)] = int(b)
-    V = [np.asarray(mesh.vertices, float)]
-    new_faces = []
-    n_v = len(V[0])
-    seen: set[int] = set()
-    for start in list(nxt):
-        if start in seen:
-            continue
-        loop = [start]
-        seen.add(start)
-        while nxt.get(loop[-1]) is not None and nxt[loop[-1]] != start:
-            loop.append(nxt[loop[-1]])
-            if loop[-1] in seen or len(loop) > max_edges:
-                break
-            seen.add(loop[-1])
-        if nxt.get(loop[-1]) != start or len(loop) > max_edges or len(loop) < 3:
-            continue
-        c = V[0][loop].mean(axis=0)
-        V.append(c[None])
-        for k in range(len(loop)):
-            a, b = loop[k], loop[(k + 1) % len(loop)]
-            new_faces.append([b, a, n_v])  # boundary edge a->b is used b->a by the fan
-        n_v += 1
-    if not new_faces:
-        return mesh
-    return trimesh.Trimesh(np.vstack(V), np.vstack([F, np.asarray(new_faces)]), process=False)
+def _rotated(F: np.ndarray) -> np.ndarray:
+    """Each face's vertex cycle started at its smallest index (the same orientation compares
+    equal, a flipped face does not)."""
+    k = np.argmin(F, axis=1)[:, None]
+    return np.take_along_axis(F, (k + np.arange(3)) % 3, axis=1)
 
 
 def _closed_manifold(mesh: trimesh.Trimesh) -> str | None:
     """None for a closed, edge-manifold, consistently outward surface, else what is wrong."""
-    manifold, n_boundary, n_over = _edge_manifold(mesh)
+    manifold, n_boundary, n_over = _edge_counts(mesh.faces)
     if n_over:
         return (f"not manifold: {n_over} edges are shared by more than two faces (every edge "
                 "must be in exactly two faces)")
@@ -178,32 +129,6 @@ def _closed_manifold(mesh: trimesh.Trimesh) -> str | None:
     return None
 
 
-def decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
-    """Quadric edge-collapse decimation to about ``target_faces`` (fast-simplification).
-
-    Raises ImportError naming the package when it is missing (it is a declared dependency).
-    """
-    try:
-        import fast_simplification
-    except ImportError as e:  # declared in pyproject.toml; a broken install
-        raise ImportError(
-            "decimating an organ mesh needs the fast-simplification package "
-            "(pip install fast-simplification)"
-        ) from e
-    V2, F2 = fast_simplification.simplify(
-        np.asarray(mesh.vertices, np.float64),
-        np.asarray(mesh.faces, np.int32),
-        target_count=int(target_faces),
-    )
-    out = trimesh.Trimesh(V2, F2, process=False)
-    out.merge_vertices()
-    out.update_faces(out.nondegenerate_faces())
-    out.remove_unreferenced_vertices()
-    trimesh.repair.fix_winding(out)
-    trimesh.repair.fix_inversion(out)
-    return out
-
-
 def load_organ_mesh(
     path: str | Path,
     unit_m: float | None = None,
@@ -212,6 +137,7 @@ def load_organ_mesh(
     cellcount: tuple[int, int, int] = (3, 3, 2),
     log=None,
     max_faces: int = MAX_FACES,
+    repair: str = "auto",
 ) -> LiverMesh:
     """Load, check, repair, (decimate), centre and UV-map a user organ surface mesh.
 
@@ -226,6 +152,8 @@ def load_organ_mesh(
         cellcount: the soft body's trilinear cells (``liver.cellcount``), for the embedding note.
         log: callable receiving each note as it happens (progress), e.g. :func:`stderr_log`.
         max_faces: the face budget (:data:`MAX_FACES`).
+        repair: ``liver.repair``: ``"auto"`` remeshes a self-intersecting or non-manifold
+            surface (a note gives its distance from the original), ``"off"`` refuses it.
     Returns:
         LiverMesh (metres, liver frame, bounding box centred at the origin).
     Raises:
@@ -239,13 +167,52 @@ def load_organ_mesh(
         if log is not None:
             log(f"{p.name}: {line}")
 
+    if repair not in REPAIR_MODES:
+        raise OrganMeshError(f"{p}: liver.repair = {repair!r}; allowed: {' | '.join(REPAIR_MODES)}")
+    mesh = _read(p, note)
+    broken = _closed_manifold(mesh)
+    if broken and not (broken.startswith("not manifold") and repair == "auto"):
+        hint = (" after filling holes of up to "
+                f"{MAX_HOLE_EDGES} edges" if broken.startswith("not watertight") else "")
+        raise OrganMeshError(f"{p}: {broken}{hint}; " + _advice(broken, repair))
+    unit_m = _units(p, mesh, unit_m, note)
+    mesh.apply_scale(unit_m)
+    target, limit = _face_target(p, mesh, decimate_to_faces, max_faces, note)
+    if not broken:
+        if target is not None and target < len(mesh.faces):
+            mesh = _decimated(p, mesh, target, max(limit, target), note)
+        broken = _crossings(mesh, unit_m)
+        if broken and repair == "off":
+            raise OrganMeshError(
+                f"{p}: {broken}: its inside, hence the soft body's volume, mass and stiffness, "
+                "is undefined; " + _advice(broken, repair)
+                + (", or decimate less (raise liver.decimate_to_faces)"
+                   if any(n.startswith("decimated") for n in notes) else "")
+            )
+    if broken:
+        mesh = _remeshed(p, mesh, broken, min(target or len(mesh.faces), limit), note)
+    if len(mesh.vertices) < MIN_VERTICES:
+        note(f"warning: only {len(mesh.vertices)} vertices (the generated liver has at least "
+             f"{MIN_VERTICES}); the tracker may find too few in view")
+    return _liver_mesh(p, mesh, cellcount, note)
+
+
+def _advice(problem: str, repair: str) -> str:
+    if repair == "off" and (problem.startswith("not manifold") or "intersects" in problem):
+        return ('set liver.repair = "auto" to remesh it (a voxel re-wrap), or repair the '
+                "surface yourself (e.g. remesh it)")
+    return "repair the surface (e.g. remesh it)"
+
+
+def _read(p: Path, note) -> trimesh.Trimesh:
+    """The file's largest connected part, cleaned, holes filled, winding made outward."""
     if p.suffix.lower() not in (".obj", ".stl", ".ply"):
         raise OrganMeshError(f"{p}: unsupported mesh format {p.suffix!r}; use .obj, .stl or .ply")
     if not p.is_file():
         raise OrganMeshError(f"{p}: file not found")
     try:
         loaded = trimesh.load(str(p), force="mesh", process=False)
-    except Exception as e:  # trimesh raises many types
+    except Exception as e:  # noqa: BLE001 - trimesh raises many types, none of them its own
         raise OrganMeshError(f"{p}: cannot read the mesh ({type(e).__name__}: {e})") from e
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise OrganMeshError(f"{p}: no triangle faces found (a closed triangle surface is needed)")
@@ -262,45 +229,60 @@ def load_organ_mesh(
     mesh = _repair(mesh, repairs)
     for r in repairs:
         note(r)
-    problem = _closed_manifold(mesh)
-    if problem:
-        hint = (" after filling holes of up to "
-                f"{MAX_HOLE_EDGES} edges" if problem.startswith("not watertight") else "")
-        raise OrganMeshError(f"{p}: {problem}{hint}; repair the surface (e.g. remesh it)")
+    return mesh
 
-    unit_m = _units(p, mesh, unit_m, note)
-    mesh.apply_scale(unit_m)
 
-    limit = max_faces
-    target = None
+def _face_target(p: Path, mesh: trimesh.Trimesh, decimate_to_faces: int | None,
+                 max_faces: int, note) -> tuple[int | None, int]:
+    """(faces to decimate to, or None; the most faces allowed)."""
     if decimate_to_faces:
         if not 4 <= decimate_to_faces <= MAX_FACES_HARD:
             raise OrganMeshError(
                 f"{p}: liver.decimate_to_faces = {decimate_to_faces} is not allowed; allowed 0 "
                 f"(automatic: decimate above {max_faces} faces) or 4-{MAX_FACES_HARD}"
             )
-        target = limit = int(decimate_to_faces)
-    elif len(mesh.faces) > max_faces:
-        target = max_faces
+        return int(decimate_to_faces), int(decimate_to_faces)
+    if len(mesh.faces) > max_faces:
         note(f"{len(mesh.faces)} faces is above the face budget of {max_faces} "
              "(liver.decimate_to_faces = 0: automatic)")
-    if target is not None and target < len(mesh.faces):
-        mesh = _decimated(p, mesh, target, max(limit, target), note)
+        return max_faces, max_faces
+    return None, max_faces
 
+
+def _crossings(mesh: trimesh.Trimesh, unit_m: float) -> str | None:
+    """None for an embedded surface, else where it crosses itself (file units)."""
     crossings = volume.self_intersections(mesh.vertices, mesh.faces)
-    if len(crossings):
-        at = np.asarray(mesh.vertices)[mesh.faces[crossings[0, 1]]].mean(axis=0) / unit_m
-        raise OrganMeshError(
-            f"{p}: the surface intersects itself ({len(crossings)} edge/face crossings, e.g. "
-            f"near ({at[0]:.4g}, {at[1]:.4g}, {at[2]:.4g}) file units): its inside, hence "
-            "the soft body's volume, mass and stiffness, is undefined; repair the surface "
-            "(e.g. remesh it)" + (", or decimate less (raise liver.decimate_to_faces)"
-                                  if any(n.startswith("decimated") for n in notes) else "")
-        )
-    if len(mesh.vertices) < MIN_VERTICES:
-        note(f"warning: only {len(mesh.vertices)} vertices (the generated liver has at least "
-             f"{MIN_VERTICES}); the tracker may find too few in view")
+    if not len(crossings):
+        return None
+    at = np.asarray(mesh.vertices)[mesh.faces[crossings[0, 1]]].mean(axis=0) / unit_m
+    return (f"the surface intersects itself ({len(crossings)} edge/face crossings, e.g. near "
+            f"({at[0]:.4g}, {at[1]:.4g}, {at[2]:.4g}) file units)")
 
+
+def _remeshed(p: Path, mesh: trimesh.Trimesh, why: str, target: int, note) -> trimesh.Trimesh:
+    """The voxel re-wrap of a broken surface (liver.repair = "auto"), with a note before and
+    one after (size, distance from the original); refused if the result is not clean."""
+    note(f"{why}: remeshing it (voxel re-wrap, liver.repair = \"auto\") ...")
+    t0 = time.perf_counter()
+    try:
+        r = mesh_repair.remesh(mesh.vertices, mesh.faces, target)
+    except ValueError as e:
+        raise OrganMeshError(f"{p}: {why}; the automatic repair failed ({e}); repair the "
+                             "surface yourself (e.g. remesh it)") from e
+    out = trimesh.Trimesh(r.vertices, r.faces, process=False)
+    problem = _closed_manifold(out) or _crossings(out, 1.0)
+    if problem:
+        raise OrganMeshError(f"{p}: {why}; the automatic repair left a surface that is "
+                             f"{problem}; repair the surface yourself (e.g. remesh it)")
+    note(f"repaired (remeshed): {len(out.vertices)} vertices, {len(out.faces)} faces (target "
+         f"{target}), voxel "
+         f"{r.pitch * 1e3:.2f} mm, in {time.perf_counter() - t0:.1f} s; distance from the "
+         f"original surface: max {r.max_m * 1e3:.2f} mm, RMS {r.rms_m * 1e3:.2f} mm")
+    return out
+
+
+def _liver_mesh(p: Path, mesh: trimesh.Trimesh, cellcount, note) -> LiverMesh:
+    """Centred, planar UVs, the liver regions (all non-empty), the embedding note."""
     V = np.asarray(mesh.vertices, float)
     V = V - (V.min(axis=0) + V.max(axis=0)) / 2.0
     F = np.asarray(mesh.faces, np.int64)
