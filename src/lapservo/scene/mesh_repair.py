@@ -258,14 +258,19 @@ def _clean(mesh: trimesh.Trimesh) -> bool:
 
 
 def _decimated_clean(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
-    """``mesh`` decimated to ``target_faces``; where edge collapses pinch a thin part (an edge
-    in four faces, a crossing), to 1.5x, 2.25x ... as many faces, up to the contour itself."""
-    target = int(target_faces)
-    while target < len(mesh.faces):
-        out = decimate(mesh, target)
+    """``mesh`` decimated to about ``target_faces`` and clean (:func:`_clean`). An edge collapse
+    now and then pinches the surface (an edge in four faces); the target is then nudged up
+    (x1.05, x1.1, x1.25, x1.5, x2, x3), and the contour itself is kept if none is clean."""
+    centre = mesh.bounds.mean(axis=0)
+    centred = trimesh.Trimesh(mesh.vertices - centre, mesh.faces, process=False)
+    for factor in (1.0, 1.05, 1.1, 1.25, 1.5, 2.0, 3.0):
+        target = int(target_faces * factor)
+        if target >= len(mesh.faces):
+            break
+        out = decimate(centred, target)
         if _clean(out):
+            out.apply_translation(centre)
             return out
-        target = int(target * 1.5)
     return mesh
 
 
