@@ -115,6 +115,8 @@ def test_identical_seeds_are_found_from_the_drawn_scenarios():
     assert not identical_seed_groups(_spec(sets=[on, "randomize.breathing_phase=[0.0, 1.0]"]))
     assert not identical_seed_groups(_spec("randomized"))
     assert not identical_seed_groups(_spec(seeds="4"))  # one seed: nothing to compare
+    noisy = identical_seed_groups(_spec(sets=["tracker.pixel_noise_px=1.0"]))[0].why
+    assert noisy.endswith("(the seeds differ only in the tracker's noise stream)")
     assert "randomized" in randomized_packaged_scenes()
     assert "breathing" not in randomized_packaged_scenes()
     with pytest.raises(ConfigError, match=r"seeds 0-2 all draw the same scenario for scene "

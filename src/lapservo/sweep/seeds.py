@@ -78,6 +78,8 @@ def identical_seed_groups(runs) -> list[IdenticalSeeds]:
                    "or only keys that change nothing here)")
         else:
             continue
+        if cfg.tracker.pixel_noise_px > 0 or cfg.tracker.dropout > 0:
+            why += " (the seeds differ only in the tracker's noise stream)"
         out.append(IdenticalSeeds(scene, variant, seeds, why))
     return out
 
@@ -107,8 +109,9 @@ def check_seeds_differ(runs) -> None:
     scenes = ", ".join(randomized_packaged_scenes()) or "none"
     raise ConfigError(
         f"sweep: seeds {seeds} all draw the same scenario for scene {b.scene!r} (variant "
-        f"{b.variant}){more}: {b.why}, so every seed repeats one run and intervals over seeds "
-        f"would be meaningless; use a scene that randomizes (packaged: {scenes}), or draw "
+        f"{b.variant}){more}: {b.why}, so every seed repeats one scenario and intervals over "
+        f"seeds would say nothing about the scene; use a scene that randomizes (packaged: "
+        f"{scenes}), or draw "
         "ranges with --set (e.g. --set randomize.enabled=true --set "
         "'randomize.breathing_phase=[0.0, 1.0]'), or pass --allow-identical-seeds"
     )
