@@ -136,6 +136,11 @@ def test_the_cli_refuses_identical_seeds_with_one_line(tmp_path, capsys):
     assert err.startswith("lapservo: error: sweep: seeds 0-2 all draw the same scenario")
     assert len(err.strip().splitlines()) == 1 and "randomized" in err
     assert "--allow-identical-seeds" in err
+    for bad, says in ((["--seconds", "0"], "key 'seconds' = 0.0 is out of range"),
+                      (["--seeds", "x"], "seeds 'x': use e.g. 0-9")):
+        assert main(["sweep", "randomized", *bad, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("lapservo: error: sweep: ") and says in err and err.count("\n") == 1
 
 
 def test_specs_seeds_variants_and_hashes():

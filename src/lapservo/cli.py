@@ -428,6 +428,7 @@ def cmd_sweep(ns) -> int:
         import ray  # noqa: F401
     except ImportError:
         raise BadInput("lapservo sweep needs Ray: pip install 'lapservo[sweep]'") from None
+    from lapservo.schema import ConfigError
     from lapservo.sweep import SweepSpec, expand, load_spec
     from lapservo.sweep.report import write_reports
     from lapservo.sweep.runner import run_sweep
@@ -452,7 +453,7 @@ def cmd_sweep(ns) -> int:
                 seconds=given.get("seconds", 10.0),
                 record=ns.record,
             )
-        except ValueError as e:
+        except ConfigError as e:  # a lapservo family (InputError)
             raise BadInput(f"sweep: {e}") from None
     runs = expand(spec)
     if not (ns.allow_identical_seeds or spec.allow_identical_seeds):

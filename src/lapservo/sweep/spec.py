@@ -95,15 +95,15 @@ class SweepSpec:
     def __post_init__(self) -> None:
         check_fields(self)
         if not self.scenes:
-            raise ValueError("key 'scenes' is empty: give at least one scene")
+            raise ConfigError("key 'scenes' is empty: give at least one scene")
         if not self.controllers:
-            raise ValueError("key 'controllers' is empty")
+            raise ConfigError("key 'controllers' is empty")
         parse_seeds(self.seeds)
         for v in self.variants:
             variant_sets(v)
         for k, v in self.scene_set.items():
             if k not in self.scenes or not isinstance(v, list):
-                raise ValueError(
+                raise ConfigError(
                     f"key 'scene_set.{k}': must name one of the scenes {self.scenes} and be a "
                     "list of KEY=VALUE overrides"
                 )
