@@ -362,3 +362,36 @@ def test_failed_runs_name_their_error_type(ray_local, tmp_path):
     assert got["status"] == "failed" and got["error_type"] == "TypeError", got
     md = summary_markdown([row, got], ["thesis"])
     assert "| breathing thesis seed 0 none | SoftBodyError: " in md and "TypeError" in md
+
+
+def _clear_worker_caches():
+    from lapservo.sweep import runner
+
+    for lp in runner._loops.values():
+        lp.close()
+    runner._loops.clear()
+    runner._scenes.clear()
+
+
+def test_a_worker_reusing_what_it_built_gives_the_numbers_of_fresh_runs(tmp_path):
+    """A worker keeps the scenes and loops it built across runs: the rows must be those of
+    runs that built everything afresh, also when the draw rescales the liver's stiffness (a
+    loop that took a scene's already rescaled stiffness as its baseline compounded it: seed 8
+    of the randomized scene then failed as too stiff for the step)."""
+    from lapservo.sweep.runner import run_one
+
+    runs = expand(SweepSpec(scenes=["randomized"], controllers=["open_loop", "stacked"],
+                            seeds="7-8", set=["tracker.kind='truth'"], seconds=0.3))
+    keys = ("status", "roi_view_error_px_mean", "pose_deviation_mm_mean", "rcm_error_mm_max")
+    _clear_worker_caches()
+    try:
+        reused = [run_one(r.config, r.seed, str(tmp_path / "a" / r.run_id), r.labels) for r in runs]
+        fresh = []
+        for r in runs:
+            _clear_worker_caches()
+            fresh.append(run_one(r.config, r.seed, str(tmp_path / "b" / r.run_id), r.labels))
+    finally:
+        _clear_worker_caches()
+    assert all(f["status"] == "ok" for f in fresh), fresh
+    for a, b in zip(reused, fresh, strict=True):
+        assert {k: a.get(k) for k in keys} == {k: b.get(k) for k in keys}, (a, b)

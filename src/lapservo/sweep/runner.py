@@ -10,8 +10,8 @@ found late, an output error) is a ``failed`` row naming the error's type and mes
 retry (it is deterministic); anything else raised in a task (a bug, a dead worker) is retried
 once by Ray, then is a ``failed`` row naming the original error's type.
 Each task runs with one BLAS/OpenCV thread and ``MUJOCO_GL=egl``; a worker process keeps the
-scenes (and closed loops) it built, so runs of the same scene on one worker reuse them and only
-``reset`` between seeds.
+closed loops (each with its scene) it built, so runs of the same configuration on one worker
+reuse them and only ``reset`` between seeds.
 """
 
 from __future__ import annotations
@@ -35,10 +35,14 @@ TASK_ENV = {
     "PYOPENGL_PLATFORM": "egl",
 }
 
-_SCENE_KEYS = ("liver", "arm", "placement", "render", "physics", "breathing", "retraction",
-               "forces")
-_scenes: OrderedDict = OrderedDict()  # per worker process: scene-level config -> Scene
-_loops: OrderedDict = OrderedDict()  # config without the seed -> ClosedLoop
+# Per worker process: config without the seed -> its Scene and its ClosedLoop. Each loop has a
+# scene of its own: a loop built on a scene that another loop had already reset (its liver
+# stiffness rescaled by a drawn young_pa) took that as its baseline and compounded it (issue
+# 19, `_stiffness0`); tests/test_sweep.py checks that reused and fresh runs agree. Once
+# ClosedLoop takes its baselines from the configuration, scenes can be shared again by their
+# scene-level sections (liver, arm, placement, render, physics, breathing, retraction, forces).
+_scenes: OrderedDict = OrderedDict()
+_loops: OrderedDict = OrderedDict()
 
 
 def _cached(cache: OrderedDict, key: str, make, size: int = 3, close=None):
@@ -64,7 +68,6 @@ def run_one(config: dict, seed: int, run_dir: str, labels: dict) -> dict:
     # the other workers (both give the same numbers without them)
     config = {**config, "run": {**config.get("run", {}), "observer_thread": False,
                                 "pipeline": False}}
-    scene_key = json.dumps({k: config.get(k) for k in _SCENE_KEYS}, sort_keys=True)
     loop_cfg = {k: v for k, v in config.items() if k != "run"}
     loop_key = json.dumps({**loop_cfg, "run": {**config["run"], "seed": 0}}, sort_keys=True)
     out = Path(run_dir)
@@ -73,7 +76,7 @@ def run_one(config: dict, seed: int, run_dir: str, labels: dict) -> dict:
     t0 = time.perf_counter()
     try:
         cfg = config_from_dict(config, f"<sweep run {labels.get('run_id')}>")
-        scene = _cached(_scenes, scene_key, lambda: build_scene(cfg))
+        scene = _cached(_scenes, loop_key, lambda: build_scene(cfg))
         loop = _cached(_loops, loop_key, lambda: ClosedLoop(cfg, scene=scene),
                        close=lambda lp: lp.close())
         res = run_closed_loop(cfg, out, loop=loop, seed=seed)
