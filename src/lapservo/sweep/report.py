@@ -4,8 +4,11 @@ differences between controllers on the same seeds."""
 from __future__ import annotations
 
 import csv
+import io
 from collections import defaultdict
 from pathlib import Path
+
+import numpy as np
 
 from lapservo.metrics import atomic_save_figure, atomic_write_text
 from lapservo.sweep.stats import MIN_N, mean_interval, paired_difference
@@ -26,8 +29,6 @@ def write_csv(rows: list[dict], path: Path) -> None:
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
-    import io
-
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols)
     w.writeheader()
@@ -94,11 +95,10 @@ def summary_markdown(rows: list[dict], controllers: list[str]) -> str:
 
 
 def summary_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
-    import matplotlib
+    import matplotlib  # deferred: matplotlib, only when the figures are written
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     groups = sorted(_groups(rows).items())
     if not groups:
@@ -124,11 +124,10 @@ def summary_figure(rows: list[dict], controllers: list[str], path: Path) -> None
 def paired_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
     """Paired differences (first controller of each pair minus the second) of the ROI,
     tracked-ROI and whole-view errors with their 95 % intervals, one panel per scene."""
-    import matplotlib
+    import matplotlib  # deferred: matplotlib, only when the figures are written
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     groups = sorted(_groups(rows).items())
     panels = []

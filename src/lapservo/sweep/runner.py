@@ -23,6 +23,7 @@ from collections import OrderedDict
 from pathlib import Path
 
 from lapservo.errors import LapservoError
+from lapservo.metrics import read_metrics
 from lapservo.sweep.spec import RunSpec
 
 #: Environment of every task (one thread per task: the runs are the parallelism).
@@ -60,6 +61,7 @@ def _cached(cache: OrderedDict, key: str, make, size: int = 3, close=None):
 def run_one(config: dict, seed: int, run_dir: str, labels: dict) -> dict:
     """One run (inside a Ray task or in-process): metrics.json etc. in ``run_dir``; returns
     the row of results.csv."""
+    # deferred: the loop and the scene (MuJoCo, OpenCV, mink) load in the worker, not the driver
     from lapservo.config import config_from_dict
     from lapservo.loop import ClosedLoop, run_closed_loop
     from lapservo.scene import build_scene
@@ -133,8 +135,6 @@ def _ray_init(ray, address: str | None, workers: int | None) -> None:
 
 def finished(run_dir: Path) -> dict | None:
     """The metrics of a run that completed (status ok or degraded), else None."""
-    from lapservo.metrics import read_metrics
-
     m = read_metrics(run_dir)
     return m if m is not None and m.get("completed") else None
 
@@ -149,7 +149,7 @@ def run_sweep(
     """Run every run not finished yet; returns the rows of every finished run (old and new).
 
     Ctrl-C cancels what is still running and keeps every finished run."""
-    import ray
+    import ray  # deferred: Ray is the optional extra lapservo[sweep]
 
     out = Path(out).resolve()  # the workers' working folder is not the driver's
     rows, todo = [], []

@@ -150,6 +150,7 @@ def config_hash(config: dict, seed: int) -> str:
 def expand(spec: SweepSpec) -> list[RunSpec]:
     """Every run of the sweep, resolved and validated (a bad scene, key or controller fails
     here, before anything runs)."""
+    # deferred: lapservo.config (the whole configuration tree) only when runs are expanded
     from lapservo.config import config_to_dict, load_config
     from lapservo.resources import scene_path
 
