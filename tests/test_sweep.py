@@ -120,7 +120,7 @@ def test_identical_seeds_are_found_from_the_drawn_scenarios():
     assert "randomized" in randomized_packaged_scenes()
     assert "breathing" not in randomized_packaged_scenes()
     with pytest.raises(ConfigError, match=r"seeds 0-2 all draw the same scenario for scene "
-                       r"'breathing'.*packaged: randomized.*--allow-identical-seeds"):
+                       r"'breathing'.*packaged: [^)]*randomized.*--allow-identical-seeds"):
         check_seeds_differ(_spec())
 
 
