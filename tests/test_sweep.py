@@ -395,3 +395,28 @@ def test_a_worker_reusing_what_it_built_gives_the_numbers_of_fresh_runs(tmp_path
     assert all(f["status"] == "ok" for f in fresh), fresh
     for a, b in zip(reused, fresh, strict=True):
         assert {k: a.get(k) for k in keys} == {k: b.get(k) for k in keys}, (a, b)
+
+
+def test_the_docs_first_examples_draw_different_scenarios(tmp_path):
+    """docs/sweeps.md's first commands (as printed) are not refused: their seeds draw
+    different scenarios; and a spec file's allow_identical_seeds is read."""
+    import shlex
+
+    from lapservo.cli import build_parser
+    from lapservo.sweep import load_spec
+    from lapservo.sweep.seeds import identical_seed_groups
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "sweeps.md").read_text()
+    block = text.split("```bash", 1)[1].split("```", 1)[0].replace("\\\n", " ")
+    cmds = [shlex.split(ln.split("#")[0])[1:] for ln in block.splitlines()
+            if ln.strip().startswith("lapservo sweep") and ".toml" not in ln]
+    assert len(cmds) == 2
+    for argv in cmds:
+        ns = build_parser().parse_args(argv)
+        spec = SweepSpec(scenes=ns.specs, controllers=ns.controllers.split(","), seeds=ns.seeds,
+                         variants=(ns.variants or "none").split(","), set=ns.sets,
+                         seconds=ns.seconds)
+        assert not identical_seed_groups(expand(spec)), argv
+    p = tmp_path / "s.toml"
+    p.write_text('[sweep]\nscenes = ["breathing"]\nseeds = "0-2"\nallow_identical_seeds = true\n')
+    assert load_spec(p).allow_identical_seeds is True
