@@ -144,10 +144,13 @@ def build_parser() -> argparse.ArgumentParser:
     config_opts(p)
     p.add_argument("--seconds", type=float, default=None, help="sim time per run (default 10)")
     p.add_argument("--record", action="store_true", help="write every run's Rerun recording")
-    p.add_argument("--out", type=Path, required=True, help="sweep folder (reused: resumes)")
+    p.add_argument("--out", type=out_path, required=True, help="sweep folder (reused: resumes)")
     p.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
     p.add_argument("--workers", type=int, default=None,
                    help="parallel runs on the local Ray (default: the machine's cores)")
+    p.add_argument("--allow-identical-seeds", action="store_true",
+                   help="run seeds that all draw the same scenario (refused by default: a "
+                   "scene without [randomize] repeats one run, and intervals over it mean nothing)")
     p = sub.add_parser("replicate", allow_abbrev=False, formatter_class=fmt,
                        help="replicate the thesis's experiments (free camera)",
                        description="Replicate the thesis's kinematic experiments (free camera).")
@@ -176,9 +179,11 @@ def cmd_sweep(ns) -> int:
         import ray  # noqa: F401
     except ImportError:
         raise BadInput("lapservo sweep needs Ray: pip install 'lapservo[sweep]'") from None
+    from lapservo.schema import ConfigError
     from lapservo.sweep import SweepSpec, expand, load_spec
     from lapservo.sweep.report import write_reports
     from lapservo.sweep.runner import run_sweep
+    from lapservo.sweep.seeds import check_seeds_differ
 
     given = {k: getattr(ns, k) for k in ("controllers", "seeds", "variants", "seconds")
              if getattr(ns, k) is not None}
@@ -199,9 +204,11 @@ def cmd_sweep(ns) -> int:
                 seconds=given.get("seconds", 10.0),
                 record=ns.record,
             )
-        except ValueError as e:
+        except ConfigError as e:  # a lapservo family (InputError)
             raise BadInput(f"sweep: {e}") from None
     runs = expand(spec)
+    if not (ns.allow_identical_seeds or spec.allow_identical_seeds):
+        check_seeds_differ(runs)  # ConfigError: exit 2, one line
     rows = []
     try:
         rows = run_sweep(runs, ns.out, address=ns.address, workers=ns.workers)

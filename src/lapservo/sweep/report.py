@@ -4,11 +4,14 @@ differences between controllers on the same seeds."""
 from __future__ import annotations
 
 import csv
+import io
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
+
 from lapservo.metrics import atomic_save_figure, atomic_write_text
-from lapservo.sweep.stats import mean_interval, paired_difference
+from lapservo.sweep.stats import MIN_N, mean_interval, paired_difference
 
 #: The metrics summary.md reports (per-run mean over frames, then intervals over seeds).
 SUMMARY = (
@@ -26,8 +29,6 @@ def write_csv(rows: list[dict], path: Path) -> None:
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
-    import io
-
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols)
     w.writeheader()
@@ -55,11 +56,20 @@ def summary_markdown(rows: list[dict], controllers: list[str]) -> str:
     lines = ["# Sweep summary", "",
              "Mean over seeds with the 95 % t-interval in brackets; each run's value is its mean "
              "over frames (RCM: its maximum). Paired differences are taken seed by seed (the same "
-             "scenario for both controllers); an interval that excludes 0 is marked **.", ""]
+             "scenario for both controllers); an interval that excludes 0 is marked **. No "
+             f"interval is given for fewer than {MIN_N} seeds or for values without spread "
+             "(the reason is in parentheses), and such a difference is never marked.", ""]
     status = defaultdict(int)
     for r in rows:
         status[r.get("status")] += 1
     lines += ["Runs: " + ", ".join(f"{v} {k}" for k, v in sorted(status.items(), key=str)), ""]
+    failed = [r for r in rows if r.get("status") == "failed"]
+    if failed:
+        lines += ["| failed run | error |", "|---|---|"]
+        lines += [f"| {r['scene']} {r['controller']} seed {r['seed']} {r['variant']} | "
+                  f"{r.get('error_type', '?')}: {str(r.get('error', '')).replace('|', '/')} |"
+                  for r in sorted(failed, key=lambda r: (r["scene"], r["controller"], r["seed"]))]
+        lines.append("")
     for (scene, variant), by_c in sorted(_groups(rows).items()):
         ctrls = [c for c in controllers if c in by_c] + [c for c in by_c if c not in controllers]
         lines += [f"## {scene}, variant {variant}", "",
@@ -85,11 +95,10 @@ def summary_markdown(rows: list[dict], controllers: list[str]) -> str:
 
 
 def summary_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
-    import matplotlib
+    import matplotlib  # deferred: matplotlib, only when the figures are written
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     groups = sorted(_groups(rows).items())
     if not groups:
@@ -115,11 +124,10 @@ def summary_figure(rows: list[dict], controllers: list[str], path: Path) -> None
 def paired_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
     """Paired differences (first controller of each pair minus the second) of the ROI,
     tracked-ROI and whole-view errors with their 95 % intervals, one panel per scene."""
-    import matplotlib
+    import matplotlib  # deferred: matplotlib, only when the figures are written
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     groups = sorted(_groups(rows).items())
     panels = []

@@ -9,6 +9,7 @@ A spec comes from the command line or a TOML file (``studies/*.toml``)::
     variants = ["none", "noise:3", "latency:0.1"]
     set = ["randomize.enabled=true"]    # --set overrides for every run
     seconds = 10.0
+    allow_identical_seeds = false       # refuse seeds that all draw the same scenario
 
     [sweep.scene_set]                   # more overrides for one scene's runs
     breathing = ["randomize.breathing_phase=[0.0, 1.0]"]
@@ -86,19 +87,23 @@ class SweepSpec:
     scene_set: dict = param({}, doc="scene name -> more --set overrides for that scene's runs")
     seconds: float = param(10.0, range=(0.1, 3600.0), doc="sim time of each run")
     record: bool = param(False, doc="write each run's Rerun recording")
+    allow_identical_seeds: bool = param(
+        False, doc="run seeds that all draw the same scenario (refused by default: intervals "
+        "over identical runs mean nothing)"
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)
         if not self.scenes:
-            raise ValueError("key 'scenes' is empty: give at least one scene")
+            raise ConfigError("key 'scenes' is empty: give at least one scene")
         if not self.controllers:
-            raise ValueError("key 'controllers' is empty")
+            raise ConfigError("key 'controllers' is empty")
         parse_seeds(self.seeds)
         for v in self.variants:
             variant_sets(v)
         for k, v in self.scene_set.items():
             if k not in self.scenes or not isinstance(v, list):
-                raise ValueError(
+                raise ConfigError(
                     f"key 'scene_set.{k}': must name one of the scenes {self.scenes} and be a "
                     "list of KEY=VALUE overrides"
                 )
@@ -145,6 +150,7 @@ def config_hash(config: dict, seed: int) -> str:
 def expand(spec: SweepSpec) -> list[RunSpec]:
     """Every run of the sweep, resolved and validated (a bad scene, key or controller fails
     here, before anything runs)."""
+    # deferred: lapservo.config (the whole configuration tree) only when runs are expanded
     from lapservo.config import config_to_dict, load_config
     from lapservo.resources import scene_path
 
