@@ -31,6 +31,7 @@ from lapservo.ik.config import IKConfig
 from lapservo.run_config import HealthSection, PlanSection, RecordingSection, RunSection
 from lapservo.scenario import RandomizeSection
 from lapservo.scene.arm_config import ArmConfig
+from lapservo.scene.regions import REGION_NAMES
 from lapservo.schema import (  # noqa: F401 - re-exported: the mechanism's public names
     ConfigError,
     _f,
@@ -341,8 +342,6 @@ def _resolve_paths(cfg: SceneConfig) -> SceneConfig:
 def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
     """Cross-section checks; raises ConfigError."""
     import re
-
-    from lapservo.scene.liver import REGION_NAMES
 
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", cfg.name) or ".." in cfg.name:
         raise ConfigError(

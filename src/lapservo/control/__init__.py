@@ -6,62 +6,26 @@ OpenCV frame; the control law is ``v = -lambda L^+ (s - s*)`` (docs/method.md co
 One pseudo-inverse and rank rule everywhere (ViSP's): singular values ``<= RANK_RTOL * s_max``
 (1e-6) are dropped by :func:`pinv` and do not count in :func:`matrix_rank`, in IBVS, fusion and
 the ch. 5 weighted least squares alike (docs/method.md, "Hardened math").
+
+The names load lazily on first use (PEP 562, :mod:`lapservo._lazy`).
 """
 
-from lapservo.control.fusion import FusionResult, fuse_averaged, fuse_stacked
-from lapservo.control.ibvs import (
-    INTERACTION_MODES,
-    RANK_RTOL,
-    IBVSResult,
-    ibvs_step,
-    ibvs_twist,
-    matrix_rank,
-    pinv,
-    rank_of_singular_values,
-    select_interaction,
-)
-from lapservo.control.weighted_ls import (
-    RANK_CASES,
-    LSCorrection,
-    MeshWeightedLS,
-    rcm_twist_basis,
-    weighted_ls_correction,
-    weighted_ls_correction_mesh,
-    weighted_ls_correction_points,
-)
-from lapservo.control.weights import (
-    combine_weights,
-    deformation_ratio_weights,
-    floor_weights,
-    roi_weights,
-    thesis_weights,
-    uniform_weights,
-)
+from __future__ import annotations
 
-__all__ = [
-    "INTERACTION_MODES",
-    "RANK_CASES",
-    "RANK_RTOL",
-    "FusionResult",
-    "IBVSResult",
-    "LSCorrection",
-    "MeshWeightedLS",
-    "combine_weights",
-    "deformation_ratio_weights",
-    "floor_weights",
-    "fuse_averaged",
-    "fuse_stacked",
-    "ibvs_step",
-    "ibvs_twist",
-    "matrix_rank",
-    "pinv",
-    "rank_of_singular_values",
-    "rcm_twist_basis",
-    "roi_weights",
-    "select_interaction",
-    "thesis_weights",
-    "uniform_weights",
-    "weighted_ls_correction",
-    "weighted_ls_correction_mesh",
-    "weighted_ls_correction_points",
-]
+from lapservo._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.control.fusion": ["FusionResult", "fuse_averaged", "fuse_stacked"],
+    "lapservo.control.ibvs": [
+        "IBVSResult", "INTERACTION_MODES", "RANK_RTOL", "ibvs_step", "ibvs_twist", "matrix_rank",
+        "pinv", "rank_of_singular_values", "select_interaction",
+    ],
+    "lapservo.control.weighted_ls": [
+        "LSCorrection", "MeshWeightedLS", "RANK_CASES", "rcm_twist_basis", "weighted_ls_correction",
+        "weighted_ls_correction_mesh", "weighted_ls_correction_points",
+    ],
+    "lapservo.control.weights": [
+        "combine_weights", "deformation_ratio_weights", "floor_weights", "roi_weights",
+        "thesis_weights", "uniform_weights",
+    ],
+})

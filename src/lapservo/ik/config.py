@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from lapservo.scene.arm import JOINT_NAMES
+from lapservo.scene.arm_config import JOINT_NAMES
 from lapservo.schema import ConfigError, check_fields, param
 from lapservo.trocar import ScopeSpeedCaps
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lapservo.scene.arm import JOINT_NAMES
+from lapservo.scene.arm_config import JOINT_NAMES
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import mink
 import numpy as np
 
 from lapservo.geometry import skew
-from lapservo.scene.arm import SHAFT_BASE_SITE_NAME
+from lapservo.scene.arm_config import SHAFT_BASE_SITE_NAME
 
 
 def shaft_offset(configuration: mink.Configuration, trocar: np.ndarray) -> np.ndarray:

@@ -7,14 +7,8 @@ MuJoCo. ``build_scene`` and ``Scene`` come from :mod:`lapservo.scene.compose`.
 
 from __future__ import annotations
 
-from typing import Any
+from lapservo._lazy import attach
 
-__all__ = ["build_scene", "Scene"]
-
-
-def __getattr__(name: str) -> Any:
-    if name in ("build_scene", "Scene"):
-        from lapservo.scene import compose
-
-        return getattr(compose, name)
-    raise AttributeError(f"module 'lapservo.scene' has no attribute {name!r}")
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.scene.compose": ["Scene", "build_scene"],  # MuJoCo, dm_control
+})

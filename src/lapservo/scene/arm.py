@@ -30,127 +30,33 @@ Gravity is compensated (body ``gravcomp``), so the actuators only fight friction
 
 from __future__ import annotations
 
-import functools
-import math
-import os
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from lapservo.camera import T_world_cam_from_mujoco
-from lapservo.scene.arm_config import ArmConfig
-from lapservo.scene.laparoscope import build_laparoscope
 
-ARM_MODEL_NAME = "jaco_arm"
-JOINT_NAMES: tuple[str, ...] = tuple(f"joint_{i}" for i in range(1, 7))
-POS_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"pos_{i}" for i in range(1, 7))
-VEL_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"vel_{i}" for i in range(1, 7))
-HOME_KEY = "home"
-SCOPE_PREFIX = "laparoscope/"
-CAMERA_NAME = SCOPE_PREFIX + "camera"
-CAM_SITE_NAME = SCOPE_PREFIX + "camera_site"
-TIP_SITE_NAME = SCOPE_PREFIX + "tip"
-SHAFT_BASE_SITE_NAME = SCOPE_PREFIX + "shaft_base"
-SHAFT_GEOM_NAME = SCOPE_PREFIX + "shaft"
-SCOPE_BODY_NAME = SCOPE_PREFIX + "scope"
-
-#: Joints without limits in dm_control's jaco_arm.xml (1-based numbers).
-CONTINUOUS_JOINTS = (1, 4, 5, 6)
-
-
-def _jaco_xml_path() -> str:
-    import dm_control
-
-    return os.path.join(
-        os.path.dirname(dm_control.__file__), "third_party", "kinova", "jaco_arm.xml"
-    )
-
-
-# --------------------------------------------------------------------------------------------
-# Builders
-
-
-def _build(cfg: ArmConfig, home_q: np.ndarray | None, keyframe: bool = True):
-    """The arm MJCF; ``home_q`` None -> no keyframe, continuous-joint ranges around 0."""
-    from dm_control import mjcf
-
-    root = mjcf.from_path(_jaco_xml_path())
-    root.model = ARM_MODEL_NAME
-    h = cfg.pedestal_height_m
-    root.find("body", "b_base").pos = [0.0, 0.0, h]
-    root.worldbody.add(
-        "geom",
-        name="pedestal",
-        type="cylinder",
-        size=[cfg.pedestal_radius_m, max(h, 1e-3) / 2.0],
-        pos=[0.0, 0.0, max(h, 1e-3) / 2.0],
-        rgba=[0.3, 0.3, 0.32, 1.0],
-        contype=0,
-        conaffinity=0,
-    )
-    scope = build_laparoscope(
-        scope_type=cfg.scope_type,
-        shaft_length_m=cfg.scope_length_m,
-        shaft_diameter_m=cfg.scope_diameter_m,
-        head_length_m=cfg.head_length_m,
-        fovy_deg=cfg.camera_fovy_deg,
-        tip_light=cfg.tip_light,
-    )
-    for g in scope.find_all("geom"):
-        g.contype = cfg.scope_contype
-        g.conaffinity = cfg.scope_conaffinity
-    root.find("site", "wristsite").attach(scope)
-    if cfg.gravcomp:
-        # Passive gravity compensation on every arm and scope body (attachment frames excluded).
-        for body in root.find_all("body"):
-            if type(body).__name__ != "_AttachmentFrame":
-                body.gravcomp = 1.0
-
-    centre = np.zeros(6) if home_q is None else np.asarray(home_q, dtype=float)
-    lo, hi = joint_ranges(cfg, centre)
-    kp, kd, vmax = cfg.kp(), cfg.kd(), cfg.joint_speed_max()
-    for i, name in enumerate(JOINT_NAMES):
-        joint = root.find("joint", name)
-        tmax = cfg.torque_max_large_nm if i < 3 else cfg.torque_max_small_nm
-        joint.actuatorfrclimited = "true"
-        joint.actuatorfrcrange = [-tmax, tmax]
-        root.actuator.add(
-            "position",
-            name=POS_ACTUATOR_NAMES[i],
-            joint=joint,
-            kp=float(kp[i]),
-            ctrllimited="true",
-            ctrlrange=[float(lo[i]), float(hi[i])],
-        )
-        root.actuator.add(
-            "velocity",
-            name=VEL_ACTUATOR_NAMES[i],
-            joint=joint,
-            kv=float(kd[i]),
-            ctrllimited="true",
-            ctrlrange=[-float(vmax[i]), float(vmax[i])],
-        )
-    if home_q is not None and keyframe:
-        root.keyframe.add(
-            "key",
-            name=HOME_KEY,
-            qpos=[float(x) for x in home_q],
-            ctrl=[float(x) for pair in zip(home_q, np.zeros(6), strict=True) for x in pair],
-        )
-    return root
-
-
-def joint_ranges(cfg: ArmConfig, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(6,) lower/upper joint bounds (rad): the model's limits for joints 2 and 3, and
-    ``centre +- continuous_joint_span_rad`` for the continuous joints 1, 4, 5, 6.
-
-    The IK and the position actuators' ctrlrange use these bounds.
-    """
-    lo = np.asarray(centre, dtype=float) - cfg.continuous_joint_span_rad
-    hi = np.asarray(centre, dtype=float) + cfg.continuous_joint_span_rad
-    lo[1], hi[1] = 0.820305, 5.462881  # jaco_arm.xml joint_2 range
-    lo[2], hi[2] = 0.331613, 5.951573  # jaco_arm.xml joint_3 range
-    return lo, hi
+# The arm's stable names and its config live in the light arm_config; the MJCF builder in
+# arm_mjcf, the home-pose solve in arm_home: re-exported here, the arm's public face.
+from lapservo.scene.arm_config import (  # noqa: F401 - re-exported
+    ARM_MODEL_NAME,
+    CAM_SITE_NAME,
+    CAMERA_NAME,
+    CONTINUOUS_JOINTS,
+    HOME_KEY,
+    JOINT_NAMES,
+    POS_ACTUATOR_NAMES,
+    SCOPE_BODY_NAME,
+    SCOPE_PREFIX,
+    SHAFT_BASE_SITE_NAME,
+    SHAFT_GEOM_NAME,
+    TIP_SITE_NAME,
+    VEL_ACTUATOR_NAMES,
+    ArmConfig,
+)
+from lapservo.scene.arm_home import _cam_frame_world, home_qpos
+from lapservo.scene.arm_mjcf import _build, compile_mjcf, joint_ranges  # noqa: F401 - re-exported
 
 
 def build_arm(cfg: ArmConfig | None = None, keyframe: bool = True):
@@ -168,127 +74,9 @@ def build_arm(cfg: ArmConfig | None = None, keyframe: bool = True):
     return _build(cfg, home_qpos(cfg), keyframe=keyframe)
 
 
-def compile_mjcf(root, timestep_s: float | None = None):
-    """Compile an mjcf RootElement to ``mujoco.MjModel`` (with its assets)."""
-    import mujoco
-
-    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), assets=root.get_assets())
-    if timestep_s is not None:
-        model.opt.timestep = float(timestep_s)
-    return model
-
-
 def build_arm_only_model(cfg: ArmConfig | None = None, timestep_s: float | None = None):
     """The arm of :func:`build_arm` compiled alone (``mujoco.MjModel``): for IK and arm tests."""
     return compile_mjcf(build_arm(cfg or ArmConfig()), timestep_s)
-
-
-# --------------------------------------------------------------------------------------------
-# Home pose
-
-
-def _cam_frame_world(model, data, site_id: int) -> np.ndarray:
-    return T_world_cam_from_mujoco(data.site_xpos[site_id], data.site_xmat[site_id])
-
-
-def _desired_home(cfg: ArmConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(trocar (3,), shaft axis (3,), desired camera x axis (3,)) in the arm frame."""
-    t, az = math.radians(cfg.home_tilt_deg), math.radians(cfg.home_lean_azimuth_deg)
-    axis = np.array([math.sin(t) * math.cos(az), math.sin(t) * math.sin(az), -math.cos(t)])
-    # Camera x axis horizontal = normalize(axis x up) (defined for a vertical shaft too): the image
-    # top (-y) then points up and along the lean. The oblique optics rotate about this x axis.
-    x_cam = np.array([math.sin(az), -math.cos(az), 0.0])
-    return np.asarray(cfg.home_trocar_m, dtype=float), axis, x_cam
-
-
-#: Seeds for the home-pose solve, from a search over trocar placements, lean directions and
-#: arm postures (random restarts) that maximized :func:`_scope_rate_conditioning`.
-_HOME_SEEDS = (
-    np.array([-2.75, 3.63, 1.42, -0.92, 1.41, 0.93]),
-    np.array([-2.61, 3.75, 1.50, -1.08, 1.60, 2.03]),
-    np.array([3.36, 3.54, 1.35, -0.74, 1.24, -0.83]),
-    np.array([-2.62, 3.97, 1.45, -1.04, 1.32, 2.26]),
-    np.array([0.12, 2.37, 4.73, 0.42, -1.33, -0.66]),
-    np.array([0.25, 2.24, 4.41, 2.19, 1.38, -0.72]),
-)
-
-
-@functools.lru_cache(maxsize=32)
-def _home_qpos_cached(cfg: ArmConfig) -> tuple[float, ...]:
-    import mujoco
-    from scipy.optimize import least_squares
-
-    model = compile_mjcf(_build(cfg, None))
-    data = mujoco.MjData(model)
-    tip = model.site(TIP_SITE_NAME).id
-    base = model.site(SHAFT_BASE_SITE_NAME).id
-    cam = model.site(CAM_SITE_NAME).id
-    c, axis, x_cam = _desired_home(cfg)
-    tip_des = c + cfg.home_insertion_depth_m * axis
-
-    def residual(q: np.ndarray) -> np.ndarray:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        R_scope = data.site_xmat[base].reshape(3, 3)
-        T_cam = _cam_frame_world(model, data, cam)
-        return np.concatenate(
-            [10.0 * (data.site_xpos[tip] - tip_des), R_scope[:, 2] - axis, T_cam[:3, 0] - x_cam]
-        )
-
-    lo, hi = joint_ranges(cfg, np.zeros(6))
-    margin = 0.25
-    lo2, hi2 = np.full(6, -np.inf), np.full(6, np.inf)
-    lo2[1:3], hi2[1:3] = lo[1:3] + margin, hi[1:3] - margin
-    best: tuple[float, np.ndarray] | None = None
-    for q0 in _HOME_SEEDS:
-        sol = least_squares(residual, q0, bounds=(lo2, hi2), xtol=1e-14, ftol=1e-14, gtol=1e-14)
-        if np.max(np.abs(sol.fun)) > 1e-7:
-            continue
-        q = sol.x.copy()
-        for j in CONTINUOUS_JOINTS:  # wrap continuous joints into (-pi, pi]
-            q[j - 1] = math.remainder(q[j - 1], 2.0 * math.pi)
-        s = _scope_rate_conditioning(model, data, q, c)
-        if best is None or s > best[0]:
-            best = (s, q)
-    if best is None:
-        raise ValueError(
-            f"ArmConfig: no home pose reaches home_trocar_m={cfg.home_trocar_m} with "
-            f"home_tilt_deg={cfg.home_tilt_deg}, home_insertion_depth_m="
-            f"{cfg.home_insertion_depth_m} inside the joint limits; move the trocar closer to "
-            "the arm (0.35-0.65 m in x, 0.05-0.4 m in z worked) or reduce the tilt"
-        )
-    return tuple(float(x) for x in best[1])
-
-
-def _scope_rate_conditioning(model, data, q: np.ndarray, trocar: np.ndarray) -> float:
-    """Smallest singular value of the map from RCM-preserving joint speeds to the scope rates
-    (pan, tilt, roll in rad/s; insertion in m/s scaled by 10, i.e. 0.1 m ~ 1 rad).
-
-    Its inverse is the worst-case joint speed (rad/s) per unit scope rate: the larger, the
-    further the pose is from the singularities that make the IK move the wrist fast.
-    """
-    import mujoco
-
-    from lapservo.geometry import skew
-
-    data.qpos[:] = q
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    base = model.site(SHAFT_BASE_SITE_NAME).id
-    R = data.site_xmat[base].reshape(3, 3)
-    r = R.T @ (data.site_xpos[base] - trocar)
-    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
-    mujoco.mj_jacSite(model, data, jp, jr, base)
-    J_v, J_w = R.T @ jp, R.T @ jr
-    J_r = J_v + skew(r) @ J_w
-    N = np.linalg.svd(J_r[:2])[2][2:].T
-    A = np.vstack([J_w, 10.0 * J_r[2:3]]) @ N
-    return float(np.linalg.svd(A, compute_uv=False)[-1])
-
-
-def home_qpos(cfg: ArmConfig | None = None) -> np.ndarray:
-    """(6,) home joint angles (rad) for ``cfg`` (solved once per config, then cached)."""
-    return np.array(_home_qpos_cached(cfg or ArmConfig()))
 
 
 def home_scope_pose(cfg: ArmConfig | None = None, T_world_base: np.ndarray | None = None) -> dict:
@@ -300,8 +88,6 @@ def home_scope_pose(cfg: ArmConfig | None = None, T_world_base: np.ndarray | Non
     the shaft axis), ``insertion_depth_m`` (trocar -> tip along the shaft), ``optical_axis_world``
     (3,), ``qpos`` (6,).
     """
-    import mujoco
-
     cfg = cfg or ArmConfig()
     T = np.eye(4) if T_world_base is None else np.asarray(T_world_base, dtype=float)
     if T.shape != (4, 4):
@@ -392,8 +178,6 @@ class ArmHandles:
 
 
 def _detect_prefix(model) -> str:
-    import mujoco
-
     hits = []
     for j in range(model.njnt):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or ""
@@ -409,8 +193,6 @@ def _detect_prefix(model) -> str:
 
 def arm_handles(model, prefix: str | None = None) -> ArmHandles:
     """Resolve the arm's stable names in ``model`` (prefix auto-detected when None)."""
-    import mujoco
-
     prefix = _detect_prefix(model) if prefix is None else prefix
 
     def ident(kind, name: str) -> int:

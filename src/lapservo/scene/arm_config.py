@@ -2,7 +2,7 @@
 
 Light module (numpy and :mod:`lapservo.schema` only, no MuJoCo / dm_control): the scene config
 and the IK config read it without loading the simulator. The builders that use it live in
-:mod:`lapservo.scene.arm`, which re-exports :class:`ArmConfig`.
+:mod:`lapservo.scene.arm`, which re-exports :class:`ArmConfig` and the arm's stable names.
 """
 
 from __future__ import annotations
@@ -17,6 +17,24 @@ import numpy as np
 
 from lapservo.scene.laparoscope import SCOPE_TYPES
 from lapservo.schema import ConfigError, check_fields, param
+
+# Stable names, local to the arm model (lapservo.scene.arm's docstring lists them); the IK
+# and the configuration read them without loading MuJoCo.
+ARM_MODEL_NAME = "jaco_arm"
+JOINT_NAMES: tuple[str, ...] = tuple(f"joint_{i}" for i in range(1, 7))
+POS_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"pos_{i}" for i in range(1, 7))
+VEL_ACTUATOR_NAMES: tuple[str, ...] = tuple(f"vel_{i}" for i in range(1, 7))
+HOME_KEY = "home"
+SCOPE_PREFIX = "laparoscope/"
+CAMERA_NAME = SCOPE_PREFIX + "camera"
+CAM_SITE_NAME = SCOPE_PREFIX + "camera_site"
+TIP_SITE_NAME = SCOPE_PREFIX + "tip"
+SHAFT_BASE_SITE_NAME = SCOPE_PREFIX + "shaft_base"
+SHAFT_GEOM_NAME = SCOPE_PREFIX + "shaft"
+SCOPE_BODY_NAME = SCOPE_PREFIX + "scope"
+
+#: Joints without limits in dm_control's jaco_arm.xml (1-based numbers).
+CONTINUOUS_JOINTS = (1, 4, 5, 6)
 
 #: Scope carriers: the Jaco arm, or a free (mocap-held) scope.
 ARM_KINDS = ("jaco", "free")

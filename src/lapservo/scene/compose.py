@@ -18,281 +18,51 @@ without the arm and for kinematic-camera experiments (move ``Scene.data.mocap_po
 Stable names: bodies ``liver_base`` (mocap), ``probe`` (mocap), ``abdominal_wall``,
 ``patient``; flex ``liver``; sites ``trocar``; the arm's names carry its attach prefix
 (``jaco_arm/``), see :mod:`lapservo.scene.arm`.
+
+:func:`build_scene` runs its steps in order: the organ (:func:`load_liver_mesh`), the scope's home
+pose (:func:`_home_pose`), the liver placed in its view (:mod:`lapservo.scene.placement`), the
+arena (:func:`_arena`), the soft liver (:func:`_add_liver`), the scope (:func:`_add_scope`), the
+compile (:func:`_compile`), the arm's handles (:func:`_bind_arm`), the liver's handles
+(:func:`_liver_handles`) and the drivers (:func:`make_drivers`, :func:`_orient_probe`).
+:class:`Scene` lives in :mod:`lapservo.scene.compiled`, the free camera in
+:mod:`lapservo.scene.free_camera`; both are re-exported here.
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from dm_control import mjcf
-from mujoco import rollout as mj_rollout
 
-from lapservo.camera import R_world_mj_from_cv
 from lapservo.config import SceneConfig, load_scene_config, resolve_liver_source
 from lapservo.resources import model_path
+from lapservo.scene import arm as arm_mod
 from lapservo.scene import deform, liver_flex
+from lapservo.scene.compiled import Scene
+from lapservo.scene.free_camera import (  # noqa: F401 - re-exported
+    FREE_CAM_SITE_NAME,
+    FREE_CAMERA_NAME,
+    _free_home_pose,
+    add_free_scope,
+)
 from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.scene.liver import LiverMesh, generate_liver_mesh
+from lapservo.scene.placement import _rot_z_to, liver_pose_for_view
 from lapservo.scene.texture import make_liver_texture, texture_png_bytes
+
+__all__ = ["Scene", "build_scene", "liver_pose_for_view", "load_liver_mesh", "make_drivers",
+           "physics_surface"]
 
 MODELS_DIR = model_path()  # packaged models/ (lapservo.resources)
 ARENA_XML = MODELS_DIR / "arena.xml"
-FREE_CAMERA_NAME = "scope_camera"
-FREE_CAM_SITE_NAME = "scope_camera_site"
-
-
-def _rot_z_to(d: np.ndarray) -> np.ndarray:
-    """A rotation whose +z column is the unit vector ``d``."""
-    z = d / np.linalg.norm(d)
-    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(a, z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
-
-
-@dataclass
-class Scene:
-    """A compiled scene and its handles. See :func:`build_scene`.
-
-    Attributes:
-        model, data: MuJoCo model and state.
-        camera_name, cam_site_name: full names of the scope camera and its site.
-        liver: rest surface mesh in the world frame (vertex order = flex surface order).
-        liver_local: the same mesh in the liver frame.
-        T_world_liver: (4, 4) rest pose of the liver frame (liver_base at t = 0).
-        liver_surface_offset_m: the rendered surface sits this far in front of the vertices.
-        trocar_world: (3,) trocar point (m).
-        home_pose: dict from ``home_scope_pose`` (T_world_cam, tip_world, shaft_axis_world, ...).
-        drivers: deformation drivers applied each step, in order.
-        arm: ``lapservo.scene.arm.ArmHandles`` or None for the free camera.
-        surface: for a decoupled liver (``[liver] physics_vertices``), how the rendered surface
-            (the ``liver_surface`` skin) follows the soft body's nodes; None when the rendered
-            surface is the soft body's own flex.
-        physics_liver: the surface the soft body is built on, liver frame (``liver_local``
-            unless decoupled).
-    """
-
-    model: mujoco.MjModel
-    data: mujoco.MjData
-    cfg: SceneConfig
-    camera_name: str
-    cam_site_name: str
-    liver: LiverMesh
-    liver_local: LiverMesh
-    T_world_liver: np.ndarray
-    liver_surface_offset_m: float
-    trocar_world: np.ndarray
-    home_pose: dict
-    handles: deform.LiverHandles
-    flex_id: int
-    vert_offset: int
-    drivers: list = field(default_factory=list)
-    arm: object | None = None
-    home_q: np.ndarray | None = None
-    probe_mocap: int = -1
-    surface: liver_flex.SurfaceField | None = None
-    physics_liver: LiverMesh | None = None
-    #: step_many's scratch inputs and rollout runner (made on first use)
-    _inputs: tuple | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def surface_object(self) -> tuple[int, str]:
-        """(MuJoCo object type, name) of the rendered liver: the flex, or a decoupled liver's
-        skin."""
-        if self.surface is not None:
-            return int(mujoco.mjtObj.mjOBJ_SKIN), liver_flex.SURFACE_SKIN_NAME
-        return int(mujoco.mjtObj.mjOBJ_FLEX), liver_flex.FLEX_NAME
-
-    @property
-    def time_s(self) -> float:
-        return float(self.data.time)
-
-    @property
-    def n_liver_vertices(self) -> int:
-        return self.liver.n_vertices
-
-    def liver_surface_vertices_world(self) -> np.ndarray:
-        """(N, 3) current liver surface vertex positions, world frame, order of ``liver``."""
-        if self.surface is not None:
-            return self.surface.vertices_world(self.data, self.handles.base_body)
-        o = self.vert_offset
-        return self.data.flexvert_xpos[o : o + self.liver.n_vertices].copy()
-
-    def liver_surface_vertices_liver(self) -> np.ndarray:
-        """(N, 3) current surface vertices in the *rest* liver frame (breathing included)."""
-        T = self.T_world_liver
-        return (self.liver_surface_vertices_world() - T[:3, 3]) @ T[:3, :3]
-
-    def liver_surface_vertices_base(self) -> np.ndarray:
-        """(N, 3) current surface vertices in the moving liver_base frame (breathing removed):
-        the deformation alone; equals ``liver_local.vertices`` at rest."""
-        p = self.data.mocap_pos[self.handles.base_mocap]
-        return (self.liver_surface_vertices_world() - p) @ self.T_world_liver[:3, :3]
-
-    def liver_vertex_normals_world(self) -> np.ndarray:
-        """(N, 3) current outward vertex normals, world frame."""
-        from lapservo.scene.liver import vertex_normals
-
-        return vertex_normals(self.liver_surface_vertices_world(), self.liver.faces)
-
-    def T_world_cam(self) -> np.ndarray:
-        """(4, 4) current camera pose, OpenCV axes."""
-        from lapservo.camera import T_world_cam_from_mujoco
-
-        cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, self.camera_name)
-        return T_world_cam_from_mujoco(self.data.cam_xpos[cid], self.data.cam_xmat[cid])
-
-    def step(self, q_target=None, qd_target=None) -> None:
-        """One physics step: arm command (if given), deformation drivers at the current time."""
-        self._apply_inputs(self.data, float(self.data.time), q_target, qd_target)
-        mujoco.mj_step(self.model, self.data)
-
-    def _apply_inputs(self, data: mujoco.MjData, t: float, q_target, qd_target) -> None:
-        """The inputs of a step at time ``t`` written into ``data``: arm command, drivers."""
-        if q_target is not None:
-            if self.arm is None:
-                raise ValueError("this scene has no arm (arm.kind = 'free'); q_target not allowed")
-            self.arm.set_command(data, q_target, qd_target)
-        data.xfrc_applied[self.handles.node_body_ids] = 0.0
-        for d in self.drivers:
-            d.apply(self.model, data, t)
-
-    def step_many(self, q_targets=None, qd_target=None, n: int | None = None) -> None:
-        """``n`` physics steps in one MuJoCo call that releases the GIL (``mujoco.rollout``):
-        the same numbers as ``step(q_targets[j], qd_target)`` for j = 0..n-1, bit for bit
-        (tests/scene/test_step_many.py), while other Python threads run (the loop's
-        observers). The drivers are functions of time, so every step's inputs (controls, mocap,
-        applied forces) are written first, then the steps run.
-
-        Args:
-            q_targets: (n, n_joints) arm position targets per step (rad), or None (no command).
-            qd_target: (n_joints,) velocity feed-forward for every step (rad/s), or None.
-            n: number of steps (with ``q_targets``: its length).
-        """
-        m, d = self.model, self.data
-        n = len(q_targets) if q_targets is not None else int(n or 0)
-        if n <= 0:
-            return
-        if self._inputs is None:  # allocated once: scratch data for the inputs, state buffers
-            spec = int(mujoco.mjtState.mjSTATE_USER)
-            self._inputs = (mujoco.MjData(m), spec, mujoco.mj_stateSize(m, spec),
-                            mj_rollout.Rollout(nthread=0))
-        scratch, spec, nin, roller = self._inputs
-        full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        controls = np.empty((1, n, nin))
-        mujoco.mj_getState(m, d, controls[0, 0], spec)
-        mujoco.mj_setState(m, scratch, controls[0, 0], spec)
-        t, dt = float(d.time), m.opt.timestep
-        for j in range(n):  # the same float time as mj_step's d->time += timestep
-            self._apply_inputs(scratch, t, None if q_targets is None else q_targets[j], qd_target)
-            mujoco.mj_getState(m, scratch, controls[0, j], spec)
-            t += dt
-        state0 = np.empty((1, mujoco.mj_stateSize(m, full)))
-        mujoco.mj_getState(m, d, state0[0], full)
-        number0, info0 = d.warning.number.copy(), d.warning.lastinfo.copy()
-        t0 = float(d.time)
-        roller.rollout([m], [d], state0, controls, control_spec=spec, skip_checks=True, nstep=n,
-                       initial_warmstart=d.qacc_warmstart[None].copy())
-        # the rollout zeroes the warning counters and stops at a step that raised one: the
-        # counts are added back and the remaining steps run here, as step() would run them
-        done = int(round((float(d.time) - t0) / dt))
-        if number0.any():
-            keep = (number0 > 0) & (d.warning.number == 0)
-            d.warning.lastinfo[keep] = info0[keep]
-            d.warning.number[:] += number0
-        for j in range(done, n):
-            mujoco.mj_setState(m, d, controls[0, j], spec)
-            mujoco.mj_step(m, d)
-
-    def reset(self) -> None:
-        """Back to t = 0: liver at rest, arm at home."""
-        mujoco.mj_resetData(self.model, self.data)
-        if self.arm is not None and self.home_q is not None:
-            self.arm.set_q(self.data, self.home_q)
-        for d in self.drivers:
-            d.apply(self.model, self.data, 0.0)
-        mujoco.mj_forward(self.model, self.data)
-
-    def renderer(self, width: int | None = None, height: int | None = None, **kw):
-        """A :class:`lapservo.render.SceneRenderer` on the scope camera (default config size)."""
-        from lapservo.render import SceneRenderer
-
-        kw.setdefault("cull", self.cfg.render.cull_outside_view)
-        return SceneRenderer(
-            self.model,
-            width or self.cfg.render.width,
-            height or self.cfg.render.height,
-            self.camera_name,
-            liver_object=self.surface_object,
-            **kw,
-        )
-
-    def region(self, name: str) -> np.ndarray:
-        if name not in self.liver.regions:
-            raise KeyError(f"no liver region {name!r}; regions: {sorted(self.liver.regions)}")
-        return self.liver.regions[name]
-
-
-def _free_home_pose(cfg: SceneConfig) -> dict:
-    """Home pose of the mocap camera: the robot's default trocar and a 30 deg tilt (no arm)."""
-    trocar = np.array([0.50, 0.0, 0.30])
-    tilt = np.radians(30.0)
-    axis = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
-    depth = cfg.arm.home_insertion_depth_m
-    tip = trocar + depth * axis
-    # OpenCV camera: z along the shaft, image x horizontal (-y world), image top away from robot.
-    z = axis
-    x = np.array([0.0, -1.0, 0.0])
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, y, z])
-    T[:3, 3] = tip
-    return {
-        "T_world_cam": T,
-        "tip_world": tip,
-        "shaft_axis_world": axis,
-        "trocar_world": trocar,
-        "insertion_depth_m": depth,
-        "optical_axis_world": z.copy(),
-        "qpos": None,
-    }
 
 
 def _arm_config(cfg: SceneConfig):
     """The ``[arm]`` section (the arm builder's own config)."""
     return cfg.arm
-
-
-def liver_pose_for_view(
-    mesh: LiverMesh, T_world_cam: np.ndarray, working_distance_m: float, target_region: str
-) -> np.ndarray:
-    """(4, 4) T_world_liver putting the region's anterior centre on the optical axis.
-
-    Liver +z = world +z (supine); liver +y = the image's up direction (-y_cv) projected on the
-    horizontal plane.
-    """
-    R_cam = T_world_cam[:3, :3]
-    up = -R_cam[:, 1]
-    y = np.array([up[0], up[1], 0.0])
-    if np.linalg.norm(y) < 1e-6:
-        y = np.array([1.0, 0.0, 0.0])
-    y /= np.linalg.norm(y)
-    z = np.array([0.0, 0.0, 1.0])
-    x = np.cross(y, z)
-    R = np.column_stack([x, y, z])
-    V = mesh.vertices
-    c = V[mesh.regions[target_region]].mean(axis=0)
-    ant = mesh.regions["anterior"]
-    p_l = V[ant[np.argmin(np.linalg.norm(V[ant, :2] - c[:2], axis=1))]]
-    p_w = T_world_cam[:3, 3] + working_distance_m * R_cam[:, 2]
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = p_w - R @ p_l
-    return T
 
 
 def load_liver_mesh(cfg: SceneConfig, log=None) -> LiverMesh:
@@ -309,6 +79,7 @@ def load_liver_mesh(cfg: SceneConfig, log=None) -> LiverMesh:
         return generate_liver_mesh(
             cfg.liver.target_vertices, cfg.liver.seed, size_m=cfg.liver.size_m
         )
+    # deferred: trimesh, networkx and fast_simplification (lapservo.scene.organ_mesh)
     from lapservo.scene.organ_mesh import load_organ_mesh, stderr_log
 
     return load_organ_mesh(
@@ -338,30 +109,69 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         cfg = SceneConfig()
     elif isinstance(cfg, (str, Path)):
         cfg = load_scene_config(cfg)
-
-    # --- the organ first: a user mesh that cannot work is refused before anything is built
-    mesh_l = load_liver_mesh(cfg)
-
-    # --- home pose of the scope
-    arm_root = None
-    if cfg.arm.kind == "jaco":
-        from lapservo.scene import arm as arm_mod
-
-        acfg = _arm_config(cfg)
-        home = arm_mod.home_scope_pose(acfg)
-        arm_root = arm_mod.build_arm(acfg, keyframe=False)
-    else:
-        home = _free_home_pose(cfg)
+    mesh_l = load_liver_mesh(cfg)  # the organ first: a mesh that cannot work is refused early
+    home, arm_root = _home_pose(cfg)
     T_world_cam = home["T_world_cam"]
     trocar = np.asarray(home["trocar_world"], dtype=float)
-
-    # --- liver placement
     T_wl = liver_pose_for_view(
         mesh_l, T_world_cam, cfg.placement.working_distance_m, cfg.placement.target_region
     )
     mesh_w = mesh_l.transformed(T_wl)
+    root = _arena(cfg, mesh_w, T_wl, trocar, home["shaft_axis_world"])
+    params, mesh_p = _add_liver(root, cfg, mesh_l, T_wl)
+    _add_scope(root, cfg, arm_root, T_world_cam)
+    model, skin = _compile(root, cfg, mesh_l, mesh_p, T_wl, params)
+    data = mujoco.MjData(model)
+    arm_h, home_q, camera_name, cam_site_name = _bind_arm(cfg, model, data, home)
+    mujoco.mj_forward(model, data)
+    handles, flex_id, off, surface = _liver_handles(
+        cfg, model, data, mesh_l, mesh_w, T_wl, params, skin
+    )
+    probe_mocap = int(model.body_mocapid[model.body("probe").id])
+    drivers = make_drivers(
+        cfg, handles, mesh_l, probe_mocap, park_world=model.body_pos[model.body("probe").id].copy()
+    )
+    _orient_probe(drivers, T_wl)
+    scene = Scene(
+        model=model,
+        data=data,
+        cfg=cfg,
+        camera_name=camera_name,
+        cam_site_name=cam_site_name,
+        liver=mesh_w,
+        liver_local=mesh_l,
+        T_world_liver=T_wl,
+        liver_surface_offset_m=params.radius_m,
+        trocar_world=trocar,
+        home_pose=home,
+        handles=handles,
+        flex_id=flex_id,
+        vert_offset=off,
+        drivers=drivers,
+        arm=arm_h,
+        home_q=home_q,
+        probe_mocap=probe_mocap,
+        surface=surface,
+        physics_liver=mesh_p,
+    )
+    for d in drivers:
+        d.apply(model, data, 0.0)
+    mujoco.mj_forward(model, data)
+    return scene
 
-    # --- MJCF
+
+def _home_pose(cfg: SceneConfig) -> tuple[dict, object | None]:
+    """The scope's home pose (``home_scope_pose``'s dict) and the arm's MJCF (None: free)."""
+    if cfg.arm.kind == "jaco":
+        acfg = _arm_config(cfg)
+        return arm_mod.home_scope_pose(acfg), arm_mod.build_arm(acfg, keyframe=False)
+    return _free_home_pose(cfg), None
+
+
+def _arena(cfg: SceneConfig, mesh_w: LiverMesh, T_wl: np.ndarray, trocar: np.ndarray,
+           shaft_axis_world) -> mjcf.RootElement:
+    """The arena's MJCF: timestep, gravity, off-screen buffer; the patient, the walls and the
+    table placed around the liver (world mesh ``mesh_w``), the trocar along the shaft."""
     root = mjcf.from_path(str(ARENA_XML))
     root.option.timestep = cfg.physics.timestep_s
     # the off-screen buffer holds the largest image [render] may ask for
@@ -380,15 +190,21 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     root.find("geom", "table").pos = [0.0, 0.0, max(top - 0.06, 0.02)]
     wall = root.find("body", "abdominal_wall")
     wall.pos = trocar.tolist()
-    root.find("geom", "trocar").quat = mat_to_quat_wxyz(
-        _rot_z_to(np.asarray(home["shaft_axis_world"]))
-    )
+    root.find("geom", "trocar").quat = mat_to_quat_wxyz(_rot_z_to(np.asarray(shaft_axis_world)))
     if mesh_w.vertices[:, 2].max() > trocar[2] - 0.01:
         raise ValueError(
             f"liver top ({mesh_w.vertices[:, 2].max():.3f} m) is not below the abdominal wall at "
             f"the trocar ({trocar[2]:.3f} m): check placement.working_distance_m / arm tilt"
         )
+    return root
 
+
+def _add_liver(root, cfg: SceneConfig, mesh_l: LiverMesh, T_wl: np.ndarray):
+    """Add the textured soft liver on its mocap base (body ``liver_base`` at ``T_wl``).
+
+    Returns ``(params, mesh_p)``: the flex parameters and the soft body's own surface (liver
+    frame; ``mesh_l`` unless ``[liver] physics_vertices`` decouples it).
+    """
     tex = make_liver_texture(cfg.liver.texture_size, cfg.liver.texture_seed)
     root.asset.add(
         "texture", name="liver_texture", type="2d", file=mjcf.Asset(texture_png_bytes(tex), ".png")
@@ -416,7 +232,7 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         cellcount=tuple(cfg.liver.cellcount),
         radius_m=cfg.liver.radius_m,
     )
-    import trimesh
+    import trimesh  # deferred: trimesh (~0.3 s to import), the mesh volume only
 
     volume = float(trimesh.Trimesh(mesh_l.vertices, mesh_l.faces, process=False).volume)
     mass = params.density_kg_m3 * abs(volume)
@@ -429,7 +245,11 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         mjcf.Asset(liver_flex.mesh_to_obj_bytes(mesh_p), ".obj"),
         mass,
     )
+    return params, mesh_p
 
+
+def _add_scope(root, cfg: SceneConfig, arm_root, T_world_cam: np.ndarray) -> None:
+    """Size the retraction probe's paddle; attach the arm, or add the free mocap scope."""
     root.find("geom", "probe_tip").size = [
         cfg.retraction.paddle_radius_m,
         cfg.retraction.paddle_thickness_m / 2,
@@ -437,41 +257,13 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     if cfg.arm.kind == "jaco":
         root.attach(arm_root)
     else:
-        R_mj = R_world_mj_from_cv(T_world_cam[:3, :3])
-        scope = root.worldbody.add(
-            "body",
-            name="scope",
-            mocap=True,
-            pos=T_world_cam[:3, 3].tolist(),
-            quat=mat_to_quat_wxyz(R_mj),
-        )
-        scope.add("camera", name=FREE_CAMERA_NAME, fovy=45.0)
-        scope.add("site", name=FREE_CAM_SITE_NAME, size=[0.003], group=3)
-        scope.add(
-            "light",
-            name="tip_light",
-            pos=[0, 0, 0],
-            dir=[0, 0, -1],
-            mode="fixed",
-            directional=False,
-            diffuse=[0.9, 0.85, 0.8],
-            specular=[0.3, 0.3, 0.3],
-            attenuation=[1.0, 0.0, 0.0],
-            cutoff=60,
-            exponent=2,
-            castshadow=False,
-        )
-        scope.add(
-            "geom",
-            name="shaft",
-            type="cylinder",
-            fromto=[0, 0, 0.0, 0, 0, 0.33],
-            size=[0.005],
-            rgba=[0.2, 0.2, 0.22, 1],
-            contype=0,
-            conaffinity=0,
-        )
+        add_free_scope(root, T_world_cam)
 
+
+def _compile(root, cfg: SceneConfig, mesh_l: LiverMesh, mesh_p: LiverMesh, T_wl: np.ndarray,
+             params) -> tuple[mujoco.MjModel, tuple | None]:
+    """Compile through ``MjSpec``: liver nodes gravity-compensated, the contact flex, and for a
+    decoupled liver the rendered skin. Returns ``(model, skin)`` (skin None: not decoupled)."""
     xml = root.to_xml_string()
     assets = root.get_assets()
     spec = mujoco.MjSpec.from_string(xml, assets)
@@ -489,21 +281,27 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         warnings.filterwarnings("ignore", message=".*liver_collision.* is not rigid")
         model = spec.compile()
     model.vis.quality.offsamples = int(cfg.render.msaa_samples)
-    data = mujoco.MjData(model)
+    return model, skin
 
-    arm_h = None
-    home_q = None
-    if cfg.arm.kind == "jaco":
-        from lapservo.scene import arm as arm_mod
 
-        arm_h = arm_mod.arm_handles(model)
-        home_q = np.asarray(home["qpos"], dtype=float)
-        arm_h.set_q(data, home_q)
-        camera_name, cam_site_name = arm_h.camera_name, arm_h.cam_site_name
-    else:
-        camera_name, cam_site_name = FREE_CAMERA_NAME, FREE_CAM_SITE_NAME
-    mujoco.mj_forward(model, data)
+def _bind_arm(cfg: SceneConfig, model, data, home: dict):
+    """The arm's handles set at home: ``(arm_h, home_q, camera_name, cam_site_name)``
+    (``arm_h`` and ``home_q`` None for the free camera)."""
+    if cfg.arm.kind != "jaco":
+        return None, None, FREE_CAMERA_NAME, FREE_CAM_SITE_NAME
+    arm_h = arm_mod.arm_handles(model)
+    home_q = np.asarray(home["qpos"], dtype=float)
+    arm_h.set_q(data, home_q)
+    return arm_h, home_q, arm_h.camera_name, arm_h.cam_site_name
 
+
+def _liver_handles(cfg: SceneConfig, model, data, mesh_l: LiverMesh, mesh_w: LiverMesh,
+                   T_wl: np.ndarray, params, skin):
+    """Check the soft body's stability; find how the surface vertices follow its nodes.
+
+    Returns ``(handles, flex_id, vert_offset, surface)``: ``vert_offset`` is the surface's first
+    flex vertex (-1 for a decoupled liver, whose ``surface`` field maps nodes to vertices).
+    """
     flex_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_FLEX, liver_flex.FLEX_NAME)
     organ = str(resolve_liver_source(cfg) or "the generated liver")
     liver_flex.check_stability(model, flex_id, params, cfg.physics.timestep_s, organ)
@@ -536,11 +334,11 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
         rest_vertices_liver=mesh_l.vertices.copy(),
         flex_radius_m=params.radius_m,
     )
-    probe_mocap = int(model.body_mocapid[model.body("probe").id])
-    drivers = make_drivers(
-        cfg, handles, mesh_l, probe_mocap, park_world=model.body_pos[model.body("probe").id].copy()
-    )
-    # Orient the probe so its paddle faces the push direction, the shaft pointing back.
+    return handles, flex_id, off, surface
+
+
+def _orient_probe(drivers: list, T_wl: np.ndarray) -> None:
+    """Orient the probe (if any) so its paddle faces the push direction, the shaft back."""
     probe = (
         next(d for d in drivers if isinstance(d, deform.Probe))
         if any(isinstance(d, deform.Probe) for d in drivers)
@@ -549,32 +347,6 @@ def build_scene(cfg: SceneConfig | str | Path | None = None) -> Scene:
     if probe is not None:
         d_w = T_wl[:3, :3] @ probe.dir_liver
         probe.quat_world = mat_to_quat_wxyz(_rot_z_to(-d_w))
-    scene = Scene(
-        model=model,
-        data=data,
-        cfg=cfg,
-        camera_name=camera_name,
-        cam_site_name=cam_site_name,
-        liver=mesh_w,
-        liver_local=mesh_l,
-        T_world_liver=T_wl,
-        liver_surface_offset_m=params.radius_m,
-        trocar_world=trocar,
-        home_pose=home,
-        handles=handles,
-        flex_id=flex_id,
-        vert_offset=off,
-        drivers=drivers,
-        arm=arm_h,
-        home_q=home_q,
-        probe_mocap=probe_mocap,
-        surface=surface,
-        physics_liver=mesh_p,
-    )
-    for d in drivers:
-        d.apply(model, data, 0.0)
-    mujoco.mj_forward(model, data)
-    return scene
 
 
 def make_drivers(

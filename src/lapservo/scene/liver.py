@@ -24,21 +24,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import ConvexHull
+
+from lapservo.scene.regions import REGION_NAMES  # noqa: F401 - re-exported (config reads it there)
 
 #: Default overall size (transverse, cranio-caudal, antero-posterior) in metres
 #: (docs/method.md parameters: 20-22.5 x 15-17.5 x 10-12.5 cm).
 DEFAULT_SIZE_M = (0.21, 0.16, 0.11)
-
-#: Region names every LiverMesh provides (vertex id arrays).
-REGION_NAMES = (
-    "superior_medial",
-    "posterior_inferior",
-    "right_lobe",
-    "left_lobe",
-    "anterior",
-)
-
 
 @dataclass(frozen=True)
 class LiverMesh:
@@ -234,6 +225,8 @@ def generate_liver_mesh(
         raise ValueError(
             f"notch must be in [0, 1.5] and notch_width in [0.02, 0.5], got {notch}, {notch_width}"
         )
+
+    from scipy.spatial import ConvexHull  # deferred: scipy.spatial (~0.3 s to import)
 
     S = fibonacci_sphere(n)
     hull = ConvexHull(S)

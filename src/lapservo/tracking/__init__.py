@@ -4,23 +4,19 @@
 - :class:`OracleTracker` (ground-truth projection, same interface),
 - :func:`select_vertices` (a well-spread visible subset to track),
 - :class:`NoisyTracker` / :func:`inject_noise` (noise, dropout and outliers for studies).
+
+The names load lazily (PEP 562, :mod:`lapservo._lazy`): ``import lapservo.tracking.config``
+does not load OpenCV or SciPy; ``from lapservo.tracking import KLTTracker`` loads them.
 """
 
-from lapservo.tracking.base import TrackResult, VertexTracker
-from lapservo.tracking.klt import KLTConfig, KLTTracker
-from lapservo.tracking.noise import NoiseConfig, NoisyTracker, inject_noise
-from lapservo.tracking.oracle import OracleTracker
-from lapservo.tracking.selection import farthest_point_subset, select_vertices
+from __future__ import annotations
 
-__all__ = [
-    "KLTConfig",
-    "KLTTracker",
-    "NoiseConfig",
-    "NoisyTracker",
-    "OracleTracker",
-    "TrackResult",
-    "VertexTracker",
-    "farthest_point_subset",
-    "inject_noise",
-    "select_vertices",
-]
+from lapservo._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.tracking.base": ["TrackResult", "VertexTracker"],
+    "lapservo.tracking.klt": ["KLTConfig", "KLTTracker"],  # OpenCV, SciPy
+    "lapservo.tracking.noise": ["NoiseConfig", "NoisyTracker", "inject_noise"],
+    "lapservo.tracking.oracle": ["OracleTracker"],  # SciPy (scene.liver)
+    "lapservo.tracking.selection": ["farthest_point_subset", "select_vertices"],
+})

@@ -33,50 +33,26 @@ Modules: :mod:`.config` (:class:`KLTConfig`), :mod:`.image` (grey, patches, NCC)
 :mod:`.reference` (matching against the reference appearance), :mod:`.coherence` (local affine
 maps: prediction and coherence), :mod:`.diagnostics` (:class:`KLTDiagnostics`),
 :mod:`.tracker` (:class:`KLTTracker`).
+
+The names load lazily on first use (PEP 562, :mod:`lapservo._lazy`).
 """
 
-from lapservo.tracking.klt.coherence import NeighbourModel, coherence_check, local_affine
-from lapservo.tracking.klt.config import KLTConfig
-from lapservo.tracking.klt.diagnostics import KLTDiagnostics
-from lapservo.tracking.klt.geometry import (
-    apply_homography,
-    det2,
-    homography_area_ratio,
-    homography_jacobian,
-)
-from lapservo.tracking.klt.image import (
-    in_image,
-    inside_fraction,
-    ncc,
-    patch_stats,
-    sample_patches,
-    search_templates,
-    to_gray,
-)
-from lapservo.tracking.klt.lk import lk_from_templates, refine_translation
-from lapservo.tracking.klt.templates import Templates, affine_templates
-from lapservo.tracking.klt.tracker import KLTTracker
+from __future__ import annotations
 
-__all__ = [
-    "KLTConfig",
-    "KLTDiagnostics",
-    "KLTTracker",
-    "NeighbourModel",
-    "Templates",
-    "affine_templates",
-    "apply_homography",
-    "coherence_check",
-    "det2",
-    "homography_area_ratio",
-    "homography_jacobian",
-    "in_image",
-    "inside_fraction",
-    "lk_from_templates",
-    "local_affine",
-    "ncc",
-    "patch_stats",
-    "refine_translation",
-    "sample_patches",
-    "search_templates",
-    "to_gray",
-]
+from lapservo._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.tracking.klt.coherence": ["NeighbourModel", "coherence_check", "local_affine"],
+    "lapservo.tracking.klt.config": ["KLTConfig"],
+    "lapservo.tracking.klt.diagnostics": ["KLTDiagnostics"],
+    "lapservo.tracking.klt.geometry": [
+        "apply_homography", "det2", "homography_area_ratio", "homography_jacobian",
+    ],
+    "lapservo.tracking.klt.image": [
+        "in_image", "inside_fraction", "ncc", "patch_stats", "sample_patches", "search_templates",
+        "to_gray",
+    ],
+    "lapservo.tracking.klt.lk": ["lk_from_templates", "refine_translation"],
+    "lapservo.tracking.klt.templates": ["Templates", "affine_templates"],
+    "lapservo.tracking.klt.tracker": ["KLTTracker"],
+})
