@@ -19,17 +19,20 @@ Defaults and their sources are documented in docs/scene.md and docs/method.md.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
-import sys
+import re
+import tomllib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lapservo.config_toml import config_to_dict, to_toml  # noqa: F401 - re-exported (the writer)
 from lapservo.control.config import ControllerConfig
 from lapservo.ik.config import IKConfig
 from lapservo.run_config import HealthSection, PlanSection, RecordingSection, RunSection
-from lapservo.scenario import RandomizeSection
+from lapservo.scenario import RandomizeSection, check_randomize
 from lapservo.scene.arm_config import ArmConfig
 from lapservo.scene.regions import REGION_NAMES
 from lapservo.schema import (  # noqa: F401 - re-exported: the mechanism's public names
@@ -44,11 +47,6 @@ from lapservo.schema import (  # noqa: F401 - re-exported: the mechanism's publi
     walk_params,
 )
 from lapservo.tracking.config import TrackerConfig
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 #: Backwards-compatible name of the ``[arm]`` section.
 ArmSection = ArmConfig
@@ -260,8 +258,6 @@ def parse_override(item: str) -> tuple[list[str], Any]:
 
 def apply_overrides(data: dict, overrides: typing.Iterable[str]) -> dict:
     """A copy of the raw table ``data`` with each ``KEY=VALUE`` set (dotted keys into tables)."""
-    import copy
-
     out = copy.deepcopy(data)
     for item in overrides:
         path, value = parse_override(item)
@@ -341,8 +337,6 @@ def _resolve_paths(cfg: SceneConfig) -> SceneConfig:
 
 def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
     """Cross-section checks; raises ConfigError."""
-    import re
-
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}", cfg.name) or ".." in cfg.name:
         raise ConfigError(
             f"{src}: key 'name' = {cfg.name!r}: use letters, digits, '-', '_' and '.', "
@@ -390,8 +384,6 @@ def validate_scene_config(cfg: SceneConfig, src: str = "<config>") -> None:
         if f.end_s < f.start_s:
             raise ConfigError(f"{src}: key 'forces[{i}].end_s' = {f.end_s} must be >= start_s")
     if cfg.randomize.enabled:  # ranges that need a part of the scene it does not have
-        from lapservo.scenario import check_randomize
-
         try:
             check_randomize(cfg.randomize, cfg)
         except ConfigError as e:
@@ -404,91 +396,3 @@ def resolve_liver_source(cfg: SceneConfig) -> Path | None:
         return None
     p = Path(cfg.liver.source)
     return p if p.is_absolute() else Path(cfg.base_dir) / p
-
-
-# ----------------------------------------------------------------------------- writing
-
-
-def config_to_dict(cfg: Any) -> dict:
-    """The tree as plain TOML-able data (tuples -> lists; None values and ``base_dir`` left out)."""
-
-    def conv(v: Any) -> Any:
-        if dataclasses.is_dataclass(v):
-            return {
-                f.name: conv(getattr(v, f.name))
-                for f in dataclasses.fields(v)
-                if f.init and f.name != "base_dir" and getattr(v, f.name) is not None
-            }
-        if isinstance(v, (list, tuple)):
-            return [conv(x) for x in v]
-        if isinstance(v, dict):
-            return {str(k): conv(x) for k, x in v.items()}
-        return v
-
-    return conv(cfg)
-
-
-def _toml_value(v: Any) -> str:
-    import json
-
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot write {v!r} as TOML")
-
-
-def _toml_key(k: str) -> str:
-    import re
-
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_value(k)
-
-
-def _write_table(lines: list[str], name: str, table: dict, docs: dict[str, str]) -> None:
-    scalars = {k: v for k, v in table.items() if not isinstance(v, dict) or k in _INLINE}
-    subs = {k: v for k, v in table.items() if k not in scalars}
-    lines.append(f"[{name}]")
-    for k, v in scalars.items():
-        doc = docs.get(f"{name}.{k}", "")
-        line = f"{_toml_key(k)} = {_toml_value(v)}"
-        lines.append(f"{line:<40} # {doc}" if doc else line)
-    lines.append("")
-    for k, v in subs.items():
-        _write_table(lines, f"{name}.{k}", v, docs)
-
-
-#: Dict-valued parameters written inline (they are values, not sub-sections).
-_INLINE = frozenset({"joint_range_override"})
-
-
-def _doc_line(md) -> str:
-    """The comment of a key in :func:`to_toml`: its doc and what is allowed."""
-    parts = [md.get("doc", "")] if md.get("doc") else []
-    if md.get("range") is not None:
-        parts.append(f"[{md['range'][0]}, {md['range'][1]}]")
-    if md.get("choices") is not None:
-        parts.append(" | ".join(map(str, md["choices"])))
-    return "; ".join(parts)
-
-
-def to_toml(cfg: SceneConfig) -> str:
-    """The resolved tree as a TOML document that :func:`load_config` reads back to ``cfg``."""
-    data = config_to_dict(cfg)
-    docs = {k: _doc_line(f.metadata) for k, f, _ in walk_params(SceneConfig)}
-    lines = [f"name = {_toml_value(data.pop('name'))}", ""]
-    for sec in SECTIONS:
-        v = data.get(sec)
-        if isinstance(v, list):
-            for item in v:
-                lines.append(f"[[{sec}]]")
-                lines += [f"{_toml_key(k)} = {_toml_value(x)}" for k, x in item.items()]
-                lines.append("")
-        elif v is not None:
-            _write_table(lines, sec, v, docs)
-    return "\n".join(lines).rstrip() + "\n"

@@ -19,19 +19,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
+import tomllib
 import types
 import typing
 from dataclasses import field
 from pathlib import Path
 from typing import Any
 
-from lapservo.errors import ConfigError  # noqa: F401 - re-exported here
+import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from lapservo.errors import ConfigError  # noqa: F401 - re-exported here
 
 
 def param(
@@ -132,14 +129,10 @@ def convert(value: Any, tp: Any, key: str, src: str, md: dict) -> Any:
 
 
 def _is_int(v: Any) -> bool:
-    import numpy as np
-
     return isinstance(v, (int, np.integer))
 
 
 def _is_number(v: Any) -> bool:
-    import numpy as np
-
     return isinstance(v, (int, float, np.integer, np.floating))
 
 
