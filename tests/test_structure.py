@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import ast
+import json
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,6 +18,19 @@ MATH = ["camera.py", "geometry.py", "features", "control", "trajectory.py", "tro
         "schema.py", "plugins.py", "errors.py"]
 SCENE = ["scene", "render.py", "tracking", "ik"]
 LOOP = ["loop", "recording.py", "metrics.py", "summary.py", "provenance.py"]
+#: The configuration tree's own modules: read without the simulator, the tracker or the loop.
+CONFIG = ["config.py", "config_toml.py", "scenario.py", "run_config.py"]
+#: What the configuration layer may import from lapservo: the schema and errors, the pure math,
+#: the other sections' config modules and the scene's name-only modules.
+CONFIG_ALLOWED = ["lapservo.schema", "lapservo.errors", "lapservo.plugins", "lapservo.camera",
+                  "lapservo.geometry", "lapservo.trocar", "lapservo.trajectory",
+                  "lapservo.config", "lapservo.config_toml", "lapservo.scenario",
+                  "lapservo.run_config", "lapservo.control.config", "lapservo.ik.config",
+                  "lapservo.tracking.config", "lapservo.scene.arm_config",
+                  "lapservo.scene.regions"]
+#: Heavy dependencies: importing one at module level makes a light module heavy.
+HEAVY = ["cv2", "mujoco", "rerun", "dm_control", "mink", "trimesh", "matplotlib", "ray",
+         "scipy", "gymnasium", "networkx", "fast_simplification", "qpsolvers"]
 
 
 def _files(entries):
@@ -32,11 +49,15 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
+def _under(mod: str, prefixes) -> bool:
+    return any(mod == x or mod.startswith(x + ".") for x in prefixes)
+
+
 def _bad(entries, forbidden):
     bad = []
     for f in _files(entries):
         for mod in _imports(f):
-            if any(mod == x or mod.startswith(x + ".") for x in forbidden):
+            if _under(mod, forbidden):
                 bad.append(f"{f.relative_to(SRC)} imports {mod}")
     return bad
 
@@ -55,16 +76,199 @@ def test_loop_does_not_import_the_cli():
     assert not _bad(LOOP, ["lapservo.cli"])
 
 
-@pytest.mark.parametrize("room", ["loop", "tracking/klt", "ik"])
-def test_no_function_over_100_lines_in_the_loop_the_tracker_or_the_ik(room):
-    long = []
-    for f in sorted((SRC / room).rglob("*.py")):
-        for node in ast.walk(ast.parse(f.read_text())):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                n = node.end_lineno - node.lineno + 1
-                if n > 100:
-                    long.append(f"{f.relative_to(SRC)}:{node.name} ({n} lines)")
+def test_the_configuration_layer_imports_only_schema_errors_math_and_config_modules():
+    bad = _bad(CONFIG, HEAVY)
+    for f in _files(CONFIG):
+        for mod in _imports(f):
+            if mod.startswith("lapservo") and not _under(mod, CONFIG_ALLOWED):
+                if (f.name, mod) not in CONFIG_PENDING:
+                    bad.append(f"{f.relative_to(SRC)} imports {mod}")
+    assert not bad, bad
+
+
+#: Imports of the configuration layer that go when their owners' branches merge (scenario.py:
+#: REGION_NAMES now lives in lapservo.scene.regions; lapservo.scene.liver re-exports it).
+CONFIG_PENDING = {("scenario.py", "lapservo.scene.liver")}
+
+
+def _heavy_loaded(code: str) -> list[str]:
+    """Run ``code`` in a fresh interpreter; the HEAVY modules it left in sys.modules."""
+    probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted(m for m in {HEAVY!r} if m in sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, cwd=SRC.parents[1])
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def test_import_lapservo_config_loads_neither_opencv_nor_mujoco_nor_scipy():
+    # gymnasium only: `import lapservo` registers the environment
+    assert _heavy_loaded("import lapservo.config") == ["gymnasium"]
+
+
+def test_import_lapservo_registers_the_env_with_gymnasium_only():
+    # gymnasium: the environment registers on import (gymnasium 1.4 reads no entry points)
+    assert _heavy_loaded("import lapservo") == ["gymnasium"]
+
+
+def test_every_packaged_scene_config_loads_without_the_simulator_the_tracker_or_rerun():
+    code = ("from lapservo.config import load_scene_config\n"
+            "from lapservo.resources import packaged_scenes, scene_path\n"
+            "for name in packaged_scenes(): load_scene_config(scene_path(name))\n")
+    # scipy comes with qpsolvers, which IKConfig asks whether its solver is installed
+    loaded = set(_heavy_loaded(code)) - {"gymnasium", "qpsolvers", "scipy"}
+    assert not loaded, loaded
+
+
+# --------------------------------------------------------------------------- lazy package faces
+
+#: Package faces (``__init__.py``) still importing their modules eagerly: they go lazy with
+#: lapservo._lazy.attach when their owner's branch merges (the loop imports the simulator).
+EAGER_FACES_PENDING = {"loop/__init__.py"}
+#: Light modules a face may import eagerly (numpy and the standard library only).
+FACE_LIGHT = ["lapservo._lazy", "lapservo.ik.config", "lapservo.ik.regions", "lapservo.ik.result",
+              "lapservo.trocar", "lapservo.env.registration"]
+
+
+def _faces():
+    return sorted(SRC.rglob("__init__.py"))
+
+
+def test_package_faces_are_lazy():
+    eager = []
+    for f in _faces():
+        rel = str(f.relative_to(SRC))
+        tree = ast.parse(f.read_text())
+        mods = {n.module for n in tree.body if isinstance(n, ast.ImportFrom) and n.module}
+        mods |= {a.name for n in tree.body if isinstance(n, ast.Import) for a in n.names}
+        heavy = sorted(m for m in mods if _under(m, HEAVY) or (
+            m.startswith("lapservo") and not _under(m, FACE_LIGHT)))
+        if heavy and rel not in EAGER_FACES_PENDING:
+            eager.append(f"{rel} imports {heavy} at import time")
+        if not heavy and rel in EAGER_FACES_PENDING:
+            eager.append(f"{rel} is lazy now: remove it from EAGER_FACES_PENDING")
+    assert not eager, eager
+
+
+def test_importing_every_lazy_face_loads_no_heavy_dependency():
+    faces = [".".join(("lapservo", *f.relative_to(SRC).parent.parts)) for f in _faces()
+             if str(f.relative_to(SRC)) not in EAGER_FACES_PENDING]
+    loaded = _heavy_loaded("\n".join(f"import {m}" for m in faces))
+    assert loaded == ["gymnasium"], loaded  # gymnasium: `import lapservo` registers the env
+
+
+@pytest.mark.parametrize("face", ["tracking", "tracking.klt", "features", "control", "kinematic",
+                                  "sweep", "ik.limits", "ik.tasks", "scene"])
+def test_every_name_of_a_lazy_face_resolves(face):
+    import importlib
+
+    mod = importlib.import_module(f"lapservo.{face}")
+    assert mod.__all__, face
+    for name in mod.__all__:
+        assert getattr(mod, name) is not None, f"lapservo.{face}.{name}"
+        assert name in dir(mod)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        mod.nope  # noqa: B018
+
+
+# --------------------------------------------------------------------- imports inside functions
+
+#: An import inside a function must defer a heavy optional dependency and say which in a comment
+#: on its line or the line above.
+DEFERRED = re.compile(r"ray|opencv|cv2|mujoco|matplotlib|rerun|dm_control|mink|trimesh|scipy|"
+                      r"qpsolvers|gymnasium|networkx|fast_simplification|tqdm", re.IGNORECASE)
+#: Files owned by the other developers of issue 19 whose function-level imports are not all
+#: cleaned yet: entries go as their branches merge (the test fails on a stale entry).
+FUNCTION_IMPORTS_PENDING = {
+    "cli.py", "env/__init__.py", "env/registration.py", "env/view_hold.py",
+    "loop/closed_loop.py", "loop/observers.py", "loop/plan.py", "loop/subset.py", "metrics.py",
+    "plugins.py", "recording.py", "scenario.py", "scene/deform.py", "scene/organ_mesh.py",
+    "summary.py", "sweep/report.py", "sweep/runner.py", "sweep/spec.py", "tracking/oracle.py",
+    "tracking/registry.py",
+}
+#: Single imports kept inside a function for a reason other than a heavy dependency.
+FUNCTION_IMPORTS_KEPT = {
+    # an import cycle: control/controllers.py (the registry) imports ControllerConfig from here
+    ("control/config.py", "lapservo.control.controllers"),
+    # stability_number is being edited on another branch (scipy.sparse: comment it there)
+    ("scene/liver_flex.py", "scipy.sparse"),
+    ("scene/liver_flex.py", "scipy.sparse.linalg"),
+}
+
+
+def _uncommented_function_imports(path: Path) -> list[tuple[int, str]]:
+    text = path.read_text()
+    lines = text.splitlines()
+    out = []
+    for fn in ast.walk(ast.parse(text)):
+        if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        for node in ast.walk(fn):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                mod = node.module if isinstance(node, ast.ImportFrom) else node.names[0].name
+                said = " ".join(lines[node.lineno - 2: node.end_lineno])
+                comments = " ".join(s.split("#", 1)[1] for s in said.splitlines() if "#" in s)
+                if "#" in lines[node.lineno - 2]:
+                    comments += lines[node.lineno - 2]
+                if not DEFERRED.search(comments):
+                    out.append((node.lineno, mod))
+    return sorted(set(out))
+
+
+def test_imports_inside_functions_only_defer_heavy_dependencies_and_say_which():
+    bad, stale = [], []
+    for f in sorted(SRC.rglob("*.py")):
+        rel = str(f.relative_to(SRC))
+        found = [(n, m) for n, m in _uncommented_function_imports(f)
+                 if (rel, m) not in FUNCTION_IMPORTS_KEPT]
+        if rel in FUNCTION_IMPORTS_PENDING:
+            if not found:
+                stale.append(rel)
+            continue
+        bad += [f"{rel}:{n} imports {m} inside a function without saying which heavy "
+                "dependency it defers" for n, m in found]
+    assert not bad, bad
+    assert not stale, f"clean now, remove from FUNCTION_IMPORTS_PENDING: {stale}"
+
+
+# ------------------------------------------------------------------------------- short units
+
+MAX_FUNCTION_LINES = 100
+MAX_FILE_LINES = 400
+#: Files over a cap that their owners (issue 19, other branches) bring under it: the entries go
+#: as the branches merge; the test fails on an entry that is under both caps already.
+LONG_PENDING = {
+    "loop/closed_loop.py",  # ClosedLoop split into stages and initializers
+    "recording.py",  # RunRecorder split by responsibility
+    "cli.py",  # the CLI's commands
+    "scene/organ_mesh.py",  # load_organ_mesh (114 lines)
+}
+
+
+def _over_caps(path: Path) -> list[str]:
+    text = path.read_text()
+    out = []
+    n_lines = len(text.splitlines())
+    if n_lines > MAX_FILE_LINES:
+        out.append(f"{n_lines} lines")
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            n = node.end_lineno - node.lineno + 1
+            if n > MAX_FUNCTION_LINES:
+                out.append(f"{node.name} ({n} lines)")
+    return out
+
+
+def test_no_function_over_100_lines_and_no_file_over_400_lines_in_src():
+    long, stale = [], []
+    for f in sorted(SRC.rglob("*.py")):
+        rel = str(f.relative_to(SRC))
+        over = _over_caps(f)
+        if rel in LONG_PENDING:
+            if not over:
+                stale.append(rel)
+        elif over:
+            long.append(f"{rel}: {', '.join(over)}")
     assert not long, long
+    assert not stale, f"under the caps now, remove from LONG_PENDING: {stale}"
 
 
 def test_docs_and_docstrings_cite_only_files_inside_the_repository():

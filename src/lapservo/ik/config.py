@@ -86,7 +86,7 @@ class IKConfig:
                     f"IKConfig: key 'joint_range_override' [{name!r}] = {rng!r}: keys must be one of "
                     f"{JOINT_NAMES}, values (lo, hi) rad with lo < hi"
                 )
-        import qpsolvers
+        import qpsolvers  # deferred: qpsolvers loads its QP backends (mink's solvers)
 
         if self.solver not in qpsolvers.available_solvers:
             raise ConfigError(

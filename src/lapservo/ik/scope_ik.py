@@ -12,6 +12,7 @@ import numpy as np
 from lapservo.camera import R_MJ_CV, R_world_mj_from_cv, T_world_cam_from_mujoco
 from lapservo.geometry import make_T, se3_exp, se3_inv, se3_log
 from lapservo.ik.config import IKConfig
+from lapservo.ik.diagnose import diagnose
 from lapservo.ik.limits import (
     InsertionDepthLimit,
     JointAccelerationLimit,
@@ -351,27 +352,7 @@ class ScopeIK:
 
     def diagnose(self, q: np.ndarray) -> str:
         """Which limits ``q`` violates (joint ranges, insertion depth, keep-out), as text."""
-        self._update(q)
-        out = []
-        for i, name in enumerate(JOINT_NAMES):
-            if not self.q_lower[i] <= q[i] <= self.q_upper[i]:
-                out.append(
-                    f"{name} = {q[i]:.3f} rad outside [{self.q_lower[i]:.3f}, "
-                    f"{self.q_upper[i]:.3f}]"
-                )
-        d = self.depth_limit.depth(self.configuration)
-        lo, hi = self.cfg.insertion_range_m
-        if not lo <= d <= hi:
-            out.append(f"insertion depth {d * 1e3:.1f} mm outside [{lo * 1e3:.0f}, {hi * 1e3:.0f}]")
-        if self.keep_out_limit.regions:
-            dist = self.keep_out_limit.distances(self.configuration).min()
-            if dist < self.cfg.keep_out_margin_m:
-                out.append(
-                    f"scope {dist * 1e3:.1f} mm from a keep-out region (margin "
-                    f"{self.cfg.keep_out_margin_m * 1e3:.0f} mm)"
-                )
-        out.append(f"RCM error {self._rcm_error_now() * 1e3:.2f} mm")
-        return "; ".join(out)
+        return diagnose(self, q)
 
     def set_keep_out(self, regions: Sequence[Region]) -> None:
         """Replace the keep-out regions (world frame), e.g. each frame as the liver moves."""

@@ -9,10 +9,9 @@ chapter and ``DIR/results.json`` with everything plus the run times. ``--quick``
 from __future__ import annotations
 
 import argparse
+import importlib
 import time
 from pathlib import Path
-
-from lapservo.replicate._common import single_thread_blas, write_json
 
 CHAPTERS = ("ch2", "ch3", "ch4", "ch5")
 
@@ -22,7 +21,8 @@ def run(chapters: list[str], out_dir: Path, quick: bool = False) -> dict:
 
     Returns ``{chapter: {experiment: results}, "timing_s": {chapter: seconds}}``.
     """
-    import importlib
+    # deferred: matplotlib (lapservo.replicate._common), so that the package face stays light
+    from lapservo.replicate._common import single_thread_blas, write_json
 
     wanted: list[str] = []
     for c in chapters:

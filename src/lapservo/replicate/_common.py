@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ctypes
 import json
+import re
 from pathlib import Path
 
 import matplotlib
@@ -168,9 +170,6 @@ class single_thread_blas:
         self._lib = None
         self._prev = None
         try:
-            import ctypes
-            import re
-
             maps = Path("/proc/self/maps").read_text()
             for path in sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps))):
                 lib = ctypes.CDLL(path)

@@ -17,7 +17,6 @@ part pinned, on a straight and a circular path, weights 1 vs 1..5, with and with
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -29,13 +28,11 @@ from lapservo.control import (
     weighted_ls_correction_mesh,
 )
 from lapservo.features import point_interaction_matrices
-from lapservo.geometry import look_at, se3_exp, se3_log, triangle_areas_2d
+from lapservo.geometry import se3_exp, se3_log, triangle_areas_2d
 from lapservo.kinematic import (
     THESIS_F_PX,
     add_pixel_noise,
-    nearest_vertices,
     project_points,
-    region_displacement,
 )
 from lapservo.replicate._common import (
     draw_segments,
@@ -47,96 +44,27 @@ from lapservo.replicate._common import (
     savefig,
     write_json,
 )
-from lapservo.replicate.ch4 import grid_scene, hill_triangles
+from lapservo.replicate.ch5_scenes import (  # noqa: F401 - re-exported
+    LINEAR_MM,
+    LIVER_CIRCLE_R_M,
+    LIVER_HEIGHT_M,
+    LIVER_STRAIGHT_HALF_M,
+    NONLINEAR_MM,
+    NONLINEAR_VERTICES_OF_12226,
+    Scene5,
+    bump_scene,
+    circle_path,
+    front_facing,
+    liver_scene,
+    straight_path,
+)
 
 MAX_ITER = 100
 EPS_PX = 0.01
 RATE_HZ = 10.0
-#: Liver experiments (ours where the thesis is silent): camera 0.25 m above the liver centre
-#: looking along -z (posterior), straight path over 0.16 m of the transverse axis, circle of radius
-#: 0.08 m (the thesis's "R = 1" is in its mesh's unstated unit; we scale it to the liver).
-LIVER_HEIGHT_M = 0.25
-LIVER_STRAIGHT_HALF_M = 0.08
-LIVER_CIRCLE_R_M = 0.08
-#: Thesis 5.8.2: 6 mm "linear" and 22 mm "non-linear" (825 of 12,226 vertices) along z.
-LINEAR_MM = 6.0
-NONLINEAR_MM = 22.0
-NONLINEAR_VERTICES_OF_12226 = 825
 #: Image noise of the noisy runs (thesis: randn added to the image coordinates; we read it as
 #: sigma = 1 px).
 NOISE_PX = 1.0
-
-
-@dataclass
-class Scene5:
-    """A ch. 5 object: rest and deformed vertices (N, 3), faces (T, 3), a region of interest
-    (T,) bool (the hill top / the deformed liver part) and per-triangle deformation (T,) in m."""
-
-    name: str
-    V: np.ndarray
-    V_def: np.ndarray
-    F: np.ndarray
-    roi: np.ndarray
-    deformation_m: np.ndarray
-
-
-def bump_scene() -> Scene5:
-    V, V_def, F, _ = grid_scene()
-    d = np.linalg.norm(V_def - V, axis=1)[F].mean(axis=1)
-    return Scene5("bump", V, V_def, F, hill_triangles(V, F), d)
-
-
-def liver_scene(kind: str, n_vertices: int = 12226, seed: int = 0) -> Scene5:
-    """The liver with the thesis's "linear" (6 mm) or "non-linear" (22 mm) deformation along +z."""
-    from lapservo.scene.liver import generate_liver_mesh
-
-    mesh = generate_liver_mesh(n_vertices, seed=seed)
-    V, F = mesh.vertices, mesh.faces
-    sm = mesh.regions["superior_medial"]
-    pinned = mesh.regions["posterior_inferior"]
-    if kind == "linear":
-        V_def, factor = region_displacement(
-            V, sm, [0, 0, LINEAR_MM / 1000.0], pinned_ids=pinned, profile="uniform", blend_m=0.015
-        )
-    elif kind == "nonlinear":
-        count = max(10, round(NONLINEAR_VERTICES_OF_12226 * V.shape[0] / 12226))
-        ids = nearest_vertices(V, V[sm].mean(axis=0), count)
-        ids = np.setdiff1d(ids, pinned)
-        V_def, factor = region_displacement(
-            V, ids, [0, 0, NONLINEAR_MM / 1000.0], pinned_ids=pinned, profile="smooth"
-        )
-    else:
-        raise ValueError(f"liver deformation must be 'linear' or 'nonlinear', got {kind!r}")
-    d = np.linalg.norm(V_def - V, axis=1)[F].mean(axis=1)
-    return Scene5(f"liver_{kind}", V, V_def, F, d > 0.1 * d.max(), d)
-
-
-def straight_path(x_half_m: float, height_m: float, n: int) -> np.ndarray:
-    """(n, 4, 4) poses on x in [-x_half, x_half] at (y = 0, z = height), looking along -z."""
-    return np.array(
-        [
-            look_at(
-                np.array([x, 0.0, height_m]), np.array([x, 0.0, 0.0]), up=np.array([0.0, 1.0, 0.0])
-            )
-            for x in np.linspace(-x_half_m, x_half_m, n)
-        ]
-    )
-
-
-def circle_path(R_m: float, height_m: float, n: int) -> np.ndarray:
-    """(n, 4, 4) poses on the circle (R cos t, R sin t, height), t in [0, 2 pi), looking along -z."""
-    out = []
-    for t in np.linspace(0.0, 2 * np.pi, n, endpoint=False):
-        p = np.array([R_m * np.cos(t), R_m * np.sin(t), height_m])
-        out.append(look_at(p, p - np.array([0.0, 0.0, 1.0]), up=np.array([0.0, 1.0, 0.0])))
-    return np.array(out)
-
-
-def front_facing(V: np.ndarray, F: np.ndarray, cam_pos: np.ndarray) -> np.ndarray:
-    """(T,) bool: outward normal points towards the camera (back-face culling)."""
-    p = V[F]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    return np.einsum("ij,ij->i", n, cam_pos - p.mean(axis=1)) > 0
 
 
 def algorithm1(
@@ -161,7 +89,6 @@ def algorithm1(
     rng = np.random.default_rng(seed)
     V, F = scene.V, scene.F
     V_cur = scene.V_def if V_current is None else V_current
-    d = scene.deformation_m
     S = path.shape[0]
     out = {
         k: np.zeros(S)
@@ -187,56 +114,18 @@ def algorithm1(
         vis = front_facing(V, F, T_ref[:3, 3])
         xy0, Z0 = project_points(T_ref, V)
         L0 = point_interaction_matrices(xy0, Z0)
-        if weights == "uniform":
-            w = np.ones(F.shape[0])
-        elif weights == "roi4":
-            w = np.where(scene.roi, 4.0, 1.0)
-        elif weights == "graded":
-            w = 1.0 + 4.0 * d / max(float(d.max()), 1e-12)
-        elif weights == "a47":
-            xy_d, _ = project_points(T_ref, V_cur)
-            a0 = np.abs(triangle_areas_2d(xy0, F))
-            a = np.abs(triangle_areas_2d(xy_d, F))
-            w = combine_weights(thesis_weights(a, a0, area_scale=THESIS_F_PX**2), floor=1.0)
-        else:
-            raise ValueError(f"unknown weights {weights!r}: uniform, roi4, graded or a47")
-        w = np.where(vis, w, 0.0)
+        w = np.where(vis, _sample_weights(scene, weights, T_ref, xy0, V_cur), 0.0)
         used_v = np.zeros(V.shape[0], dtype=bool)
         used_v[F[vis].ravel()] = True
         roi_used = used_v & roi_v
-        T = T_ref.copy()
-        it = 0
-        conv = False
-        xy_true, _ = project_points(T, V_cur)
+        xy_true, _ = project_points(T_ref, V_cur)
         err0 = THESIS_F_PX * np.linalg.norm(xy_true - xy0, axis=1)
         out["err_before_px"][i] = err0[used_v].mean()
         out["roi_before_px"][i] = err0[roi_used].mean() if roi_used.any() else np.nan
-        while it < max_iter:
-            try:
-                xy, Z = project_points(T, V_cur)
-            except ValueError:  # the correction ran behind the object: keep gamma(s)
-                T, conv = T_ref.copy(), False
-                out["diverged"][i] = True
-                break
-            xy = add_pixel_noise(xy, sigma_px, THESIS_F_PX, rng)
-            if jacobian == "reference":
-                L = L0
-            else:
-                L = point_interaction_matrices(xy, Z)
-                if jacobian == "mean":
-                    L = 0.5 * (L + L0)
-            corr = weighted_ls_correction_mesh(L, xy - xy0, F, w)
-            n_solves += 1
-            T = T @ se3_exp(corr.dc)
-            it += 1
-            if not np.isfinite(T).all() or np.linalg.norm(T[:3, 3] - T_ref[:3, 3]) > 1e3:
-                T, conv = T_ref.copy(), False
-                out["diverged"][i] = True
-                break
-            step = THESIS_F_PX * np.sqrt(np.mean(np.sum((L[used_v] @ corr.dc) ** 2, axis=1)))
-            if step < eps_px:
-                conv = True
-                break
+        T, it, conv, out["diverged"][i] = _servo_sample(
+            T_ref, V_cur, F, xy0, L0, w, used_v, rng, sigma_px, max_iter, eps_px, jacobian
+        )
+        n_solves += it
         xy_true, _ = project_points(T, V_cur)
         err1 = THESIS_F_PX * np.linalg.norm(xy_true - xy0, axis=1)
         out["err_after_px"][i] = err1[used_v].mean()
@@ -253,6 +142,67 @@ def algorithm1(
     out["solves_per_s"] = n_solves / max(elapsed, 1e-9)
     out["samples_per_s"] = S / max(elapsed, 1e-9)
     return out
+
+
+def _sample_weights(
+    scene: Scene5, weights: str, T_ref: np.ndarray, xy0: np.ndarray, V_cur: np.ndarray
+) -> np.ndarray:
+    """(T,) triangle weights of one sample (see :func:`algorithm1`), before visibility."""
+    F, d = scene.F, scene.deformation_m
+    if weights == "uniform":
+        return np.ones(F.shape[0])
+    if weights == "roi4":
+        return np.where(scene.roi, 4.0, 1.0)
+    if weights == "graded":
+        return 1.0 + 4.0 * d / max(float(d.max()), 1e-12)
+    if weights == "a47":
+        xy_d, _ = project_points(T_ref, V_cur)
+        a0 = np.abs(triangle_areas_2d(xy0, F))
+        a = np.abs(triangle_areas_2d(xy_d, F))
+        return combine_weights(thesis_weights(a, a0, area_scale=THESIS_F_PX**2), floor=1.0)
+    raise ValueError(f"unknown weights {weights!r}: uniform, roi4, graded or a47")
+
+
+def _servo_sample(
+    T_ref: np.ndarray,
+    V_cur: np.ndarray,
+    F: np.ndarray,
+    xy0: np.ndarray,
+    L0: np.ndarray,
+    w: np.ndarray,
+    used_v: np.ndarray,
+    rng: np.random.Generator,
+    sigma_px: float,
+    max_iter: int,
+    eps_px: float,
+    jacobian: str,
+) -> tuple[np.ndarray, int, bool, bool]:
+    """The servo loop of one sample from gamma(s) = ``T_ref`` (4, 4): weighted LS corrections
+    until the weighted image moves by less than ``eps_px``. Returns the corrected pose, the
+    iterations (= LS solves), converged, diverged (then the pose is ``T_ref``)."""
+    T = T_ref.copy()
+    it = 0
+    while it < max_iter:
+        try:
+            xy, Z = project_points(T, V_cur)
+        except ValueError:  # the correction ran behind the object: keep gamma(s)
+            return T_ref.copy(), it, False, True
+        xy = add_pixel_noise(xy, sigma_px, THESIS_F_PX, rng)
+        if jacobian == "reference":
+            L = L0
+        else:
+            L = point_interaction_matrices(xy, Z)
+            if jacobian == "mean":
+                L = 0.5 * (L + L0)
+        corr = weighted_ls_correction_mesh(L, xy - xy0, F, w)
+        T = T @ se3_exp(corr.dc)
+        it += 1
+        if not np.isfinite(T).all() or np.linalg.norm(T[:3, 3] - T_ref[:3, 3]) > 1e3:
+            return T_ref.copy(), it, False, True
+        step = THESIS_F_PX * np.sqrt(np.mean(np.sum((L[used_v] @ corr.dc) ** 2, axis=1)))
+        if step < eps_px:
+            return T, it, True, False
+    return T, it, False, False
 
 
 def _summary(r: dict) -> dict:

@@ -54,7 +54,7 @@ def R_scope_cv(scope_type: str) -> np.ndarray:
 
 def mat_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) -> unit quaternion (w, x, y, z) with w >= 0 (MuJoCo's order)."""
-    import mujoco
+    import mujoco  # deferred: MuJoCo (arm_config reads SCOPE_TYPES here without the simulator)
 
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.asarray(R, dtype=float).reshape(9))
@@ -81,7 +81,7 @@ def build_laparoscope(
         fovy_deg: vertical field of view of the tip camera (deg).
         tip_light: add a spot light at the tip shining along the optical axis.
     """
-    from dm_control import mjcf
+    from dm_control import mjcf  # deferred: dm_control (SCOPE_TYPES is read without it)
 
     root = mjcf.from_path(str(LAPAROSCOPE_XML))
     L, r, h = float(shaft_length_m), float(shaft_diameter_m) / 2.0, float(head_length_m)

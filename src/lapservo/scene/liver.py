@@ -108,7 +108,7 @@ class VertexNormals:
     the time at 24k faces (tests/scene/test_liver.py). For a mesh whose faces do not change."""
 
     def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
-        from scipy.sparse import csr_matrix
+        from scipy.sparse import csr_matrix  # deferred: scipy.sparse (~0.1 s to import)
 
         F = np.asarray(faces, dtype=np.int64)
         self.n_faces = len(F)

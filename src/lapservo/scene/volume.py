@@ -7,6 +7,8 @@ checks of :mod:`lapservo.scene.organ_mesh` (what the soft-body build needs).
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 #: MuJoCo's test for keeping a ``flexcomp type="mesh" dim="3"`` tetrahedron (triangle + origin):
@@ -149,7 +151,7 @@ def segment_hits(
     segment is tested only against the faces near it (a k-d tree of points sampled on the faces,
     at 0.4 of the median longest edge), so the cost is about S x (faces within reach), not S x F.
     """
-    from scipy.spatial import cKDTree
+    from scipy.spatial import cKDTree  # deferred: scipy.spatial (~0.3 s to import)
 
     V = np.asarray(vertices, float)
     F = np.asarray(faces, np.int64)
@@ -285,8 +287,6 @@ def occupied_cells(vertices: np.ndarray, faces: np.ndarray, cellcount) -> np.nda
     """(cx, cy, cz) bool: cells holding part of the organ (MuJoCo's rule for a dim 2 volume flex:
     cells a face's bounding box touches, plus cells enclosed by those; the rest are empty, their
     nodes carry nothing)."""
-    from collections import deque
-
     V = np.asarray(vertices, float)
     F = np.asarray(faces, np.int64)
     cc = np.asarray(cellcount, int)

@@ -28,6 +28,7 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
@@ -43,15 +44,13 @@ class ImageFrame:
 
 def _main() -> None:  # pragma: no cover - runs in the child process
     """The child: ``python -c "..._main()" FD CV_THREADS``, FD its end of the socket pair."""
-    from multiprocessing.connection import Connection
-
     _serve(Connection(int(sys.argv[1])), int(sys.argv[2]))
 
 
 def _serve(conn, cv_threads: int) -> None:  # pragma: no cover - runs in the child process
     """The child's loop: load / update / close messages from the loop's process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    import cv2
+    import cv2  # deferred: OpenCV, loaded in the child process only once it serves
 
     cv2.setNumThreads(cv_threads)
     tracker = None
@@ -112,9 +111,7 @@ class TrackerProcess:
     """A child process that runs one tracker; see the module docstring."""
 
     def __init__(self) -> None:
-        from multiprocessing.connection import Connection
-
-        import cv2
+        import cv2  # deferred: OpenCV (its thread count for the child; this module stays light)
 
         # A fresh interpreter (not multiprocessing's spawn, which re-runs the user's __main__),
         # with this one's import path; one socket pair for the messages.

@@ -14,6 +14,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from lapservo.scene.ground_truth import project_vertices
 from lapservo.scene.liver import vertex_normals
 from lapservo.tracking.oracle import surface_points
 
@@ -84,8 +85,6 @@ def select_vertices(
     Returns:
         ``(vertex_ids (n,), uv0_px (n, 2))`` with n <= count, in sampling order.
     """
-    from lapservo.scene.ground_truth import project_vertices
-
     V = np.asarray(vertices_world, dtype=float)
     F = np.asarray(faces, dtype=np.int64)
     if V.ndim != 2 or V.shape[1] != 3:

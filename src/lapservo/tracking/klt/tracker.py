@@ -13,6 +13,7 @@ from lapservo.tracking.base import TrackResult, check_registration, frame_rgb
 from lapservo.tracking.klt.coherence import Coherence, NeighbourModel, coherence_check
 from lapservo.tracking.klt.config import KLTConfig
 from lapservo.tracking.klt.diagnostics import KLTDiagnostics
+from lapservo.tracking.klt.flow import lk_previous
 from lapservo.tracking.klt.geometry import (
     apply_homography,
     homography_area_ratio,
@@ -22,7 +23,6 @@ from lapservo.tracking.klt.image import (
     in_image,
     inside_fraction,
     ncc,
-    roi_around,
     sample_patches,
     to_gray,
 )
@@ -377,41 +377,10 @@ class KLTTracker:
 
     # --- helpers ----------------------------------------------------------------------------
     def _lk_previous(self, gray: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Pyramidal LK previous -> current of the valid vertices, from a constant-velocity
-        start (last frame's image motion, repeated). Returns positions (N, 2) (NaN where not
-        tracked) and ok (N,)."""
-        cfg = self.config
-        n = self._ids.size
-        p = np.full((n, 2), np.nan)
-        ok = np.zeros(n, bool)
-        iv = np.flatnonzero(self._valid)
-        if iv.size == 0:
-            return p, ok
-        p0 = self._uv[iv]
-        p_init = p0 + self._vel[iv]
-        # Only the window the tracks can reach: the pyramids are built over what LK is given.
-        # The margin covers the LK basin (window at the top level) and the pyramid filters.
-        scale = 2**cfg.max_level
-        h, w = gray.shape
-        u0, v0, u1, v1 = roi_around(
-            np.concatenate([p0, p_init]), (cfg.ff_win_px + 4) * scale, w, h, align=scale
+        """Pyramidal LK previous -> current of the valid vertices (:func:`.flow.lk_previous`)."""
+        return lk_previous(
+            self._prev_gray, gray, self._uv, self._vel, self._valid, self.config, self._criteria
         )
-        o = np.array([u0, v0], np.float32)
-        p1, st, _ = cv2.calcOpticalFlowPyrLK(
-            self._prev_gray[v0:v1, u0:u1],
-            gray[v0:v1, u0:u1],
-            (p0 - o).astype(np.float32).reshape(-1, 1, 2),
-            (p_init - o).astype(np.float32).reshape(-1, 1, 2),
-            winSize=(cfg.ff_win_px, cfg.ff_win_px),
-            maxLevel=cfg.max_level,
-            criteria=self._criteria,
-            flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-        )
-        p1 = p1.reshape(-1, 2).astype(float) + o
-        good = (st.ravel() == 1) & np.isfinite(p1).all(axis=1)
-        p[iv[good]] = p1[good]
-        ok[iv[good]] = True
-        return p, ok
 
     def _in_image(self, uv: np.ndarray) -> np.ndarray:
         h, w = self._hw
