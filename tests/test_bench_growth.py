@@ -53,6 +53,7 @@ def test_slopes(bg):
     assert math.isnan(bg.local_slopes([1.0, 1.0], [1.0, 2.0])[0])
 
 
+@pytest.mark.slow
 def test_tiny_resolution_sweep(bg, tmp_path):
     pts = bg.make_points(sweeps=("resolution",), resolutions=("320x240", "960x720"),
                          decoupled=False)

@@ -27,6 +27,7 @@ def test_example_free_camera():
     assert "full_column" in out
 
 
+@pytest.mark.slow
 def test_example_run_writes_recording_and_metrics(tmp_path):
     run([str(ROOT / "scripts/example_run.py"), "--seconds", "0.5", "--out", str(tmp_path)], ROOT)
     m = json.loads((tmp_path / "metrics.json").read_text())
@@ -57,6 +58,7 @@ def test_every_script_has_a_help(name):
     run([str(ROOT / "scripts" / name), "--help"], ROOT)
 
 
+@pytest.mark.slow
 def test_custom_controller_and_tracker_through_the_api_and_the_cli(tmp_path):
     """A controller and a tracker written outside the package run with no change to lapservo:
     as objects through the Python API, and as import paths from the CLI (run from scripts/)."""
@@ -79,6 +81,7 @@ def test_custom_controller_and_tracker_through_the_api_and_the_cli(tmp_path):
     assert m["tracker_error_px"]["mean"] < 2.0 and m["roi_view_error_px"]["mean"] < 8.0
 
 
+@pytest.mark.slow
 def test_cli_refuses_bad_options_and_values(tmp_path):
     def cli(*args):
         return subprocess.run([sys.executable, "-m", "lapservo.cli", *args], cwd=tmp_path,
@@ -100,6 +103,7 @@ def test_cli_refuses_bad_options_and_values(tmp_path):
     assert p.returncode == 0 and p.stdout.startswith("lapservo ")
 
 
+@pytest.mark.slow
 def test_soak_handful_of_faulty_episodes(tmp_path):
     """CI's handful of the soak: faults drawn across scenes and controllers, no crash, no NaN,
     RCM < 1 mm, every episode that went badly flagged."""

@@ -277,3 +277,15 @@ def test_docs_and_docstrings_cite_only_files_inside_the_repository():
              *(root / "scripts").glob("*.py")]
     bad = [str(f.relative_to(root)) for f in files if "../shared" in f.read_text()]
     assert not bad, bad
+
+
+def test_ci_runs_the_readmes_test_command_with_every_test():
+    root = SRC.parents[1]
+    readme = (root / "README.md").read_text()
+    ci = (root / ".ci" / "run").read_text()
+    setup = next(line for line in readme.splitlines() if 'pip install -e ".[dev]"' in line)
+    want = setup.split("-m pytest", 1)[1].strip()
+    got = [line.split("-m pytest", 1)[1].strip() for line in ci.splitlines()
+           if line.startswith(".venv/bin/python -m pytest")]
+    assert got == [want], (got, want)
+    assert "not slow" not in want  # the fast tier is for the edit-test loop, not for CI

@@ -7,6 +7,7 @@ import pytest
 from lapservo.replicate import main, run
 
 
+@pytest.mark.slow
 def test_main_writes_results_and_figures(tmp_path):
     assert main(["ch3", "--out", str(tmp_path), "--quick"]) == 0
     res = json.loads((tmp_path / "results.json").read_text())

@@ -188,6 +188,7 @@ def test_from_mapping_rejects_unknown_keys_with_location():
     assert ArmConfig.from_mapping({"scope_type": "0deg"}).scope_type == "0deg"
 
 
+@pytest.mark.slow
 def test_unreachable_home_is_a_clear_error():
     with pytest.raises(ValueError, match="home_trocar_m"):
         arm_mod.home_qpos(ArmConfig(home_trocar_m=(2.0, 0.0, 0.3)))

@@ -100,6 +100,7 @@ def test_a_thin_organ_at_a_coarse_step_is_refused_with_what_works(organ_files):
     assert np.abs(sc.data.qvel).max() < 1e-3  # at rest: an unstable mode would be at m/s
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SHAPES))
 def test_closed_loop_tracks_a_concave_organ(name, organ_files):
     from lapservo.loop import run_closed_loop

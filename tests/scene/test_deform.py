@@ -81,6 +81,7 @@ def test_region_force_pushes_the_region_along_the_force():
     assert abs(d[left, 2].mean()) > 3 * abs(d[right, 2].mean())
 
 
+@pytest.mark.slow
 def test_combined_30_s_no_nan_no_warnings():
     sc = build_scene(SCENES / "combined.toml")
     cfg = load_scene_config(SCENES / "combined.toml")

@@ -42,6 +42,7 @@ def test_texture_deterministic_and_trackable():
         make_liver_texture(10)
 
 
+@pytest.mark.slow
 def test_thesis_scale_12k_liver_builds_and_steps():
     from lapservo.config import ArmSection, LiverSection, SceneConfig
     from lapservo.scene import build_scene

@@ -32,6 +32,7 @@ def _displace_nodes(sc, seed=1):
     mujoco.mj_forward(sc.model, sc.data)
 
 
+@pytest.mark.slow
 def test_thesis_scene_sizes(scenes):
     full, dec = scenes
     assert dec.liver.n_vertices == full.liver.n_vertices == 12226
@@ -55,6 +56,7 @@ def test_trilinear_weights_reproduce_points_and_sum_to_one():
     np.testing.assert_allclose(np.einsum("ij,ijk->ik", w, nodes[ids]), P, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_surface_follows_the_same_field_as_the_full_flex(scenes):
     """Same node positions -> the same 12,226 vertices as MuJoCo's own flex interpolation."""
     full, dec = scenes
@@ -83,6 +85,7 @@ def test_surface_follows_the_same_field_as_the_full_flex(scenes):
         sc.reset()
 
 
+@pytest.mark.slow
 def test_deformation_is_the_full_soft_bodys(scenes):
     """Breathing, then the retraction of the superior medial region (scenes/thesis_liver.toml,
     arm at home): the decoupled soft body moves the ROI like the one built on all vertices."""
@@ -123,6 +126,7 @@ def test_physics_vertices_is_checked(tmp_path):
         load_config(scene_path("thesis_liver"), [f"liver.source={str(mesh)!r}".replace("'", '"')])
 
 
+@pytest.mark.slow
 def test_closed_loop_on_the_thesis_liver_with_recording(tmp_path):
     """KLT on the rendered 12,226-vertex surface, the thesis controller, mink IK through the
     trocar, the Rerun recording with the full mesh, its texture and normals."""

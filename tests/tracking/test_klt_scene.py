@@ -82,6 +82,7 @@ def test_instrument_occlusion_flags_then_recovers(static_run):
     assert err_back.max() < 0.5
 
 
+@pytest.mark.slow
 def test_breathing_and_moving_camera_within_goals():
     run = SceneRun(breathing=True, circle_m=0.01, circle_s=8.0)
     _, _, _, klt, oracle, _ = _register(run)
@@ -151,6 +152,7 @@ def _score(dimple, cfg):
     return np.concatenate(errs), n_vis_valid / n_vis, n_hidden, hidden_valid
 
 
+@pytest.mark.slow
 def test_retraction_dimple_at_640x480_stays_tracked_and_accurate(dimple_640):
     err, valid, n_hidden, hidden_valid = _score(dimple_640, KLTConfig())
     # The hardest 2 s of the benchmark (the whole 20 s run reaches >= 97 %): in the dimple the

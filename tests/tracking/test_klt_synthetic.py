@@ -83,6 +83,7 @@ def test_same_input_gives_the_same_output(tex, grid):
         assert np.array_equal(a.confidence, b.confidence)
 
 
+@pytest.mark.slow
 def test_no_drift_over_a_long_run(tex, grid):
     """Periodic motion for 20 s at 30 Hz: the error at the end is as small as at the start."""
     pts, faces = grid
