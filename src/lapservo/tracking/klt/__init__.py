@@ -29,7 +29,8 @@ docs/tracking.md has the details):
 Units: pixels; images are the (H, W, 3) uint8 RGB of :class:`lapservo.render.Frame`.
 
 Modules: :mod:`.config` (:class:`KLTConfig`), :mod:`.image` (grey, patches, NCC), :mod:`.geometry`
-(homographies), :mod:`.templates` (the template bank), :mod:`.lk` (LK solvers),
+(homographies), :mod:`.templates` (the template bank), :mod:`.lk` (LK solvers; the numpy steps
+in :mod:`.lk_numpy`, the affine re-fit in :mod:`.lk_affine`), :mod:`.flow` (frame to frame),
 :mod:`.reference` (matching against the reference appearance), :mod:`.coherence` (local affine
 maps: prediction and coherence), :mod:`.diagnostics` (:class:`KLTDiagnostics`),
 :mod:`.tracker` (:class:`KLTTracker`).
