@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from lapservo.scene.arm import JOINT_NAMES
+from lapservo.scene.arm_config import JOINT_NAMES
 from lapservo.schema import ConfigError, check_fields, param
 from lapservo.trocar import ScopeSpeedCaps
 
@@ -86,7 +86,7 @@ class IKConfig:
                     f"IKConfig: key 'joint_range_override' [{name!r}] = {rng!r}: keys must be one of "
                     f"{JOINT_NAMES}, values (lo, hi) rad with lo < hi"
                 )
-        import qpsolvers
+        import qpsolvers  # deferred: qpsolvers loads its QP backends (mink's solvers)
 
         if self.solver not in qpsolvers.available_solvers:
             raise ConfigError(
