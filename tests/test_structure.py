@@ -19,7 +19,7 @@ MATH = ["camera.py", "geometry.py", "features", "control", "trajectory.py", "tro
 SCENE = ["scene", "render.py", "tracking", "ik"]
 LOOP = ["loop", "recording.py", "metrics.py", "summary.py", "provenance.py"]
 #: The configuration tree's own modules: read without the simulator, the tracker or the loop.
-CONFIG = ["config.py", "config_toml.py", "scenario.py", "run_config.py"]
+CONFIG = ["config.py", "config_toml.py", "scenario.py", "run_config.py", "occluder_config.py"]
 #: What the configuration layer may import from lapservo: the schema and errors, the pure math,
 #: the other sections' config modules and the scene's name-only modules.
 CONFIG_ALLOWED = ["lapservo.schema", "lapservo.errors", "lapservo.plugins", "lapservo.camera",
@@ -27,7 +27,8 @@ CONFIG_ALLOWED = ["lapservo.schema", "lapservo.errors", "lapservo.plugins", "lap
                   "lapservo.config", "lapservo.config_toml", "lapservo.scenario",
                   "lapservo.run_config", "lapservo.control.config", "lapservo.ik.config",
                   "lapservo.tracking.config", "lapservo.scene.arm_config",
-                  "lapservo.scene.regions"]
+                  "lapservo.scene.regions", "lapservo.occluder_config",
+                  "lapservo.estimation.config"]
 #: Heavy dependencies: importing one at module level makes a light module heavy.
 HEAVY = ["cv2", "mujoco", "rerun", "dm_control", "mink", "trimesh", "matplotlib", "ray",
          "scipy", "gymnasium", "networkx", "fast_simplification", "qpsolvers"]
@@ -179,8 +180,8 @@ DEFERRED = re.compile(r"ray|opencv|cv2|mujoco|matplotlib|rerun|dm_control|mink|t
 #: cleaned yet: entries go as their branches merge (the test fails on a stale entry).
 FUNCTION_IMPORTS_PENDING = {
     "cli.py", "env/__init__.py", "env/registration.py", "env/view_hold.py",
-    "loop/closed_loop.py", "loop/observers.py", "loop/plan.py", "loop/subset.py", "metrics.py",
-    "plugins.py", "recording.py", "scenario.py", "scene/deform.py", "scene/organ_mesh.py",
+    "loop/closed_loop.py", "loop/observers.py", "loop/plan.py", "loop/subset.py",
+    "plugins.py", "recording.py", "scenario.py", "scene/deform.py",
     "summary.py", "sweep/report.py", "sweep/runner.py", "sweep/spec.py", "tracking/oracle.py",
     "tracking/registry.py",
 }
@@ -188,6 +189,10 @@ FUNCTION_IMPORTS_PENDING = {
 FUNCTION_IMPORTS_KEPT = {
     # an import cycle: control/controllers.py (the registry) imports ControllerConfig from here
     ("control/config.py", "lapservo.control.controllers"),
+    # the same between the estimator's config (it checks names) and its registry
+    ("estimation/config.py", "lapservo.estimation.registry"),
+    ("estimation/config.py", "lapservo.plugins"),
+    ("estimation/registry.py", "lapservo.estimation.config"),
     # stability_number is being edited on another branch (scipy.sparse: comment it there)
     ("scene/liver_flex.py", "scipy.sparse"),
     ("scene/liver_flex.py", "scipy.sparse.linalg"),

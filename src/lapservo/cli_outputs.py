@@ -10,6 +10,7 @@ import shutil
 import traceback
 from pathlib import Path
 
+from lapservo.config import config_to_dict
 from lapservo.errors import InputError, OutputFolderError
 from lapservo.metrics import RESERVE_NAME, atomic_write_text, read_metrics, release_space
 
@@ -100,8 +101,6 @@ def write_traceback(out: Path, exc: BaseException) -> bool:
 def write_failure(out: Path, cfg, exc: BaseException) -> None:
     """A run that failed before its first frame: metrics.json says so (status failed, the
     error, no frame), the traceback beside it."""
-    from lapservo.config import config_to_dict
-
     doc = {"scene": cfg.name, "status": "failed", "completed": False,
            "error": f"{type(exc).__name__}: {exc}", "signal": None, "warnings": [],
            "frames": 0, "config": config_to_dict(cfg)}

@@ -25,6 +25,7 @@ from lapservo.cli_outputs import (
 from lapservo.errors import InputError
 from lapservo.faults import fault_point
 from lapservo.metrics import release_space, reserve_space
+from lapservo.scenario import seed_note
 
 #: The default demo, embedded (no file needed): breathing plus the thesis's 22 mm retraction of
 #: the superior medial region, a circular survey, the thesis controller, KLT tracking.
@@ -170,8 +171,6 @@ def cmd_run(ns) -> int:
     out = ns.out or Path("runs") / cfg.name
     check_out_dir(out, ns.overwrite)
     if ns.seed is not None:
-        from lapservo.scenario import seed_note
-
         note = seed_note(cfg)
         if note:
             print(f"lapservo: {note}", file=sys.stderr)

@@ -14,7 +14,7 @@ FORBIDDEN = ("mujoco", "dm_control", "mink", "rerun", "lapservo.scene", "lapserv
              "lapservo.scenario", "lapservo.ik", "lapservo.kinematic", "lapservo.replicate")
 #: What it may import: the standard library, numpy, scipy and lapservo's pure-math modules.
 ALLOWED_THIRD_PARTY = ("numpy", "scipy")
-ALLOWED_LAPSERVO = ("lapservo.camera", "lapservo.geometry", "lapservo.errors", "lapservo.plugins",
+ALLOWED_LAPSERVO = ("lapservo._lazy", "lapservo.camera", "lapservo.geometry", "lapservo.errors", "lapservo.plugins",
                     "lapservo.schema", "lapservo.estimation")
 
 

@@ -8,39 +8,17 @@ optionally the depth image), never the simulator's state; it imports nothing of 
 loop or the renderer (tests/estimation/test_structure.py).
 """
 
-from lapservo.estimation.base import (
-    Estimator,
-    EstimatorInput,
-    RestSurface,
-    SurfaceEstimate,
-    check_estimate,
-)
-from lapservo.estimation.config import (
-    BUILTIN_ESTIMATORS,
-    DeformConfig,
-    EstimatorConfig,
-    RestConfig,
-    RigidConfig,
-)
-from lapservo.estimation.deform import DeformDepthEstimator, DeformEstimator
-from lapservo.estimation.registry import ESTIMATORS, make_estimator
-from lapservo.estimation.rest import RestEstimator, RigidEstimator
+from __future__ import annotations
 
-__all__ = [
-    "BUILTIN_ESTIMATORS",
-    "ESTIMATORS",
-    "DeformConfig",
-    "DeformDepthEstimator",
-    "DeformEstimator",
-    "Estimator",
-    "EstimatorConfig",
-    "EstimatorInput",
-    "RestConfig",
-    "RestEstimator",
-    "RestSurface",
-    "RigidConfig",
-    "RigidEstimator",
-    "SurfaceEstimate",
-    "check_estimate",
-    "make_estimator",
-]
+from lapservo._lazy import attach
+
+# lazy (PEP 562): the configs load without SciPy; the estimators load it
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.estimation.base": ["Estimator", "EstimatorInput", "RestSurface",
+                                 "SurfaceEstimate", "check_estimate"],
+    "lapservo.estimation.config": ["BUILTIN_ESTIMATORS", "DeformConfig", "EstimatorConfig",
+                                   "RestConfig", "RigidConfig"],
+    "lapservo.estimation.deform": ["DeformDepthEstimator", "DeformEstimator"],  # SciPy
+    "lapservo.estimation.registry": ["ESTIMATORS", "make_estimator"],
+    "lapservo.estimation.rest": ["RestEstimator", "RigidEstimator"],  # SciPy
+})

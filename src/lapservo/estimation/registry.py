@@ -17,8 +17,9 @@ ESTIMATORS = Registry("estimator")
 
 
 def _register_builtins() -> None:
+    # the estimators need scipy: registered when the registry is first imported
     from lapservo.estimation.deform import DeformDepthEstimator, DeformEstimator
-    from lapservo.estimation.rest import RestEstimator, RigidEstimator
+    from lapservo.estimation.rest import RestEstimator, RigidEstimator  # scipy
 
     for cls in (RestEstimator, RigidEstimator, DeformEstimator, DeformDepthEstimator):
         ESTIMATORS.add(cls.name, lambda section, _cls=cls, **ctx: _cls.from_config(section, **ctx))

@@ -55,6 +55,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from lapservo.config import LiverSection, PhysicsSection
 from lapservo.errors import SoftBodyError  # noqa: F401 - re-exported here
 from lapservo.scene import volume
 from lapservo.scene.liver import LiverMesh, generate_liver_mesh
@@ -320,8 +321,6 @@ def stability_advice(S: float, w: float, params: FlexParams, timestep_s: float) 
     """The settings that would each bring the stability number to 80 % of the limit, only those
     that reach it within their allowed ranges (each bound rounded down, so it passes as
     printed), and always the cell count."""
-    from lapservo.config import LiverSection, PhysicsSection  # scene -> config, not at import
-
     lam, beta, dt = w * w, params.damping, timestep_s
     target = 0.8 * STABILITY_LIMIT
     ways = []

@@ -133,7 +133,7 @@ def decimate(mesh: trimesh.Trimesh, target_faces: int) -> trimesh.Trimesh:
     Raises ImportError naming the package when it is missing (it is a declared dependency).
     """
     try:
-        import fast_simplification  # deferred: only a mesh over the face budget needs it
+        import fast_simplification  # deferred (fast_simplification): only a mesh over budget
     except ImportError as e:  # declared in pyproject.toml; a broken install
         raise ImportError(
             "decimating an organ mesh needs the fast-simplification package "
@@ -278,7 +278,7 @@ def remesh(V: np.ndarray, F: np.ndarray, target_faces: int, voxels: int = REMESH
            sigma_vox: float = REMESH_SIGMA_VOX) -> Remeshed:
     """The voxel re-wrap of the surface (V, F), decimated to about ``target_faces`` (module
     docstring). Raises ValueError when nothing is inside (an open or inside-out surface)."""
-    from scipy.ndimage import binary_closing, binary_opening, gaussian_filter  # deferred: heavy
+    from scipy.ndimage import binary_closing, binary_opening, gaussian_filter  # scipy: deferred
     from skimage.measure import marching_cubes  # deferred: scikit-image, only for a repair
 
     V = np.asarray(V, float)

@@ -9,6 +9,7 @@ the home view) at each step, and parks the body out of the abdomen outside its s
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from lapservo.occluder_config import OccluderItem
@@ -96,8 +97,6 @@ class Occluder:
 def make_occluders(model, cfg, T_world_cam_home: np.ndarray, camera_name: str) -> list[Occluder]:
     """The :class:`Occluder` drivers of ``cfg.occluders`` on a compiled ``model`` (the camera's
     field of view at the render size gives the path's scale)."""
-    import mujoco  # deferred: the scene layer's heavy dependency
-
     if not cfg.occluders:
         return []
     cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name)
