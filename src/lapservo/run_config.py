@@ -76,6 +76,13 @@ class RunSection:
         "pipeline at that latency: the same numbers, bit for bit) and an image-only tracker "
         "(klt); docs/benchmarks.md, 'Pipelined tracking'",
     )
+    max_reset_attempts: int = param(
+        1,
+        range=(1, 1000),
+        doc="scenario draws a reset tries when a draw cannot be applied (an unreachable start "
+        "pose or plan, a stiffness the step cannot integrate); each retry draws the seed's "
+        "next scenario; 1: the first failure is the reset's error",
+    )
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,11 @@ not, so adding a range to a file does not change the values drawn for the other 
 seed gives the same scenario to the last bit, different seeds different ones.
 
 :func:`apply` writes the config-level values into a copy of the configuration tree;
-:meth:`lapservo.loop.ClosedLoop.reset` applies all of them (drivers, stiffness, tracker noise,
-start pose, plan) to the built model without rebuilding it. Pure Python + numpy.
+:meth:`lapservo.loop.ClosedLoop.reset` applies all of them to the built model without rebuilding
+it, through one episode initializer per concern (drivers, stiffness, tracker noise, plan, start
+pose; :mod:`lapservo.loop.initializers`). A new randomized parameter is a range here (its
+:class:`Scenario` field of the same name, and a line in :func:`apply` when it is a config key)
+and an initializer that reads it. Pure Python + numpy.
 """
 
 from __future__ import annotations
@@ -197,50 +200,49 @@ def scenario_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng([SCENARIO_STREAM, int(seed)])
 
 
-def draw(section: RandomizeSection, cfg: Any, rng: np.random.Generator | int) -> Scenario:
+#: ``[randomize]`` keys drawn into a :class:`Scenario` field of another name.
+_INTO = {"retraction_probability": "retraction", "retraction_regions": "retraction_region",
+         "plan_kinds": "plan_kind"}
+#: Keys drawn as one of a list of choices (the others: a chance for ``*_probability``, else a
+#: uniform number in the range).
+_CHOICES = ("retraction_regions", "plan_kinds")
+
+
+def drawn_keys() -> dict[str, str]:
+    """``[randomize]`` key -> the :class:`Scenario` field it draws, in the order of the draw."""
+    return {f.name: _INTO.get(f.name, f.name) for f in dataclasses.fields(RandomizeSection)
+            if f.name != "enabled"}
+
+
+#: The Scenario fields drawn per episode (all but ``seed``): each has exactly one reader among
+#: the loop's episode initializers (:mod:`lapservo.loop.initializers`).
+DRAWN_FIELDS = tuple(drawn_keys().values())
+
+
+def draw(section: RandomizeSection, cfg: Any, rng: np.random.Generator | int,
+         attempt: int = 0) -> Scenario:
     """One scenario from the section's ranges. ``rng``: a Generator, or an episode seed (then
-    :func:`scenario_rng`). Every key takes one uniform number, in the order of the fields."""
+    :func:`scenario_rng`; ``attempt`` > 0: the seed's attempt-th other draw, for a reset that
+    retries). Every key takes one uniform number, in the order of the fields."""
     check_randomize(section, cfg)
     if isinstance(rng, np.random.Generator):
         seed, g = None, rng
     else:
         seed = int(rng)
-        g = scenario_rng(seed)
-    r = section
-
-    def uniform(rng_: tuple | None) -> float | None:
-        u = float(g.random())
-        return None if rng_ is None else float(rng_[0] + u * (rng_[1] - rng_[0]))
-
-    def choice(options: tuple | None) -> str | None:
-        u = float(g.random())
-        return None if options is None else options[min(int(u * len(options)), len(options) - 1)]
-
-    def chance(p: float | None) -> bool | None:
-        u = float(g.random())
-        return None if p is None else bool(u < p)
-
-    return Scenario(
-        seed=seed,
-        breathing_amplitude_m=uniform(r.breathing_amplitude_m),
-        breathing_rate_hz=uniform(r.breathing_rate_hz),
-        breathing_phase=uniform(r.breathing_phase),
-        retraction=chance(r.retraction_probability),
-        retraction_start_s=uniform(r.retraction_start_s),
-        retraction_depth_m=uniform(r.retraction_depth_m),
-        retraction_region=choice(r.retraction_regions),
-        force_scale=uniform(r.force_scale),
-        liver_young_pa=uniform(r.liver_young_pa),
-        tracker_pixel_noise_px=uniform(r.tracker_pixel_noise_px),
-        tracker_dropout=uniform(r.tracker_dropout),
-        start_pan_deg=uniform(r.start_pan_deg),
-        start_tilt_deg=uniform(r.start_tilt_deg),
-        start_roll_deg=uniform(r.start_roll_deg),
-        start_insertion_mm=uniform(r.start_insertion_mm),
-        plan_kind=choice(r.plan_kinds),
-        plan_amplitude_m=uniform(r.plan_amplitude_m),
-        plan_direction_deg=uniform(r.plan_direction_deg),
-    )
+        g = scenario_rng(seed) if attempt == 0 else np.random.default_rng(
+            [SCENARIO_STREAM, seed, int(attempt)])
+    values: dict[str, Any] = {}
+    for key, name in drawn_keys().items():
+        u, spec = float(g.random()), getattr(section, key)
+        if spec is None:
+            values[name] = None
+        elif key in _CHOICES:
+            values[name] = spec[min(int(u * len(spec)), len(spec) - 1)]
+        elif key.endswith("_probability"):
+            values[name] = bool(u < spec)
+        else:
+            values[name] = float(spec[0] + u * (spec[1] - spec[0]))
+    return Scenario(seed=seed, **values)
 
 
 def apply(scenario: Scenario, cfg: Any) -> Any:

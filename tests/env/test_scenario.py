@@ -92,7 +92,7 @@ def test_seed_note_for_scenes_without_randomization():
 def test_reset_applies_the_scenario_without_rebuilding(randomized_loop):
     loop = randomized_loop
     model, data = loop.scene.model, loop.scene.data
-    K0 = model.flex_stiffness.copy() if not hasattr(loop, "_stiffness0") else loop._stiffness0
+    K0 = model.flex_stiffness.copy()  # the compiled stiffness: no episode has rescaled it yet
     for seed in (4, 5):
         ep = loop.reset(seed)
         s = loop.scenario

@@ -34,6 +34,7 @@ from lapservo.config import ConfigError, SceneConfig
 from lapservo.control.controllers import ControlOutput, Measurement, make_controller
 from lapservo.geometry import triangle_areas_2d
 from lapservo.loop.frame_metrics import pose_metrics, tracked_metrics, view_metrics
+from lapservo.loop.initializers import initialize_episode, standard_initializers
 from lapservo.loop.plan import PlanError, check_plan, feedforward_twist, make_trajectory
 from lapservo.loop.record import STAGES, Episode, FrameRecord
 from lapservo.loop.shaping import LatencyBuffer, TwistShaper, depth_from_image
@@ -138,6 +139,8 @@ class ClosedLoop:
             self._check_pipeline()
         self.timer = StageTimer(STAGES)
         self._rest_geometry()
+        self.initializers = standard_initializers(cfg, self.scene, self.ik, self.camera, self, self)
+        self.scenario, self.episode_cfg = None, cfg
         self.episode: Episode | None = None
         self.k = 0
         self.n_frames = int(round(cfg.run.seconds / self.dt_frame))
@@ -197,10 +200,11 @@ class ClosedLoop:
         until the next reset."""
         cfg = self.cfg
         seed = cfg.run.seed if seed is None else int(seed)
-        scenario = self._apply_scenario(seed)  # sets self.episode_cfg; before the IK reset
-        self.scene.reset()
-        self.ik.reset()
-        moved = self._start_pose(scenario)  # True: the liver is off its rest (breathing phase)
+        self.episode = None
+        draw = initialize_episode(cfg, seed, self.initializers, self._reset_state)
+        scenario = None if draw is None else draw.scenario
+        self.scenario, self.episode_cfg = scenario, (cfg if draw is None else draw.cfg)
+        moved = scenario is not None and self._liver_starts_off_rest()
         self.controller.reset()
         self.shaper.reset()
         self._drain_tracking()
@@ -244,167 +248,23 @@ class ClosedLoop:
         if scenario is not None:
             info["plan"] = self.episode_cfg.plan.kind
             info["scenario"] = scenario.as_dict()
+            if draw.attempt:
+                info["scenario_draw"] = draw.attempt + 1
         self.episode = Episode(ids, faces, paint[faces].mean(axis=1), roi_tracked, uv0, seed, info)
         return self.episode
 
-    # ------------------------------------------------------------------ scenarios (reset)
+    # ------------------------------------------------------------------ episode start
 
-    def _apply_scenario(self, seed: int):
-        """Draw this episode's scenario from ``[randomize]`` and set it on the built model
-        (drivers, stiffness, tracker noise, plan). None, and nothing touched, without one."""
-        from lapservo.scenario import apply, draw
-
-        rnd = getattr(self.cfg, "randomize", None)
-        self.scenario, self.episode_cfg = None, self.cfg
-        if rnd is None or not rnd.enabled:
-            return None
-        sc = draw(rnd, self.cfg, seed)
-        ecfg = apply(sc, self.cfg)
-        self._configure_drivers(ecfg, sc)
-        self._set_liver_young(ecfg.liver.young_pa)
-        if sc.tracker_pixel_noise_px is not None or sc.tracker_dropout is not None:
-            self._set_tracker_noise(ecfg.tracker)
-        try:
-            self._set_plan(ecfg.plan)
-        except PlanError as e:
-            raise PlanError(f"scenario of seed {seed} ({sc.as_dict()}): {e}") from None
-        self.scenario, self.episode_cfg = sc, ecfg
-        return sc
-
-    def _configure_drivers(self, ecfg, sc) -> None:
-        """The scene's drivers set from the episode's tree (every parameter, so that an episode
-        does not inherit the previous one's) and the drawn breathing phase."""
-        from lapservo.scene import deform
-
-        mesh = self.scene.liver_local
-        forces = iter(ecfg.forces)
-        for d in self.scene.drivers:
-            if isinstance(d, deform.Breathing):
-                b = ecfg.breathing
-                if b.enabled:
-                    d.configure(b.amplitude_m, b.rate_hz, b.lateral_ratio, b.ap_ratio, b.start_s,
-                                phase=sc.breathing_phase or 0.0)
-            elif isinstance(d, deform.Probe):
-                r = ecfg.retraction
-                ids = mesh.regions[r.region]
-                direction = r.direction_liver
-                if r.along_normal:
-                    direction = -mesh.vertex_normals()[deform.region_centre_vertex(mesh.vertices, ids)]
-                d.configure(
-                    depth_m=r.depth_m if r.enabled else 0.0,
-                    start_s=r.start_s if r.enabled else 1e9,  # never: as a disabled retraction
-                    region_ids=ids,
-                    direction_liver=direction,
-                )
-            elif isinstance(d, deform.RegionForce):
-                d.configure(force_n=next(forces).force_n)
-
-    def _set_liver_young(self, young_pa: float) -> None:
-        """Young's modulus of the compiled liver flex: MuJoCo's ``flex_stiffness`` (the
-        compiled elastic stiffness, linear in E at a fixed Poisson ratio; checked by rebuilding,
-        tests/scene/test_deform.py) scaled from the file's ``liver.young_pa``."""
-        m, fid = self.scene.model, self.scene.flex_id
-        adr = int(m.flex_stiffnessadr[fid])
-        ends = [int(a) for a in m.flex_stiffnessadr if a > adr] + [m.flex_stiffness.size]
-        sl = slice(adr, min(ends))
-        if not hasattr(self, "_stiffness0"):
-            self._stiffness0 = m.flex_stiffness[sl].copy()
-        E0 = self.cfg.liver.young_pa
-        if young_pa != E0:
-            self._check_stability(young_pa / E0)
-        m.flex_stiffness[sl] = self._stiffness0 if young_pa == E0 else self._stiffness0 * (young_pa / E0)
-
-    def _check_stability(self, k: float) -> None:
-        """Refuse a stiffness the physics step cannot integrate: the explicit-step stability
-        number S (lapservo.scene.liver_flex.stability_number) is linear in the stiffness, so
-        S(k E0) = k S(E0); S >= 2 diverges (SoftBodyError naming the modulus and the limit)."""
-        from lapservo.scene import liver_flex
-
-        if not hasattr(self, "_S0"):
-            lc = self.cfg.liver
-            out = liver_flex.stability_number(self.scene.model, self.scene.flex_id, lc.cellcount,
-                                              self.scene.model.opt.timestep, lc.damping)
-            self._S0 = None if out is None else float(out[0])
-        if self._S0 is not None and k * self._S0 >= liver_flex.STABILITY_LIMIT:
-            E0 = self.cfg.liver.young_pa
-            raise liver_flex.SoftBodyError(
-                f"liver.young_pa = {k * E0:.0f} Pa (drawn by [randomize]) is too stiff for "
-                f"physics.timestep_s = {self.scene.model.opt.timestep} s: stability number "
-                f"{k * self._S0:.2f} >= {liver_flex.STABILITY_LIMIT}; keep "
-                f"randomize.liver_young_pa below {E0 * liver_flex.STABILITY_LIMIT / self._S0:.0f} Pa"
-                " or take a smaller step"
-            )
-
-    def _set_tracker_noise(self, tcfg) -> None:
-        """Wrap the tracker in (or free it from) the noise wrapper for this episode's noise."""
-        from dataclasses import replace
-
-        from lapservo.tracking.noise import NoiseConfig
-
-        if not hasattr(self, "_tracker_inner"):
-            t = self.tracker
-            self._tracker_inner = t.inner if isinstance(t, NoisyTracker) else t
-        if tcfg.pixel_noise_px > 0 or tcfg.dropout > 0:
-            if not isinstance(self.tracker, NoisyTracker):
-                self.tracker = NoisyTracker(self._tracker_inner, NoiseConfig())
-            self.tracker.config = replace(
-                self.tracker.config, sigma_px=tcfg.pixel_noise_px, dropout_prob=tcfg.dropout
-            )
-        else:
-            self.tracker = self._tracker_inner
-
-    def _set_plan(self, plan) -> None:
-        """gamma(t) of this episode's plan: rebuilt and checked (:func:`check_plan`, with the IK
-        dry run) the first time a plan is seen, then reused."""
-        if not hasattr(self, "_plans"):
-            self._plans = {repr(self.cfg.plan): self.traj}
-        key = repr(plan)
-        if key not in self._plans:
-            traj = make_trajectory(self.scene, plan)
-            check_plan(self.scene, traj, plan, self.camera, self.ik)
-            if len(self._plans) > 64:  # continuous draws rarely repeat: keep the file's plan
-                self._plans = {repr(self.cfg.plan): self._plans[repr(self.cfg.plan)]}
-            self._plans[key] = traj
-        self.traj = self._plans[key]
-
-    def _start_pose(self, sc) -> bool:
-        """Put the arm at the scenario's start offset about the trocar (pan, tilt, roll deg,
-        insertion mm from the home pose), solved with the IK. Returns True when the liver does
-        not start at rest (the liver base moved by the breathing phase)."""
-        if sc is None:
-            return False
-        from lapservo.geometry import pose_error
-        from lapservo.loop.plan import pose_twist
-        from lapservo.trajectory import RCMPose
-
-        moved = bool(sc.breathing_phase) and self.episode_cfg.breathing.enabled
-        pan, tilt, roll, dd_mm = sc.start_offset
-        if not any((pan, tilt, roll, dd_mm)):
-            return moved
-        home = self.scene.home_pose
-        goal = self.traj.frame.T_world_cam(
-            RCMPose(*np.radians([pan, tilt, roll]), home["insertion_depth_m"] + dd_mm * 1e-3)
-        )
-        q, dt = self.scene.home_q.copy(), 0.1
-        for _ in range(300):
-            T = self.ik.camera_pose(q)
-            d_m, d_rad = pose_error(T, goal)
-            if d_m < 2e-5 and d_rad < 2e-5:
-                break
-            self.ik.reset()
-            q = self.ik.step(q, pose_twist(T, goal) / dt, dt).q_cmd
-        else:
-            raise PlanError(
-                f"the arm cannot reach the start offset pan {pan:.1f} deg, tilt {tilt:.1f} deg, "
-                f"roll {roll:.1f} deg, insertion {dd_mm:+.1f} mm: {d_m * 1e3:.2f} mm / "
-                f"{np.degrees(d_rad):.2f} deg short"
-            )
+    def _reset_state(self) -> None:
+        """Physics state to t = 0 (liver at rest, arm at home) and the IK's state cleared."""
+        self.scene.reset()
         self.ik.reset()
-        self.scene.arm.set_q(self.scene.data, q)
-        import mujoco
 
-        mujoco.mj_forward(self.scene.model, self.scene.data)
-        return moved
+    def _liver_starts_off_rest(self) -> bool:
+        """True when a driver starts the liver off its rest pose (a breathing phase)."""
+        from lapservo.scene.deform import Breathing
+
+        return any(isinstance(d, Breathing) and d.starts_off_rest for d in self.scene.drivers)
 
     def _surface_now(self) -> tuple[np.ndarray, np.ndarray]:
         """(vertices, rendered surface points) of the liver as it is now (world)."""

@@ -584,40 +584,6 @@ def make_drivers(
     probe_mocap: int,
     park_world=(0.0, 0.0, -1.0),
 ) -> list:
-    """Drivers from the config, in order: breathing, retraction probe, region forces."""
-    out: list = []
-    b = cfg.breathing
-    if b.enabled:
-        out.append(
-            deform.Breathing(h, b.amplitude_m, b.rate_hz, b.lateral_ratio, b.ap_ratio, b.start_s)
-        )
-    else:
-        out.append(deform.Breathing(h, 0.0, 0.2))  # keeps liver_base at rest
-    r = cfg.retraction
-    ids = mesh_l.regions[r.region]
-    direction = r.direction_liver
-    if r.along_normal:
-        centre = deform.region_centre_vertex(mesh_l.vertices, ids)
-        direction = -mesh_l.vertex_normals()[centre]
-    probe = deform.Probe(
-        h,
-        probe_mocap,
-        ids,
-        depth_m=r.depth_m if r.enabled else 0.0,
-        direction_liver=direction,
-        start_s=r.start_s if r.enabled else 1e9,
-        ramp_s=r.ramp_s,
-        hold_s=r.hold_s,
-        release_s=r.release_s,
-        standoff_m=r.standoff_m,
-        tip_half_thickness_m=r.paddle_thickness_m / 2,
-        paddle_radius_m=r.paddle_radius_m,
-        park_world=park_world,
-    )
-    if r.enabled:
-        out.append(probe)
-    for f in cfg.forces:
-        out.append(
-            deform.RegionForce(h, mesh_l.regions[f.region], f.force_n, f.frame, f.start_s, f.end_s)
-        )
-    return out
+    """Drivers from the config, in order: breathing, retraction probe, region forces
+    (:func:`lapservo.scene.deform.make_drivers`, which a loop's reset also configures from)."""
+    return deform.make_drivers(cfg, h, mesh_l, probe_mocap, park_world)

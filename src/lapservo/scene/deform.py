@@ -16,12 +16,20 @@ liver node bodies (the Scene zeroes those first).
 
 Every driver has ``configure(...)``: new parameters for the next episode without rebuilding the
 model (a seeded scenario, :mod:`lapservo.scenario`). A parameter left out keeps its value; the
-drivers built with the same values as the configured ones behave identically.
+drivers built with the same values as the configured ones behave identically. The drivers of a
+scene are built from, and set again from, their config sections by one function each
+(:func:`make_drivers`, :func:`configure_drivers`), so a scene build and an episode reset read a
+section the same way.
+
+The liver's compiled stiffness is rescaled per episode through :func:`set_stiffness_scale`,
+which remembers the compiled values (:func:`compiled_stiffness`) before its first write.
 """
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -108,6 +116,18 @@ class Breathing:
             self.dir_liver[0] = -float(lateral_ratio)
         if ap_ratio is not None:
             self.dir_liver[2] = float(ap_ratio)
+
+    def configure_from(self, section: Any, phase: float | None = None) -> None:
+        """Set from a ``[breathing]`` section (disabled: kept as it is, at rest unless an earlier
+        call set it) and the breathing ``phase`` at t = 0 (None: keep)."""
+        if section.enabled:
+            self.configure(section.amplitude_m, section.rate_hz, section.lateral_ratio,
+                           section.ap_ratio, section.start_s, phase=phase)
+
+    @property
+    def starts_off_rest(self) -> bool:
+        """True when the liver base does not start at rest (a breathing phase at t = 0)."""
+        return self.phase0 != 0.0
 
     def phase(self, t_s: float) -> float:
         """Inhalation fraction in [0, 1]: 1 - cos^4(pi (f (t - start) + phase))."""
@@ -215,6 +235,44 @@ class Probe:
             if self.quat_world is not None:
                 self.quat_world = paddle_quat_world(self.h.R_world_liver @ self.dir_liver)
 
+    @staticmethod
+    def section_values(section: Any, mesh: Any) -> dict:
+        """The probe's parameters from a ``[retraction]`` section on ``mesh`` (the liver frame's
+        :class:`lapservo.scene.liver.LiverMesh`): the region, the push direction (the region
+        centre's inward normal with ``along_normal``), and depth 0 / a start that never comes
+        when the retraction is disabled."""
+        r = section
+        ids = mesh.regions[r.region]
+        direction = r.direction_liver
+        if r.along_normal:
+            direction = -mesh.vertex_normals()[region_centre_vertex(mesh.vertices, ids)]
+        return dict(
+            region_ids=ids,
+            depth_m=r.depth_m if r.enabled else 0.0,
+            direction_liver=direction,
+            start_s=r.start_s if r.enabled else 1e9,  # never: as a disabled retraction
+            ramp_s=r.ramp_s,
+            hold_s=r.hold_s,
+            release_s=r.release_s,
+        )
+
+    @classmethod
+    def from_section(cls, handles: LiverHandles, probe_mocap: int, section: Any, mesh: Any,
+                     park_world=(0.0, 0.0, -1.0)) -> Probe:
+        """The probe of a ``[retraction]`` section (:meth:`section_values`)."""
+        v = cls.section_values(section, mesh)
+        return cls(
+            handles, probe_mocap, v.pop("region_ids"), **v,
+            standoff_m=section.standoff_m,
+            tip_half_thickness_m=section.paddle_thickness_m / 2,
+            paddle_radius_m=section.paddle_radius_m,
+            park_world=park_world,
+        )
+
+    def configure_from(self, section: Any, mesh: Any) -> None:
+        """Set again from a ``[retraction]`` section (every parameter of the episode)."""
+        self.configure(**self.section_values(section, mesh))
+
     @property
     def end_s(self) -> float:
         return self.start_s + self.ramp_s + self.hold_s + self.release_s
@@ -316,9 +374,80 @@ class RegionForce:
         self.force_world = self.h.R_world_liver @ f if self.frame == "liver" else f
         self.node_force_world = np.outer(self.node_weights, self.force_world)  # (K, 3)
 
+    @classmethod
+    def from_section(cls, handles: LiverHandles, item: Any, mesh: Any) -> RegionForce:
+        """The force of one ``[[forces]]`` item on ``mesh`` (liver frame)."""
+        return cls(handles, mesh.regions[item.region], item.force_n, item.frame, item.start_s,
+                   item.end_s)
+
+    def configure_from(self, item: Any) -> None:
+        """Set again from a ``[[forces]]`` item (its force; the region and times are the
+        scene's)."""
+        self.configure(force_n=item.force_n)
+
     def apply(self, model, data, t_s: float) -> None:
         if self.start_s <= t_s < self.end_s:
             data.xfrc_applied[self.h.node_body_ids, :3] += self.node_force_world
+
+
+def make_drivers(cfg: Any, h: LiverHandles, mesh_l: Any, probe_mocap: int,
+                 park_world=(0.0, 0.0, -1.0)) -> list:
+    """The drivers of a configuration tree, in order: breathing (always: at rest when disabled),
+    the retraction probe (when enabled), one force per ``[[forces]]`` item. ``mesh_l``: the
+    liver mesh in the liver frame."""
+    out: list = [Breathing(h, 0.0, 0.2)]  # keeps liver_base at rest unless configured
+    out[0].configure_from(cfg.breathing)
+    if cfg.retraction.enabled:
+        out.append(Probe.from_section(h, probe_mocap, cfg.retraction, mesh_l, park_world))
+    out += [RegionForce.from_section(h, f, mesh_l) for f in cfg.forces]
+    return out
+
+
+def configure_drivers(drivers: list, cfg: Any, mesh_l: Any, phase: float = 0.0) -> None:
+    """Set a scene's ``drivers`` (:func:`make_drivers`) again from an episode's tree ``cfg``
+    (every parameter, so that an episode does not inherit the previous one's) and the breathing
+    ``phase`` at t = 0."""
+    forces = iter(cfg.forces)
+    for d in drivers:
+        if isinstance(d, Breathing):
+            d.configure_from(cfg.breathing, phase=phase)
+        elif isinstance(d, Probe):
+            d.configure_from(cfg.retraction, mesh_l)
+        elif isinstance(d, RegionForce):
+            d.configure_from(next(forces))
+
+
+# ----------------------------------------------------------------------------- stiffness
+
+#: The compiled stiffness of each model's liver flex, kept before the first rescale.
+_COMPILED_STIFFNESS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def stiffness_slice(model: mujoco.MjModel, flex_id: int) -> slice:
+    """The flex's entries in ``model.flex_stiffness``."""
+    adr = int(model.flex_stiffnessadr[flex_id])
+    ends = [int(a) for a in model.flex_stiffnessadr if a > adr] + [model.flex_stiffness.size]
+    return slice(adr, min(ends))
+
+
+def compiled_stiffness(model: mujoco.MjModel, flex_id: int) -> np.ndarray:
+    """A read-only copy of the flex's stiffness as compiled: the values of the model before
+    :func:`set_stiffness_scale` first wrote it (a scene reused by a second loop after a first
+    one rescaled it keeps its true baseline)."""
+    per_model = _COMPILED_STIFFNESS.setdefault(model, {})
+    if flex_id not in per_model:
+        K0 = model.flex_stiffness[stiffness_slice(model, flex_id)].copy()
+        K0.flags.writeable = False
+        per_model[flex_id] = K0
+    return per_model[flex_id]
+
+
+def set_stiffness_scale(model: mujoco.MjModel, flex_id: int, scale: float) -> None:
+    """The flex's stiffness set to ``scale`` times its compiled values (MuJoCo's
+    ``flex_stiffness`` is linear in Young's modulus at a fixed Poisson ratio; 1: exactly the
+    compiled values)."""
+    K0 = compiled_stiffness(model, flex_id)
+    model.flex_stiffness[stiffness_slice(model, flex_id)] = K0 if scale == 1.0 else K0 * scale
 
 
 def free_node_bodies(model: mujoco.MjModel, node_bodies) -> np.ndarray:

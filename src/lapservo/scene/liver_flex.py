@@ -396,10 +396,19 @@ def stability_number(model, flex_id: int, cellcount, timestep_s: float, damping:
     return dt * float(damping) * lam + 0.5 * dt * dt * lam, float(np.sqrt(lam))
 
 
-def check_stability(model, flex_id: int, params: FlexParams, timestep_s: float, organ: str):
+def check_stability(model, flex_id: int, params: FlexParams, timestep_s: float, organ: str,
+                    *, number: tuple[float, float] | None = None, stiffness_scale: float = 1.0):
     """Raise :class:`SoftBodyError` when :func:`stability_number` reaches
-    :data:`STABILITY_LIMIT`, naming the settings that would work; returns S (or None)."""
-    out = stability_number(model, flex_id, params.cellcount, timestep_s, params.damping)
+    :data:`STABILITY_LIMIT`, naming the settings that would work; returns S (or None).
+
+    ``number``: the model's :func:`stability_number` when already known (at its compiled
+    stiffness); ``stiffness_scale``: check the model with its stiffness times this (S is linear
+    in the stiffness, the mode's frequency goes with its square root): a drawn Young's modulus
+    (``params.young_pa``) checked without writing the model."""
+    out = number if number is not None else stability_number(
+        model, flex_id, params.cellcount, timestep_s, params.damping)
+    if out is not None and stiffness_scale != 1.0:
+        out = (out[0] * stiffness_scale, out[1] * float(np.sqrt(stiffness_scale)))
     if out is None or out[0] < STABILITY_LIMIT:
         return None if out is None else out[0]
     S, w = out
