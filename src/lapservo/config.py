@@ -9,7 +9,7 @@ each a frozen dataclass defined once with its defaults, ranges, allowed values a
     [ik]           lapservo.ik.config.IKConfig
     [tracker]      lapservo.tracking.config.TrackerConfig, with [tracker.klt] (KLTConfig)
     [controller]   lapservo.control.config.ControllerConfig
-    [plan] [run] [recording] [health]   lapservo.run_config
+    [plan] [run] [recording] [health] [estimator]   lapservo.run_config
 
 :func:`load_config` validates every section of a file; an unknown section or key is a
 :class:`ConfigError` naming the file, the key and what is allowed. ``overrides`` (the CLI's
@@ -28,7 +28,13 @@ from typing import Any
 
 from lapservo.control.config import ControllerConfig
 from lapservo.ik.config import IKConfig
-from lapservo.run_config import HealthSection, PlanSection, RecordingSection, RunSection
+from lapservo.run_config import (
+    EstimatorSection,
+    HealthSection,
+    PlanSection,
+    RecordingSection,
+    RunSection,
+)
 from lapservo.scenario import RandomizeSection
 from lapservo.scene.arm_config import ArmConfig
 from lapservo.schema import (  # noqa: F401 - re-exported: the mechanism's public names
@@ -226,6 +232,7 @@ class SceneConfig:
     plan: PlanSection = field(default_factory=PlanSection)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    estimator: EstimatorSection = field(default_factory=EstimatorSection)
     ik: IKConfig = field(default_factory=IKConfig)
     run: RunSection = field(default_factory=RunSection)
     recording: RecordingSection = field(default_factory=RecordingSection)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from lapservo.config import ConfigError
+from lapservo.errors import PluginFailure
 from lapservo.loop import ClosedLoop, run_closed_loop
 from lapservo.tracking.klt import KLTTracker
 from tests.loop.conftest import make_cfg
@@ -63,8 +64,9 @@ def test_refuses_no_latency_and_a_tracker_that_reads_the_scene():
 
 def test_a_tracker_error_in_the_process_ends_the_run_and_keeps_the_frames(tmp_path):
     cfg = make_cfg(1.0, "run.pipeline=true", LAG)
-    with pytest.raises(ValueError, match="frame 5"):
+    with pytest.raises(PluginFailure, match=r"FailsAtFrame5: update\(\) raised at frame 5") as e:
         run_closed_loop(cfg, tmp_path, tracker=FailsAtFrame5())
+    assert isinstance(e.value.__cause__, ValueError) and "FailsAtFrame5" in e.value.plugin
     import json
 
     m = json.loads((tmp_path / "metrics.json").read_text())

@@ -137,7 +137,7 @@ def test_the_reference_pose_is_evaluated_once_per_time_and_is_the_same():
             np.testing.assert_array_equal(rec.T_world_ref, plain(traj, rec.t_s))
             assert not rec.T_world_ref.flags.writeable
             ff = feedforward_twist(traj, rec.t_s, loop.dt_frame, rec.T_world_cam)
-            memo = feedforward_twist(traj, rec.t_s, loop.dt_frame, rec.T_world_cam, loop._gamma)
+            memo = feedforward_twist(traj, rec.t_s, loop.dt_frame, rec.T_world_cam, loop.reference.gamma)
             np.testing.assert_array_equal(ff, memo)
     finally:
         loop.close()
@@ -184,9 +184,10 @@ def test_latency_of_k_frames_uses_exactly_the_track_of_k_frames_earlier(lag):
     dt = 0.002 * round(1 / 30 / 0.002)
     cfg = make_cfg(0.5, f"controller.latency_s={lag * dt}",
                    plan={"kind": "circle", "duration_s": 4.0})
-    run_closed_loop(cfg, tracker=LoggingTracker, observers=[obs])
-    produced = obs.loop.tracker.produced
-    assert obs.loop.latency.lag_frames == lag
+    with ClosedLoop(cfg, tracker=LoggingTracker) as loop:
+        run_closed_loop(cfg, observers=[obs], loop=loop)
+        produced = loop.tracker.produced
+        assert loop.latency.lag_frames == lag
     for k, rec in enumerate(obs.recs):
         np.testing.assert_array_equal(rec.uv_tracked_px, produced[max(0, k - lag)].uv_px)
     assert not np.array_equal(produced[0].uv_px, produced[5].uv_px)  # the track does move

@@ -2,6 +2,7 @@
 :class:`FrameRecord`), its observers and the one-call driver :func:`run_closed_loop`."""
 
 from lapservo.loop.closed_loop import ClosedLoop
+from lapservo.loop.initializers import EpisodeDraw, EpisodeInitializer
 from lapservo.loop.observers import (
     Callback,
     MetricsWriter,
@@ -16,14 +17,20 @@ from lapservo.loop.run import run_closed_loop
 from lapservo.loop.shaping import LatencyBuffer, TwistShaper, rate_limit
 from lapservo.loop.subset import select_tracked, subset_triangles
 from lapservo.loop.timing import StageTimer
+from lapservo.loop.truth import GroundTruthView, TruthFrame
+from lapservo.loop.view import LoopView
 
 __all__ = [
     "STAGES",
     "Callback",
     "ClosedLoop",
     "Episode",
+    "EpisodeDraw",
+    "EpisodeInitializer",
     "FrameRecord",
+    "GroundTruthView",
     "LatencyBuffer",
+    "LoopView",
     "MetricsWriter",
     "Observer",
     "PlanError",
@@ -31,6 +38,7 @@ __all__ = [
     "RecordingObserver",
     "RunResult",
     "StageTimer",
+    "TruthFrame",
     "TwistShaper",
     "check_plan",
     "feedforward_twist",

@@ -1,6 +1,8 @@
 """Observers of the closed loop's frame records: metrics.json, the Rerun recording, progress,
-user callbacks. Each has ``on_start(loop)``, ``on_frame(loop, rec)`` and ``on_end(loop, error)``;
-none of them changes what the loop computes."""
+user callbacks. Each has ``on_start(loop)``, ``on_frame(loop, rec)`` and ``on_end(loop, error)``,
+where ``loop`` is the loop's read-only :class:`lapservo.loop.view.LoopView` (camera, plan,
+trocar, scope axes, rest geometry, frame period, wall clock), never the loop itself; none of
+them changes what the loop computes."""
 
 from __future__ import annotations
 
@@ -15,19 +17,20 @@ import numpy as np
 
 from lapservo.errors import OutputError  # noqa: F401 - re-exported here
 from lapservo.loop.record import STAGES, FrameRecord
+from lapservo.loop.view import LoopView
 from lapservo.metrics import MetricsLog
 
 
 class Observer:
-    """Base class with no-op hooks."""
+    """Base class with no-op hooks; ``loop`` is the loop's :class:`LoopView`."""
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         pass
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         pass
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         pass
 
 
@@ -37,7 +40,7 @@ class Callback(Observer):
     def __init__(self, fn) -> None:
         self.fn = fn
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         self.fn(rec)
 
 
@@ -89,7 +92,7 @@ class MetricsWriter(Observer):
         if message not in self.notes:
             self.notes.append(message)
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         self.log = MetricsLog()
         self.info = dict(loop.episode.info)
         self.fallback_reasons: dict[str, int] = {}
@@ -101,7 +104,7 @@ class MetricsWriter(Observer):
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         self.frames = rec.index + 1
         self.log.add(**{k: v for k, v in rec.metrics.items()})
         self.log.add(**{f"t_{s}_ms": rec.timings_ms.get(s, 0.0) for s in STAGES[:-1]})
@@ -115,7 +118,7 @@ class MetricsWriter(Observer):
             except OSError as e:  # disk full: keep running, the last good file stays
                 self.warn(f"metrics.json could not be rewritten during the run: {e}")
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         from lapservo.loop.health import assess, status_of
 
         self.completed = error is None and loop.done
@@ -138,10 +141,10 @@ class MetricsWriter(Observer):
             except Exception as fig_err:  # noqa: BLE001 - a figure must not hide the run's error
                 sys.stderr.write(f"summary.png not written: {fig_err}\n")
 
-    def _doc(self, loop, final: bool) -> dict:
+    def _doc(self, loop: LoopView, final: bool) -> dict:
         # wall time of the stepping only: from after every observer's setup (the Rerun import
         # and recorder start are not the loop's cost) to now
-        wall = time.perf_counter() - getattr(loop, "t_start", self.wall0)
+        wall = time.perf_counter() - (self.wall0 if loop.t_start is None else loop.t_start)
         sim = self.frames * self.dt_frame
         s = self.log.series
         clear = [x for x in s.get("scope_liver_clearance_mm", []) if np.isfinite(x)]
@@ -160,7 +163,7 @@ class MetricsWriter(Observer):
             controller_fallback_reasons=dict(self.fallback_reasons),
             joint_limit_violations=int(np.nansum(s.get("joint_limit_violation", []))),
             min_scope_liver_clearance_mm=(min(clear) if clear else None),
-            stage_time_ms=loop.timer.mean_ms(),
+            stage_time_ms=loop.stage_time_ms(),
         )
         doc.update(self.extra)
         return doc
@@ -203,13 +206,13 @@ class RecordingObserver(Observer):
         else:
             sys.stderr.write(msg + "\n")
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         try:
             self._start(loop)
         except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
             self._fail("starting the recording", e)
 
-    def _start(self, loop) -> None:
+    def _start(self, loop: LoopView) -> None:
         import mujoco
 
         from lapservo.recording import RunRecorder, arm_parts, liver_texture
@@ -255,7 +258,7 @@ class RecordingObserver(Observer):
         self.image_every = rc.image_every
         self.overlay_every = rc.overlay_every
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         if self.failed or self.rec is None:
             return
         try:
@@ -263,7 +266,7 @@ class RecordingObserver(Observer):
         except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
             self._fail(f"logging frame {rec.index}", e)
 
-    def _body_poses(self, loop, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _body_poses(self, loop: LoopView, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         import mujoco
 
         d = self.kin_data
@@ -271,7 +274,7 @@ class RecordingObserver(Observer):
         mujoco.mj_kinematics(loop.scene.model, d)
         return d.xpos, d.xquat
 
-    def _log(self, loop, rec: FrameRecord) -> None:
+    def _log(self, loop: LoopView, rec: FrameRecord) -> None:
         out, m, T_cam = rec.control, rec.metrics, rec.T_world_cam
         shaft_axis = T_cam[:3, :3] @ loop.R_scope_cv.T[:, 2]
         used = out.used.any() if len(out.used) else False
@@ -307,7 +310,7 @@ class RecordingObserver(Observer):
             body_poses=self._body_poses(loop, rec.ik.q_start),
         )
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         if self.rec is not None:
             try:
                 # the buffered rows, then flush and the footer (rerun rrd verify); also after a
@@ -326,7 +329,7 @@ class Progress(Observer):
         self.every_s = every_s
         self.bar = None
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         self.n = loop.n_frames
         self.t0 = self.last = time.perf_counter()
         if getattr(self.stream, "isatty", lambda: False)():
@@ -335,7 +338,7 @@ class Progress(Observer):
             self.bar = tqdm(total=self.n, file=self.stream, unit="frame", leave=False,
                             desc=loop.cfg.name)
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         m = rec.metrics
         if self.bar is not None:
             self.bar.update(1)
@@ -356,6 +359,6 @@ class Progress(Observer):
             )
             self.stream.flush()
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         if self.bar is not None:
             self.bar.close()

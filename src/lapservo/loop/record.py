@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from lapservo.control.controllers import ControlOutput
+    from lapservo.ik.result import IKResult
+    from lapservo.render import Frame
 
 #: The loop's stages, in the order one frame runs them (``logging``: the observers, run by
 #: :meth:`lapservo.loop.ClosedLoop.run`). Timings, the recording and metrics.json use this list.
@@ -42,7 +47,8 @@ class FrameRecord:
     (feed-forward + shaped feedback; m/s, rad/s, camera frame); ik: the IK result;
     T_world_cam / T_world_ref (4, 4): camera and reference poses; metrics: this frame's metric
     values (names as in metrics.json); timings_ms: per-stage wall time of this frame; frame: the
-    rendered :class:`lapservo.render.Frame`; liver_vertices_world (M, 3): the simulated liver.
+    rendered :class:`lapservo.render.Frame`; liver_vertices_world (M, 3): the simulated liver;
+    estimate: the estimator's ``SurfaceEstimate`` of the frame (None: no estimation stage).
     """
 
     index: int
@@ -51,12 +57,13 @@ class FrameRecord:
     valid: np.ndarray
     uv_ref_px: np.ndarray
     uv_true_px: np.ndarray
-    control: Any
+    control: ControlOutput
     twist_cam: np.ndarray
-    ik: Any
+    ik: IKResult
     T_world_cam: np.ndarray
     T_world_ref: np.ndarray
     metrics: dict
     timings_ms: dict
-    frame: Any = None
+    frame: Frame | None = None
     liver_vertices_world: np.ndarray | None = None
+    estimate: Any = None

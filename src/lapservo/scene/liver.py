@@ -26,6 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import ConvexHull
 
+# the mesh normals live with the other ground-truth geometry; importable here as before
+from lapservo.scene.ground_truth import VertexNormals, vertex_normals  # noqa: F401
+
 #: Default overall size (transverse, cranio-caudal, antero-posterior) in metres
 #: (docs/method.md parameters: 20-22.5 x 15-17.5 x 10-12.5 cm).
 DEFAULT_SIZE_M = (0.21, 0.16, 0.11)
@@ -83,60 +86,6 @@ class LiverMesh:
     def extent_m(self) -> np.ndarray:
         """(3,) axis-aligned bounding-box size in metres."""
         return self.vertices.max(axis=0) - self.vertices.min(axis=0)
-
-
-def _face_normals(V: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x, y, z of 2 * area * unit normal of every face, each (F,); ``idx`` = ``faces.T.ravel()``
-    (corner 0 of every face, then corner 1, then corner 2)."""
-    P = np.take(np.ascontiguousarray(V.T), idx, axis=1).reshape(3, 3, -1)  # (axis, corner, F)
-    a = P[:, 1] - P[:, 0]
-    b = P[:, 2] - P[:, 0]
-    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(N, 3) unit area-weighted vertex normals of a triangle mesh (outward if faces are)."""
-    V = np.asarray(vertices, dtype=float)
-    F = np.asarray(faces, dtype=np.int64)
-    # Coordinates as rows (contiguous gathers), 2 * area * unit normal of each face, then each
-    # vertex sums its faces' normals: one bincount per axis over the corners 0, 1, 2 in turn
-    # (np.add.at's order, so the same sums; ~10x faster at 24k faces).
-    idx = F.T.ravel()
-    fn = _face_normals(V, idx)
-    n = np.empty_like(V)
-    for c in range(3):
-        n[:, c] = np.bincount(idx, weights=np.tile(fn[c], 3), minlength=len(V))
-    norm = np.linalg.norm(n, axis=1, keepdims=True)
-    return n / np.maximum(norm, 1e-30)
-
-
-class VertexNormals:
-    """:func:`vertex_normals` for one face array, its corner-to-vertex sums as one sparse
-    product built once: ``VertexNormals(faces)(vertices)`` equals ``vertex_normals(vertices,
-    faces)`` bit for bit (each vertex sums the same face normals in the same order) in 0.65x
-    the time at 24k faces (tests/scene/test_liver.py). For a mesh whose faces do not change."""
-
-    def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
-        from scipy.sparse import csr_matrix
-
-        F = np.asarray(faces, dtype=np.int64)
-        self.n_faces = len(F)
-        self._idx = F.T.ravel()  # corner 0 of every face, then corner 1, then corner 2
-        m = len(self._idx)
-        self._A = csr_matrix((np.ones(m), (self._idx, np.arange(m))), shape=(int(n_vertices), m))
-        self._A.sort_indices()  # each row's corners in that order: bincount's order
-        self._fn = np.empty((m, 3))
-
-    def __call__(self, vertices: np.ndarray) -> np.ndarray:
-        """(N, 3) unit vertex normals of ``vertices`` (N, 3) on these faces."""
-        nf, fn = self.n_faces, self._fn
-        for c, fc in enumerate(_face_normals(np.asarray(vertices, dtype=float), self._idx)):
-            fn[:nf, c] = fc
-        fn[nf:2 * nf] = fn[:nf]
-        fn[2 * nf:] = fn[:nf]
-        n = self._A @ fn
-        norm = np.linalg.norm(n, axis=1, keepdims=True)
-        return n / np.maximum(norm, 1e-30)
 
 
 def fibonacci_sphere(n: int) -> np.ndarray:

@@ -6,6 +6,10 @@ their pixel positions there, then called once per frame:
     tracker.register(frame, vertex_ids, uv0_px, mesh_faces=faces)
     result = tracker.update(frame)          # -> TrackResult
 
+Optional capabilities are declared by protocols here too: :class:`SeededTracker` (``set_seed``,
+called once per episode) and :class:`ImageOnlyTracker` (``image_only = True``: may run in the
+pipeline's tracking process).
+
 ``frame`` is a :class:`lapservo.render.Frame` (only ``rgb`` is required by the image tracker;
 the oracle also reads ``T_world_cam``, ``camera`` and ``depth_m``). A bare (H, W, 3) uint8 array
 is accepted where only the image is needed. Pixels are (u, v) = (column, row), OpenCV convention,
@@ -74,6 +78,37 @@ class VertexTracker(Protocol):
     ) -> TrackResult: ...
 
     def update(self, frame: Any) -> TrackResult: ...
+
+
+# Optional capabilities: a tracker declares them by having the member; the loop asks through
+# these protocols (isinstance), never by probing names.
+
+
+@runtime_checkable
+class SeededTracker(Protocol):
+    """A tracker with a random stream of its own, seeded once per episode before it is
+    registered (the noise wrapper; a user tracker with dropout of its own)."""
+
+    def set_seed(self, seed: int) -> None: ...
+
+
+@runtime_checkable
+class ImageOnlyTracker(Protocol):
+    """A tracker that reads nothing but its frame's image (``image_only = True``: the KLT
+    tracker), so it may run in a process of its own (``run.pipeline``)."""
+
+    image_only: bool
+
+
+def is_image_only(tracker: Any) -> bool:
+    """True when ``tracker`` declares ``image_only = True`` (:class:`ImageOnlyTracker`)."""
+    return isinstance(tracker, ImageOnlyTracker) and bool(tracker.image_only)
+
+
+def seed_tracker(tracker: Any, seed: int) -> None:
+    """``tracker.set_seed(seed)`` when it is a :class:`SeededTracker` (else nothing)."""
+    if isinstance(tracker, SeededTracker):
+        tracker.set_seed(int(seed))
 
 
 def frame_rgb(frame: Any, expected_hw: tuple[int, int] | None = None) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from lapservo.tracking.base import TrackResult, VertexTracker
+from lapservo.tracking.base import TrackResult, VertexTracker, is_image_only, seed_tracker
 
 
 @dataclass(frozen=True)
@@ -76,14 +76,12 @@ class NoisyTracker:
     @property
     def image_only(self) -> bool:
         """The inner tracker's ``image_only`` (the noise reads only its own stream)."""
-        return bool(getattr(self.inner, "image_only", False))
+        return is_image_only(self.inner)
 
     def set_seed(self, seed: int) -> None:
         """Seed of the noise stream from the next :meth:`register` on (one per episode)."""
         self.config = replace(self.config, seed=int(seed))
-        inner_set = getattr(self.inner, "set_seed", None)
-        if callable(inner_set):
-            inner_set(seed)
+        seed_tracker(self.inner, seed)
 
     def register(
         self,

@@ -18,15 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from lapservo.scene.liver import vertex_normals
+from lapservo.scene.ground_truth import surface_points, vertex_normals  # noqa: F401 - here too
 from lapservo.tracking.base import TrackResult, check_registration
-
-
-def surface_points(
-    P_world: np.ndarray, normals_world: np.ndarray, surface_offset_m: float
-) -> np.ndarray:
-    """(N, 3) rendered surface points ``P + offset * n`` of vertices P (N, 3), unit normals n."""
-    return np.asarray(P_world, float) + float(surface_offset_m) * np.asarray(normals_world, float)
 
 
 class OracleTracker:

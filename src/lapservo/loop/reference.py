@@ -1,0 +1,99 @@
+"""The reference stage of the loop: the plan's pose gamma(t) and the controller's Measurement.
+
+    ref = Reference(traj, camera, V_rest, R_scope_cv, trocar_world, dt_frame, controller_cfg)
+    T_ref = ref.gamma(t)                                   # (4, 4), read-only, memoised
+    meas, B_rcm = ref.measure(t, frame, track, T_cam, episode)
+
+The Measurement holds the tracked pixels and depths, the reference pixels IM0(t) and depths of
+the rest surface seen from gamma(t), the triangles, the ROI multipliers and the trocar's
+feasible-twist basis. Pure numpy.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from lapservo.camera import PinholeCamera, world_to_camera
+from lapservo.control.controllers import Measurement
+from lapservo.geometry import triangle_areas_2d
+from lapservo.loop.shaping import depth_from_image
+from lapservo.trocar import rcm_twist_basis
+
+
+class Reference:
+    """gamma(t) with its memo, and the frame's :class:`Measurement`.
+
+    Args:
+        traj: the plan (:class:`lapservo.trajectory.Trajectory`); ``traj`` may be replaced
+            between episodes (the plan initializer does), which clears the memo.
+        camera: intrinsics; V_rest (M, 3): rendered rest surface points (world, m);
+        R_scope_cv (3, 3): scope axes in the camera frame; trocar_world (3,);
+        dt_frame: the camera period (s); controller_cfg: ``[controller]`` (``depth``,
+            ``rcm_subspace``).
+    """
+
+    #: gamma(t) values kept: the last frame's t and t + dt, and this one's.
+    MEMO_SIZE = 4
+
+    def __init__(self, traj: Any, camera: PinholeCamera, V_rest: np.ndarray,
+                 R_scope_cv: np.ndarray, trocar_world: np.ndarray, dt_frame: float,
+                 controller_cfg: Any) -> None:
+        self.traj, self.camera, self.V_rest = traj, camera, V_rest
+        self.R_scope_cv, self.trocar_world = R_scope_cv, trocar_world
+        self.dt_frame, self.cc = dt_frame, controller_cfg
+        self._gamma_of: Any = None
+        self._memo: dict[float, np.ndarray] = {}
+
+    def reset(self) -> None:
+        """A new episode: gamma(t) evaluated afresh."""
+        self._gamma_of = None
+
+    def gamma(self, t: float) -> np.ndarray:
+        """The plan's reference pose gamma(t) (4, 4), read-only, each t evaluated once: a frame
+        asks for its t twice and for t + dt once, and t + dt is most often the next frame's t
+        to the bit (a pure function of t: the same numbers, a third of the evaluations)."""
+        if self._gamma_of is not self.traj:
+            self._gamma_of, self._memo = self.traj, {}
+        T = self._memo.get(t)
+        if T is None:
+            if len(self._memo) >= self.MEMO_SIZE:
+                self._memo.clear()
+            T = self.traj.T_world_cam(t)
+            T.flags.writeable = False
+            self._memo[t] = T
+        return T
+
+    def rcm_basis(self, T_cam: np.ndarray) -> np.ndarray:
+        """(6, 4) the trocar's feasible camera twists at the camera pose ``T_cam``."""
+        shaft_axis = T_cam[:3, :3] @ self.R_scope_cv.T[:, 2]
+        return rcm_twist_basis(T_cam, self.trocar_world, shaft_axis)
+
+    def measure(self, t: float, frame: Any, track: Any, T_cam: np.ndarray, T_ref: np.ndarray,
+                episode: Any, estimate: Any = None) -> tuple[Measurement, np.ndarray]:
+        """The controller's input at time ``t`` and the trocar basis B_rcm (6, 4).
+
+        ``estimate``: the estimator's :class:`SurfaceEstimate` of the frame (None: no estimator
+        stage; the features are the tracked ones)."""
+        ids, cc = episode.vertex_ids, self.cc
+        P_ref = world_to_camera(T_ref, self.V_rest[ids])
+        uv_ref = self.camera.project(P_ref)
+        Z_model = world_to_camera(T_cam, self.V_rest[ids])[:, 2]
+        Z = Z_model if cc.depth == "model" else depth_from_image(frame, track.uv_px, Z_model)
+        B_rcm = self.rcm_basis(T_cam)
+        meas = Measurement(
+            uv_px=track.uv_px,
+            valid=track.valid,
+            Z_m=Z,
+            uv_ref_px=uv_ref,
+            Z_ref_m=P_ref[:, 2],
+            faces=episode.faces,
+            area_ref_px2=triangle_areas_2d(uv_ref, episode.faces),
+            roi=episode.roi_tri,
+            camera=self.camera,
+            basis=B_rcm if cc.rcm_subspace else None,
+            t_s=t,
+            dt_s=self.dt_frame,
+        )
+        return meas, B_rcm
