@@ -11,7 +11,10 @@ frame k is applied to frame k, the physics runs to frame k + 1, and the observat
 termination describe frame k + 1. ``info`` holds every per-frame metric of metrics.json for
 frame k (the frame the action was applied to, the same values ``lapservo run`` records).
 
-Spaces, units, reward, termination and options: docs/env.md.
+The observations are made in :mod:`lapservo.env.observations`, the actions mapped in
+:mod:`lapservo.env.actions`, the reward and termination read the loop's ground truth
+(:class:`lapservo.loop.truth.GroundTruthView`). Spaces, units, reward, termination and options:
+docs/env.md.
 """
 
 from __future__ import annotations
@@ -25,18 +28,59 @@ from typing import Any
 
 import gymnasium
 import numpy as np
-from gymnasium import spaces
 
 from lapservo.config import SceneConfig, config_from_dict, load_config, with_overrides
+from lapservo.env.actions import ACTION_MODES, ActionMap
+from lapservo.env.observations import (  # noqa: F401 - the names importable here as before
+    DEFAULT_OBS,
+    DEPTH_MAX_M,
+    OBS_KEYS,
+    UV_LIMIT_PX,
+    check_keys,
+    observation_space,
+    observe,
+)
+from lapservo.errors import (
+    IKInfeasible,
+    InputError,
+    PluginFailure,
+    PluginOutputError,
+    ResetNeeded,
+    SimulationDiverged,
+)
 
-#: Observation keys and what they are (docs/env.md).
-OBS_KEYS = ("rgb", "depth", "uv", "valid", "uv_ref", "tracked")
-DEFAULT_OBS = ("rgb", "uv", "valid", "uv_ref")
-ACTION_MODES = ("trocar", "twist")
-#: Pixel coordinates in the observation are clipped to +- this (predictions may leave the image).
-UV_LIMIT_PX = 1.0e4
-#: Depth observations are clipped to [0, DEPTH_MAX_M].
-DEPTH_MAX_M = 10.0
+__all__ = ["ACTION_MODES", "DEFAULT_OBS", "OBS_KEYS", "ViewHoldEnv", "default_reward"]
+
+#: ``info["termination"]`` of a step that failed, by the error's family.
+FAILURES = ((SimulationDiverged, "simulation_diverged"), (IKInfeasible, "ik_infeasible"),
+            (PluginOutputError, "plugin_error"), (PluginFailure, "plugin_error"))
+
+
+def _check_options(max_rcm_error_mm: float, min_roi_in_view: float, seconds: float | None,
+                   roi_lost_penalty_px: float | None) -> None:
+    """The constructor's numeric options in their ranges (InputError naming the option)."""
+    def bad(name: str, value: Any, allowed: str) -> InputError:
+        return InputError(f"ViewHoldEnv: {name} = {value!r}; allowed: {allowed}")
+
+    def num(name: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise bad(name, value, "a number")
+        return float(value)
+
+    if not 0.0 <= num("min_roi_in_view", min_roi_in_view) <= 1.0:
+        raise bad("min_roi_in_view", min_roi_in_view, "a fraction in [0, 1]")
+    x = num("max_rcm_error_mm", max_rcm_error_mm)
+    if not (math.isfinite(x) and x > 0.0):
+        raise bad("max_rcm_error_mm", max_rcm_error_mm, "a finite number of mm > 0")
+    if seconds is not None:
+        x = num("seconds", seconds)
+        if not (math.isfinite(x) and x > 0.0):
+            raise bad("seconds", seconds, "None (the scene's run.seconds) or a finite number > 0")
+    if roi_lost_penalty_px is not None:
+        x = num("roi_lost_penalty_px", roi_lost_penalty_px)
+        if not (math.isfinite(x) and x >= 0.0):
+            raise bad("roi_lost_penalty_px", roi_lost_penalty_px,
+                      "None (the image diagonal) or a finite number of px >= 0")
 
 
 def default_reward(view: dict, rec: Any, env: ViewHoldEnv) -> float:
@@ -89,22 +133,15 @@ class ViewHoldEnv(gymnasium.Env):
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
+        _check_options(max_rcm_error_mm, min_roi_in_view, seconds, roi_lost_penalty_px)
         self.cfg = self._load(scene, config, overrides, seconds)
-        obs = tuple(observations)
-        bad = [k for k in obs if k not in OBS_KEYS]
-        if bad or not obs:
-            raise ValueError(
-                f"ViewHoldEnv: unknown observation key(s) {bad or obs!r}; choose from {OBS_KEYS}"
-            )
-        if action_mode not in ACTION_MODES:
-            raise ValueError(
-                f"ViewHoldEnv: action_mode = {action_mode!r}; choose one of {ACTION_MODES}"
-            )
+        self.obs_keys = check_keys(observations)
+        self.actions = ActionMap(action_mode, self.cfg.ik.speed_caps)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"ViewHoldEnv: render_mode = {render_mode!r}; allowed: None, 'rgb_array'")
         if reward_fn is not None and not callable(reward_fn):
             raise TypeError(f"ViewHoldEnv: reward_fn must be callable, got {reward_fn!r}")
-        self.obs_keys, self.action_mode, self.render_mode = obs, action_mode, render_mode
+        self.action_mode, self.render_mode = action_mode, render_mode
         self.tracker_spec = tracker
         self.reward_fn = reward_fn or default_reward
         self.max_rcm_error_mm = float(max_rcm_error_mm)
@@ -114,15 +151,9 @@ class ViewHoldEnv(gymnasium.Env):
             float(math.hypot(W, H)) if roi_lost_penalty_px is None else float(roi_lost_penalty_px)
         )
         self.metadata = {**self.metadata, "render_fps": self.cfg.render.fps_hz}
-        self.observation_space = self._observation_space()
-        n = 4 if action_mode == "trocar" else 6
-        self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
-        caps = self.cfg.ik.speed_caps
-        pt, roll, ins = caps.as_si()
-        #: action -> rates: (pan, tilt rad/s, roll rad/s, insertion m/s) or (v m/s, w rad/s)
-        self.action_scale = (
-            np.array([pt, pt, roll, ins]) if n == 4 else np.array([ins] * 3 + [pt] * 3)
-        )
+        self.observation_space = observation_space(self.cfg, self.obs_keys)
+        self.action_space = self.actions.space
+        self.action_scale = self.actions.scale
         self.loop = None  # built on the first reset (cheap construction, vector envs)
         self._obs: dict | None = None
         self._ended = True
@@ -142,18 +173,6 @@ class ViewHoldEnv(gymnasium.Env):
         from lapservo.resources import scene_path
 
         return load_config(scene_path(scene), sets)
-
-    def _observation_space(self) -> spaces.Dict:
-        W, H, N = self.cfg.render.width, self.cfg.render.height, self.cfg.tracker.n_vertices
-        all_spaces = {
-            "rgb": spaces.Box(0, 255, (H, W, 3), np.uint8),
-            "depth": spaces.Box(0.0, DEPTH_MAX_M, (H, W), np.float32),
-            "uv": spaces.Box(-UV_LIMIT_PX, UV_LIMIT_PX, (N, 2), np.float32),
-            "valid": spaces.MultiBinary(N),
-            "uv_ref": spaces.Box(-UV_LIMIT_PX, UV_LIMIT_PX, (N, 2), np.float32),
-            "tracked": spaces.MultiBinary(N),
-        }
-        return spaces.Dict({k: all_spaces[k] for k in self.obs_keys})
 
     def _build(self) -> None:
         from lapservo.loop import ClosedLoop
@@ -192,16 +211,14 @@ class ViewHoldEnv(gymnasium.Env):
 
     def step(self, action):
         if self.loop is None or self._ended:
-            raise RuntimeError("ViewHoldEnv.step() before reset() or after the episode ended")
+            raise ResetNeeded("ViewHoldEnv.step() before reset() or after the episode ended")
         twist = self.action_to_twist(action)
         loop = self.loop
         try:
             rec = loop.step(action_twist=twist)
             loop.sense()  # frame k + 1: the new observation
-        except (FloatingPointError, RuntimeError) as e:  # the simulation or the IK failed
-            self._ended = True
-            info = {"failure": f"{type(e).__name__}: {e}", "termination": "simulation_failure"}
-            return self._copy_obs(), -float(self.roi_lost_penalty_px), True, False, info
+        except (SimulationDiverged, IKInfeasible, PluginOutputError, PluginFailure) as e:
+            return self._failed(e)
         self._obs = self._observe()
         view = self.view_now()
         reward = float(self.reward_fn(view, rec, self))
@@ -218,6 +235,17 @@ class ViewHoldEnv(gymnasium.Env):
         if term is not None:
             info["termination"] = term
         return self._copy_obs(), reward, term is not None, truncated, info
+
+    def _failed(self, e: BaseException):
+        """The step's answer when the physics, the IK or a plug-in failed: terminated, the last
+        observation, the reason (``simulation_diverged``, ``ik_infeasible``, ``plugin_error``
+        with ``info["plugin"]`` the plug-in's class) and the error in ``info["failure"]``."""
+        self._ended = True
+        term = next(name for cls, name in FAILURES if isinstance(e, cls))
+        info = {"failure": f"{type(e).__name__}: {e}", "termination": term}
+        if term == "plugin_error":
+            info["plugin"] = e.plugin
+        return self._copy_obs(), -float(self.roi_lost_penalty_px), True, False, info
 
     def render(self):
         """The scope image of the current frame (H, W, 3) uint8 (``render_mode="rgb_array"``)."""
@@ -238,98 +266,32 @@ class ViewHoldEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------ actions
 
-    def _check_action(self, action) -> np.ndarray:
-        a = np.asarray(action, dtype=float)
-        if a.shape != self.action_space.shape:
-            raise ValueError(
-                f"ViewHoldEnv: action of shape {a.shape}; expected {self.action_space.shape} "
-                f"({'pan, tilt, roll, insertion' if self.action_mode == 'trocar' else 'vx, vy, vz, wx, wy, wz'}"
-                " in [-1, 1])"
-            )
-        if not np.isfinite(a).all():
-            raise ValueError(f"ViewHoldEnv: the action must be finite, got {a!r}")
-        return np.clip(a, -1.0, 1.0)
-
-    def _trocar_axes(self, meas) -> tuple[np.ndarray, np.ndarray]:
-        """(B (6, 4) trocar twist basis, S (3, 3) scope axes x, y, z as columns, camera frame)."""
-        from lapservo.trocar import rcm_twist_basis
-
-        loop = self.loop
-        B = meas.basis
-        if B is None:
-            T = loop.scene.T_world_cam()
-            B = rcm_twist_basis(T, loop.trocar_world, T[:3, :3] @ loop.R_scope_cv.T[:, 2])
-        return B, np.asarray(loop.R_scope_cv, float).T
-
     def action_to_twist(self, action) -> np.ndarray:
         """The feedback camera twist (6,) (m/s, rad/s, camera frame) of an action at the current
         frame. ``trocar``: pan about the scope's y axis, tilt about its x axis, roll about the
         shaft (rad/s, times the pan/tilt and roll caps) and insertion (m/s, times the insertion
         cap, > 0 deeper), all about the trocar. ``twist``: (v, w) times (insertion, pan/tilt)
-        caps."""
-        a = self._check_action(action)
-        u = a * self.action_scale
-        if self.action_mode == "twist":
-            return u
-        B, S = self._trocar_axes(self.loop.measurement())
-        w = S[:, 1] * u[0] + S[:, 0] * u[1] + S[:, 2] * u[2]
-        return B @ np.concatenate([w, [u[3]]])
+        caps (:class:`lapservo.env.actions.ActionMap`)."""
+        return self.actions.to_twist(action, self.loop)
 
     def twist_to_action(self, twist, dtype=np.float32) -> np.ndarray:
-        """The action (``dtype``: the space's float32; float64 keeps the twist to 1e-16) whose :meth:`action_to_twist` is ``twist``, scaled down (its
-        direction kept) into [-1, 1]: the loop would scale a faster twist to the caps anyway.
-        ``trocar``: the twist's least-squares trocar rates (exact for a feasible twist)."""
-        v = np.asarray(twist, dtype=float)
-        if self.action_mode == "twist":
-            a = v / self.action_scale
-        else:
-            B, S = self._trocar_axes(self.loop.measurement())
-            u = np.linalg.lstsq(B, v, rcond=None)[0]
-            w = u[:3]
-            a = np.array([w @ S[:, 1], w @ S[:, 0], w @ S[:, 2], u[3]]) / self.action_scale
-        a = a / max(1.0, float(np.abs(a).max()))
-        return a.astype(dtype)
+        """The action (``dtype``: the space's float32; float64 keeps the twist to 1e-16) whose
+        :meth:`action_to_twist` is ``twist``, scaled down (its direction kept) into [-1, 1]: the
+        loop would scale a faster twist to the caps anyway. ``trocar``: the twist's
+        least-squares trocar rates (exact for a feasible twist)."""
+        return self.actions.to_action(twist, self.loop, dtype)
 
     def measurement(self):
         """The loop's :class:`lapservo.control.controllers.Measurement` of the current frame
         (what the built-in controllers see; :mod:`lapservo.env.policies`)."""
         if self.loop is None or self.loop.episode is None:
-            raise RuntimeError("ViewHoldEnv.measurement() before reset()")
+            raise ResetNeeded("ViewHoldEnv.measurement() before reset()")
         return self.loop.measurement()
 
     # ------------------------------------------------------------------ observations
 
     def _observe(self) -> dict:
-        loop = self.loop
-        frame, track = loop.sense()
-        N = self.cfg.tracker.n_vertices
-        n = len(loop.episode.vertex_ids)
-        out: dict = {}
-        if "rgb" in self.obs_keys:
-            out["rgb"] = np.ascontiguousarray(frame.rgb, dtype=np.uint8)
-        if "depth" in self.obs_keys:
-            d = np.nan_to_num(frame.depth_m, nan=DEPTH_MAX_M, posinf=DEPTH_MAX_M)
-            out["depth"] = np.clip(d, 0.0, DEPTH_MAX_M).astype(np.float32)
-        tracked = np.zeros(N, np.int8)
-        tracked[:n] = 1
-        if "uv" in self.obs_keys:
-            out["uv"] = self._pad_uv(track.uv_px, N)
-        if "valid" in self.obs_keys:
-            v = np.zeros(N, np.int8)
-            v[:n] = np.asarray(track.valid, bool)
-            out["valid"] = v
-        if "uv_ref" in self.obs_keys:
-            out["uv_ref"] = self._pad_uv(loop.measurement().uv_ref_px, N)
-        if "tracked" in self.obs_keys:
-            out["tracked"] = tracked
-        return out
-
-    @staticmethod
-    def _pad_uv(uv: np.ndarray, N: int) -> np.ndarray:
-        out = np.zeros((N, 2), np.float32)
-        uv = np.nan_to_num(np.asarray(uv, float), nan=0.0)
-        out[: len(uv)] = np.clip(uv, -UV_LIMIT_PX, UV_LIMIT_PX)
-        return out
+        return observe(self.loop, self.obs_keys, self.cfg.tracker.n_vertices)
 
     def _copy_obs(self) -> dict:
         return {k: v.copy() for k, v in self._obs.items()}
@@ -339,30 +301,14 @@ class ViewHoldEnv(gymnasium.Env):
         ``view_error_px``, ``roi_view_error_px``, ``roi_visible_fraction`` (visible ROI
         vertices), ``roi_in_view_fraction`` (ROI vertices projecting into the image, occlusion
         ignored), ``rcm_error_mm``."""
-        from lapservo.loop.frame_metrics import view_metrics
-        from lapservo.scene.ground_truth import project_vertices
-        from lapservo.scene.liver import vertex_normals
-        from lapservo.tracking.oracle import surface_points
-        from lapservo.trocar import rcm_error_m
-
         loop = self.loop
         frame, _ = loop.sense()
-        sc, cam, off = loop.scene, loop.camera, loop.scene.liver_surface_offset_m
-        T_cam, T_ref = sc.T_world_cam(), loop.traj.T_world_cam(loop.k * loop.dt_frame)
-        V_now = sc.liver_surface_vertices_world()
-        N_now = vertex_normals(V_now, sc.liver.faces)
-        P = surface_points(V_now, N_now, off)
-        uv_gt, vis_gt = project_vertices(
-            P, T_cam, cam, depth_m=frame.depth_m, surface_offset_m=off, normals_world=N_now
-        )
-        uv_r, vis_r = project_vertices(loop.V_rest, T_ref, cam, normals_world=loop.N_rest)
-        view = view_metrics(uv_gt, vis_gt, uv_r, vis_r, loop.roi_mask_all)
-        roi = loop.roi_mask_all
-        in_img = np.isfinite(uv_gt[roi]).all(axis=1) & cam.in_image(np.nan_to_num(uv_gt[roi], nan=-1.0))
+        T_cam, T_ref = loop.scene.T_world_cam(), loop.traj.T_world_cam(loop.k * loop.dt_frame)
+        tf = loop.truth.frame(loop.scene.liver_surface_vertices_world(), T_cam, T_ref, frame.depth_m)
         return {
-            "view_error_px": view["view_error_px"],
-            "roi_view_error_px": view["roi_view_error_px"],
-            "roi_visible_fraction": float(np.mean(vis_gt[roi])),
-            "roi_in_view_fraction": float(np.mean(in_img)),
-            "rcm_error_mm": rcm_error_m(T_cam, loop.R_scope_cv, loop.trocar_world) * 1e3,
+            "view_error_px": tf.view_error_px,
+            "roi_view_error_px": tf.roi_view_error_px,
+            "roi_visible_fraction": tf.roi_visible_fraction,
+            "roi_in_view_fraction": tf.roi_in_view_fraction,
+            "rcm_error_mm": tf.rcm_error_m * 1e3,
         }
