@@ -115,6 +115,12 @@ class RandomizeSection:
                 raise ValueError(f"key '{key}' = {list(v)!r}: choose from {allowed}")
 
     @property
+    def randomizes_retraction(self) -> bool:
+        """True when a retraction key is set (they need ``[retraction] enabled``)."""
+        return any(v is not None for v in (self.retraction_probability, self.retraction_start_s,
+                                           self.retraction_depth_m, self.retraction_regions))
+
+    @property
     def randomizes_anything(self) -> bool:
         """True when a key other than ``enabled`` is set."""
         return any(
@@ -174,7 +180,7 @@ def check_randomize(section: RandomizeSection, cfg: Any) -> None:
     the retraction keys need ``[retraction] enabled``, ``force_scale`` needs ``[[forces]]``, the
     start insertion must stay within ``ik.insertion_range_m``."""
     r = section
-    if not cfg.retraction.enabled:
+    if not cfg.retraction.enabled and r.randomizes_retraction:
         for key in ("retraction_probability", "retraction_start_s", "retraction_depth_m",
                     "retraction_regions"):
             if getattr(r, key) is not None:
