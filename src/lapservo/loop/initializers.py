@@ -225,8 +225,7 @@ def standard_initializers(cfg: Any, scene: Any, ik: Any, camera: Any, sensor: An
                           reference: Any) -> list:
     """The loop's initializers for ``[randomize]``, in the order they apply (none when the
     section is off)."""
-    rnd = getattr(cfg, "randomize", None)
-    if rnd is None or not rnd.enabled:
+    if not cfg.randomize.enabled:
         return []
     return [
         DriverInitializer(scene),
