@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from lapservo.errors import EstimatorOutputError
+from lapservo.errors import EstimatorOutputError, PluginError
 from lapservo.loop.checks import plugin_call
 from lapservo.plugins import plugin_name
 
@@ -36,8 +36,14 @@ class EstimatorStage:
         self.estimator = None
         self.n_vertices = 0
         if not (isinstance(spec, str) and spec == NONE) and spec is not None:
-            from lapservo.estimation.base import make_estimator  # the estimators' own package
-
+            try:  # the estimators' own package (lapservo.estimation)
+                from lapservo.estimation.base import make_estimator
+            except ModuleNotFoundError as e:
+                if not (e.name or "").startswith("lapservo.estimation"):
+                    raise
+                raise PluginError(
+                    f"key 'estimator.name' = {spec!r}: this lapservo has no estimators "
+                    "(no lapservo.estimation package); use 'none'") from e
             self.estimator = make_estimator(spec, section)
 
     @property
