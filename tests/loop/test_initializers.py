@@ -16,8 +16,7 @@ from lapservo.loop import initializers as inits  # noqa: E402
 from lapservo.resources import scene_path  # noqa: E402
 from lapservo.scenario import DRAWN_FIELDS, Scenario, apply, draw  # noqa: E402
 
-CLASSES = (inits.DriverInitializer, inits.StiffnessInitializer, inits.TrackerNoiseInitializer,
-           inits.PlanInitializer, inits.StartPoseInitializer)
+CLASSES = inits.STANDARD
 
 
 def _cfg(*sets: str):
@@ -89,6 +88,7 @@ def test_a_reused_scene_keeps_its_compiled_stiffness_baseline(scene_and_K):
     cfg = _cfg()
     E0 = cfg.liver.young_pa
     with ClosedLoop(cfg, scene=scene) as a:
+        assert tuple(type(i) for i in a.initializers) == inits.STANDARD  # the ones tested above
         a.reset(4)
         E4 = a.scenario.liver_young_pa
         assert E4 != E0

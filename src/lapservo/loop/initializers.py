@@ -221,10 +221,15 @@ class StartPoseInitializer:
         mujoco.mj_forward(self.scene.model, self.scene.data)
 
 
+#: The loop's initializers, in the order they apply; together they read every drawn field.
+STANDARD = (DriverInitializer, StiffnessInitializer, TrackerNoiseInitializer, PlanInitializer,
+            StartPoseInitializer)
+
+
 def standard_initializers(cfg: Any, scene: Any, ik: Any, camera: Any, sensor: Any,
                           reference: Any) -> list:
-    """The loop's initializers for ``[randomize]``, in the order they apply (none when the
-    section is off)."""
+    """The loop's initializers for ``[randomize]`` (:data:`STANDARD`, in that order; none when
+    the section is off)."""
     if not cfg.randomize.enabled:
         return []
     return [
