@@ -82,6 +82,17 @@ def test_a_plugin_error_and_diverged_physics_are_told_apart():
         del loop.scene.step_many
     assert term and info["termination"] == "simulation_diverged" and "plugin" not in info
     assert "SimulationDiverged" in info["failure"]
+
+    import mujoco
+
+    env.reset(seed=0)
+    d = loop.scene.data
+    q = loop.scene.arm.q(d).copy()
+    q[0] = loop.ik.q_upper[0] + 0.5  # the arm pushed past joint 1's limit: no joint command
+    loop.scene.arm.set_q(d, q)
+    mujoco.mj_forward(loop.scene.model, d)
+    obs, r, term, trunc, info = env.step(np.zeros(4, np.float32))
+    assert term and info["termination"] == "ik_infeasible" and "IKInfeasible" in info["failure"]
     env.close()
 
 

@@ -148,6 +148,23 @@ def test_nan_physics_is_simulation_diverged_and_step_before_reset_is_reset_neede
     fresh.reset(0)  # the shared scene is usable again after a reset
 
 
+def test_an_arm_outside_its_joint_range_is_an_infeasible_ik(fresh):
+    import mujoco
+
+    from lapservo.errors import IKInfeasible
+
+    fresh.reset(0)
+    d = fresh.scene.data
+    q = fresh.scene.arm.q(d).copy()
+    q[0] = fresh.ik.q_upper[0] + 0.5  # 0.5 rad past joint 1's upper limit
+    fresh.scene.arm.set_q(d, q)
+    mujoco.mj_forward(fresh.scene.model, d)
+    with pytest.raises(IKInfeasible, match="no joint command.*joint_1 .* outside") as e:
+        fresh.actuator.solve(np.zeros(6))
+    assert isinstance(e.value, RunError) and "NoSolutionFound" in type(e.value.__cause__.__cause__).__name__
+    fresh.reset(0)
+
+
 def test_observers_get_a_read_only_loop_view_and_the_records_truth(fresh):
     seen = []
 

@@ -54,7 +54,13 @@ class Actuator:
         q = self.scene.arm.q(self.scene.data)
         try:
             ik = self.ik.step(q, twist, self.dt_frame)
-        except RuntimeError as e:  # ScopeIK says "no joint motion satisfies the limits" so
+        except RuntimeError as e:
+            import mink  # the IK's solver (loaded already by lapservo.ik)
+
+            # ScopeIK raises "no joint motion satisfies the limits" as a RuntimeError from
+            # mink's NoSolutionFound; anything else is not an infeasible IK and goes on up
+            if not isinstance(e.__cause__, mink.NoSolutionFound):
+                raise
             raise IKInfeasible(f"the IK found no joint command at t = "
                                f"{self.scene.data.time:.3f} s: {e}") from e
         return q, ik
