@@ -56,7 +56,7 @@ class EpisodeInitializer(Protocol):
 
 class DriverInitializer:
     """The scene's deformation drivers set from the episode's ``[breathing]``, ``[retraction]``
-    and ``[[forces]]`` (:func:`lapservo.scene.deform.configure_drivers`) and the drawn breathing
+    and ``[[forces]]`` (:func:`lapservo.scene.drivers.configure_drivers`) and the drawn breathing
     phase."""
 
     reads = ("breathing_amplitude_m", "breathing_rate_hz", "breathing_phase", "retraction",
@@ -67,10 +67,10 @@ class DriverInitializer:
         self.scene = scene
 
     def initialize(self, draw: EpisodeDraw) -> None:
-        from lapservo.scene import deform  # MuJoCo: the scene's layer
+        from lapservo.scene.drivers import configure_drivers  # MuJoCo: the scene's layer
 
-        deform.configure_drivers(self.scene.drivers, draw.cfg, self.scene.liver_local,
-                                 phase=draw.scenario.breathing_phase or 0.0)
+        configure_drivers(self.scene.drivers, draw.cfg, self.scene.liver_local,
+                          phase=draw.scenario.breathing_phase or 0.0)
 
 
 class StiffnessInitializer:

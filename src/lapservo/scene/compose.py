@@ -35,6 +35,7 @@ from lapservo.camera import R_world_mj_from_cv
 from lapservo.config import SceneConfig, load_scene_config, resolve_liver_source
 from lapservo.resources import model_path
 from lapservo.scene import deform, liver_flex
+from lapservo.scene import drivers as scene_drivers
 from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.scene.liver import LiverMesh, generate_liver_mesh
 from lapservo.scene.texture import make_liver_texture, texture_png_bytes
@@ -585,5 +586,6 @@ def make_drivers(
     park_world=(0.0, 0.0, -1.0),
 ) -> list:
     """Drivers from the config, in order: breathing, retraction probe, region forces
-    (:func:`lapservo.scene.deform.make_drivers`, which a loop's reset also configures from)."""
-    return deform.make_drivers(cfg, h, mesh_l, probe_mocap, park_world)
+    (:func:`lapservo.scene.drivers.make_drivers`; a loop's reset configures them again with
+    :func:`lapservo.scene.drivers.configure_drivers`)."""
+    return scene_drivers.make_drivers(cfg, h, mesh_l, probe_mocap, park_world)

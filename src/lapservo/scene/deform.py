@@ -16,23 +16,28 @@ liver node bodies (the Scene zeroes those first).
 
 Every driver has ``configure(...)``: new parameters for the next episode without rebuilding the
 model (a seeded scenario, :mod:`lapservo.scenario`). A parameter left out keeps its value; the
-drivers built with the same values as the configured ones behave identically. The drivers of a
-scene are built from, and set again from, their config sections by one function each
-(:func:`make_drivers`, :func:`configure_drivers`), so a scene build and an episode reset read a
-section the same way.
+drivers built with the same values as the configured ones behave identically. Each builds and
+configures itself from its config section (``from_section`` / ``configure_from``); a scene's set
+of drivers is made and set again by :mod:`lapservo.scene.drivers`, so a scene build and an
+episode reset read a section the same way.
 
-The liver's compiled stiffness is rescaled per episode through :func:`set_stiffness_scale`,
-which remembers the compiled values (:func:`compiled_stiffness`) before its first write.
+The liver's stiffness per episode: :mod:`lapservo.scene.stiffness`; the trilinear weights of the
+vertices on the nodes: :mod:`lapservo.scene.node_weights` (both importable here too).
 """
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import Any
 
-import mujoco
 import numpy as np
+
+from lapservo.scene.node_weights import free_node_bodies, vertex_node_weights  # noqa: F401
+from lapservo.scene.stiffness import (  # noqa: F401
+    compiled_stiffness,
+    set_stiffness_scale,
+    stiffness_slice,
+)
 
 
 def smooth_ramp(x: np.ndarray | float) -> np.ndarray | float:
@@ -388,107 +393,3 @@ class RegionForce:
     def apply(self, model, data, t_s: float) -> None:
         if self.start_s <= t_s < self.end_s:
             data.xfrc_applied[self.h.node_body_ids, :3] += self.node_force_world
-
-
-def make_drivers(cfg: Any, h: LiverHandles, mesh_l: Any, probe_mocap: int,
-                 park_world=(0.0, 0.0, -1.0)) -> list:
-    """The drivers of a configuration tree, in order: breathing (always: at rest when disabled),
-    the retraction probe (when enabled), one force per ``[[forces]]`` item. ``mesh_l``: the
-    liver mesh in the liver frame."""
-    out: list = [Breathing(h, 0.0, 0.2)]  # keeps liver_base at rest unless configured
-    out[0].configure_from(cfg.breathing)
-    if cfg.retraction.enabled:
-        out.append(Probe.from_section(h, probe_mocap, cfg.retraction, mesh_l, park_world))
-    out += [RegionForce.from_section(h, f, mesh_l) for f in cfg.forces]
-    return out
-
-
-def configure_drivers(drivers: list, cfg: Any, mesh_l: Any, phase: float = 0.0) -> None:
-    """Set a scene's ``drivers`` (:func:`make_drivers`) again from an episode's tree ``cfg``
-    (every parameter, so that an episode does not inherit the previous one's) and the breathing
-    ``phase`` at t = 0."""
-    forces = iter(cfg.forces)
-    for d in drivers:
-        if isinstance(d, Breathing):
-            d.configure_from(cfg.breathing, phase=phase)
-        elif isinstance(d, Probe):
-            d.configure_from(cfg.retraction, mesh_l)
-        elif isinstance(d, RegionForce):
-            d.configure_from(next(forces))
-
-
-# ----------------------------------------------------------------------------- stiffness
-
-#: The compiled stiffness of each model's liver flex, kept before the first rescale.
-_COMPILED_STIFFNESS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-
-
-def stiffness_slice(model: mujoco.MjModel, flex_id: int) -> slice:
-    """The flex's entries in ``model.flex_stiffness``."""
-    adr = int(model.flex_stiffnessadr[flex_id])
-    ends = [int(a) for a in model.flex_stiffnessadr if a > adr] + [model.flex_stiffness.size]
-    return slice(adr, min(ends))
-
-
-def compiled_stiffness(model: mujoco.MjModel, flex_id: int) -> np.ndarray:
-    """A read-only copy of the flex's stiffness as compiled: the values of the model before
-    :func:`set_stiffness_scale` first wrote it (a scene reused by a second loop after a first
-    one rescaled it keeps its true baseline)."""
-    per_model = _COMPILED_STIFFNESS.setdefault(model, {})
-    if flex_id not in per_model:
-        K0 = model.flex_stiffness[stiffness_slice(model, flex_id)].copy()
-        K0.flags.writeable = False
-        per_model[flex_id] = K0
-    return per_model[flex_id]
-
-
-def set_stiffness_scale(model: mujoco.MjModel, flex_id: int, scale: float) -> None:
-    """The flex's stiffness set to ``scale`` times its compiled values (MuJoCo's
-    ``flex_stiffness`` is linear in Young's modulus at a fixed Poisson ratio; 1: exactly the
-    compiled values)."""
-    K0 = compiled_stiffness(model, flex_id)
-    model.flex_stiffness[stiffness_slice(model, flex_id)] = K0 if scale == 1.0 else K0 * scale
-
-
-def free_node_bodies(model: mujoco.MjModel, node_bodies) -> np.ndarray:
-    """(K,) the distinct node bodies that move (have joints), in order of first appearance; the
-    pinned nodes are the base body, which has none."""
-    return np.asarray([b for b in dict.fromkeys(int(b) for b in node_bodies)
-                       if model.body_jntnum[b] >= 1], dtype=int)
-
-
-def vertex_node_weights(
-    model: mujoco.MjModel, data: mujoco.MjData, flex_id: int, vert_offset: int, n_vertices: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Trilinear weights of surface vertices on the free node bodies, by finite differences.
-
-    The vertex positions are linear in the node positions, so moving one node's x slide by eps
-    moves vertex i by w_ik * eps along that axis: exact up to rounding.
-
-    Returns (node_body_ids (K,), weights (N, K)).
-    """
-    nodes = model.flex_nodebodyid[
-        model.flex_nodeadr[flex_id] : model.flex_nodeadr[flex_id] + model.flex_nodenum[flex_id]
-    ]
-    free = free_node_bodies(model, nodes)
-    qpos0 = data.qpos.copy()
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_flex(model, data)
-    sl = slice(vert_offset, vert_offset + n_vertices)
-    x0 = data.flexvert_xpos[sl].copy()
-    W = np.zeros((n_vertices, len(free)))
-    eps = 1e-3
-    for k, b in enumerate(free):
-        j = model.body_jntadr[b]
-        axis_world = None
-        data.qpos[:] = qpos0
-        data.qpos[model.jnt_qposadr[j]] += eps
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_flex(model, data)
-        axis_world = data.xaxis[j]
-        W[:, k] = (data.flexvert_xpos[sl] - x0) @ axis_world / eps
-    data.qpos[:] = qpos0
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_flex(model, data)
-    W[np.abs(W) < 1e-9] = 0.0
-    return free, W
