@@ -1,6 +1,8 @@
 """Observers of the closed loop's frame records: metrics.json, the Rerun recording, progress,
-user callbacks. Each has ``on_start(loop)``, ``on_frame(loop, rec)`` and ``on_end(loop, error)``;
-none of them changes what the loop computes."""
+user callbacks. Each has ``on_start(loop)``, ``on_frame(loop, rec)`` and ``on_end(loop, error)``,
+where ``loop`` is the loop's read-only :class:`lapservo.loop.view.LoopView` (camera, plan,
+trocar, scope axes, rest geometry, frame period, wall clock), never the loop itself; none of
+them changes what the loop computes."""
 
 from __future__ import annotations
 
@@ -15,19 +17,20 @@ import numpy as np
 
 from lapservo.errors import OutputError  # noqa: F401 - re-exported here
 from lapservo.loop.record import STAGES, FrameRecord
+from lapservo.loop.view import LoopView
 from lapservo.metrics import MetricsLog, input_notes
 
 
 class Observer:
-    """Base class with no-op hooks."""
+    """Base class with no-op hooks; ``loop`` is the loop's :class:`LoopView`."""
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         pass
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         pass
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         pass
 
 
@@ -37,7 +40,7 @@ class Callback(Observer):
     def __init__(self, fn) -> None:
         self.fn = fn
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         self.fn(rec)
 
 
@@ -91,7 +94,7 @@ class MetricsWriter(Observer):
         if message not in self.notes:
             self.notes.append(message)
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         self.log = MetricsLog()
         self.info = dict(loop.episode.info)
         self.fallback_reasons: dict[str, int] = {}
@@ -104,7 +107,7 @@ class MetricsWriter(Observer):
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         self.frames = rec.index + 1
         self.log.add(**{k: v for k, v in rec.metrics.items()})
         self.log.add(**{f"t_{s}_ms": rec.timings_ms.get(s, 0.0) for s in STAGES[:-1]})
@@ -120,7 +123,7 @@ class MetricsWriter(Observer):
                     f"metrics.json could not be rewritten during the run ({e})")
                 self.warn(f"metrics.json could not be rewritten during the run: {e}")
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         """summary.png, then the final metrics.json; a file that cannot be written (a full
         disk) makes the run ``failed``, its :class:`OutputError` named."""
         from lapservo.loop.health import assess, status_of
@@ -170,11 +173,11 @@ class MetricsWriter(Observer):
                 f"the run up to its last periodic write (status 'running')"
             ) from e
 
-    def _doc(self, loop, final: bool) -> dict:
+    def _doc(self, loop: LoopView, final: bool) -> dict:
         # wall time of the stepping only: from after every observer's setup (the Rerun import
         # and recorder start are not the loop's cost) to now
         end = self.wall_end if final and self.wall_end is not None else time.perf_counter()
-        wall = end - getattr(loop, "t_start", self.wall0)
+        wall = end - (self.wall0 if loop.t_start is None else loop.t_start)
         sim = self.frames * self.dt_frame
         s = self.log.series
         clear = [x for x in s.get("scope_liver_clearance_mm", []) if np.isfinite(x)]
@@ -193,7 +196,7 @@ class MetricsWriter(Observer):
             controller_fallback_reasons=dict(self.fallback_reasons),
             joint_limit_violations=int(np.nansum(s.get("joint_limit_violation", []))),
             min_scope_liver_clearance_mm=(min(clear) if clear else None),
-            stage_time_ms=loop.timer.mean_ms(),
+            stage_time_ms=loop.stage_time_ms(),
             notes=input_notes(self.info, self.extra.get("config")),
         )
         doc.update(self.extra)
@@ -237,13 +240,13 @@ class RecordingObserver(Observer):
         else:
             sys.stderr.write(msg + "\n")
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         try:
             self._start(loop)
         except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
             self._fail("starting the recording", e)
 
-    def _start(self, loop) -> None:
+    def _start(self, loop: LoopView) -> None:
         import mujoco
 
         from lapservo.recording import RunRecorder, arm_parts, liver_texture
@@ -289,7 +292,7 @@ class RecordingObserver(Observer):
         self.image_every = rc.image_every
         self.overlay_every = rc.overlay_every
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         if self.failed or self.rec is None:
             return
         try:
@@ -297,7 +300,7 @@ class RecordingObserver(Observer):
         except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
             self._fail(f"logging frame {rec.index}", e)
 
-    def _body_poses(self, loop, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _body_poses(self, loop: LoopView, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         import mujoco
 
         d = self.kin_data
@@ -305,7 +308,7 @@ class RecordingObserver(Observer):
         mujoco.mj_kinematics(loop.scene.model, d)
         return d.xpos, d.xquat
 
-    def _log(self, loop, rec: FrameRecord) -> None:
+    def _log(self, loop: LoopView, rec: FrameRecord) -> None:
         out, m, T_cam = rec.control, rec.metrics, rec.T_world_cam
         shaft_axis = T_cam[:3, :3] @ loop.R_scope_cv.T[:, 2]
         used = out.used.any() if len(out.used) else False
@@ -341,7 +344,7 @@ class RecordingObserver(Observer):
             body_poses=self._body_poses(loop, rec.ik.q_start),
         )
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         if self.rec is not None:
             try:
                 # the buffered rows, then flush and the footer (rerun rrd verify); also after a
@@ -360,7 +363,7 @@ class Progress(Observer):
         self.every_s = every_s
         self.bar = None
 
-    def on_start(self, loop) -> None:
+    def on_start(self, loop: LoopView) -> None:
         self.n = loop.n_frames
         self.t0 = self.last = time.perf_counter()
         if getattr(self.stream, "isatty", lambda: False)():
@@ -369,7 +372,7 @@ class Progress(Observer):
             self.bar = tqdm(total=self.n, file=self.stream, unit="frame", leave=False,
                             desc=loop.cfg.name)
 
-    def on_frame(self, loop, rec: FrameRecord) -> None:
+    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
         m = rec.metrics
         if self.bar is not None:
             self.bar.update(1)
@@ -390,6 +393,6 @@ class Progress(Observer):
             )
             self.stream.flush()
 
-    def on_end(self, loop, error: BaseException | None) -> None:
+    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         if self.bar is not None:
             self.bar.close()

@@ -16,15 +16,28 @@ liver node bodies (the Scene zeroes those first).
 
 Every driver has ``configure(...)``: new parameters for the next episode without rebuilding the
 model (a seeded scenario, :mod:`lapservo.scenario`). A parameter left out keeps its value; the
-drivers built with the same values as the configured ones behave identically.
+drivers built with the same values as the configured ones behave identically. Each builds and
+configures itself from its config section (``from_section`` / ``configure_from``); a scene's set
+of drivers is made and set again by :mod:`lapservo.scene.drivers`, so a scene build and an
+episode reset read a section the same way.
+
+The liver's stiffness per episode: :mod:`lapservo.scene.stiffness`; the trilinear weights of the
+vertices on the nodes: :mod:`lapservo.scene.node_weights` (both importable here too).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
-import mujoco
 import numpy as np
+
+from lapservo.scene.node_weights import free_node_bodies, vertex_node_weights  # noqa: F401
+from lapservo.scene.stiffness import (  # noqa: F401
+    compiled_stiffness,
+    set_stiffness_scale,
+    stiffness_slice,
+)
 
 
 def smooth_ramp(x: np.ndarray | float) -> np.ndarray | float:
@@ -108,6 +121,18 @@ class Breathing:
             self.dir_liver[0] = -float(lateral_ratio)
         if ap_ratio is not None:
             self.dir_liver[2] = float(ap_ratio)
+
+    def configure_from(self, section: Any, phase: float | None = None) -> None:
+        """Set from a ``[breathing]`` section (disabled: kept as it is, at rest unless an earlier
+        call set it) and the breathing ``phase`` at t = 0 (None: keep)."""
+        if section.enabled:
+            self.configure(section.amplitude_m, section.rate_hz, section.lateral_ratio,
+                           section.ap_ratio, section.start_s, phase=phase)
+
+    @property
+    def starts_off_rest(self) -> bool:
+        """True when the liver base does not start at rest (a breathing phase at t = 0)."""
+        return self.phase0 != 0.0
 
     def phase(self, t_s: float) -> float:
         """Inhalation fraction in [0, 1]: 1 - cos^4(pi (f (t - start) + phase))."""
@@ -215,6 +240,44 @@ class Probe:
             if self.quat_world is not None:
                 self.quat_world = paddle_quat_world(self.h.R_world_liver @ self.dir_liver)
 
+    @staticmethod
+    def section_values(section: Any, mesh: Any) -> dict:
+        """The probe's parameters from a ``[retraction]`` section on ``mesh`` (the liver frame's
+        :class:`lapservo.scene.liver.LiverMesh`): the region, the push direction (the region
+        centre's inward normal with ``along_normal``), and depth 0 / a start that never comes
+        when the retraction is disabled."""
+        r = section
+        ids = mesh.regions[r.region]
+        direction = r.direction_liver
+        if r.along_normal:
+            direction = -mesh.vertex_normals()[region_centre_vertex(mesh.vertices, ids)]
+        return dict(
+            region_ids=ids,
+            depth_m=r.depth_m if r.enabled else 0.0,
+            direction_liver=direction,
+            start_s=r.start_s if r.enabled else 1e9,  # never: as a disabled retraction
+            ramp_s=r.ramp_s,
+            hold_s=r.hold_s,
+            release_s=r.release_s,
+        )
+
+    @classmethod
+    def from_section(cls, handles: LiverHandles, probe_mocap: int, section: Any, mesh: Any,
+                     park_world=(0.0, 0.0, -1.0)) -> Probe:
+        """The probe of a ``[retraction]`` section (:meth:`section_values`)."""
+        v = cls.section_values(section, mesh)
+        return cls(
+            handles, probe_mocap, v.pop("region_ids"), **v,
+            standoff_m=section.standoff_m,
+            tip_half_thickness_m=section.paddle_thickness_m / 2,
+            paddle_radius_m=section.paddle_radius_m,
+            park_world=park_world,
+        )
+
+    def configure_from(self, section: Any, mesh: Any) -> None:
+        """Set again from a ``[retraction]`` section (every parameter of the episode)."""
+        self.configure(**self.section_values(section, mesh))
+
     @property
     def end_s(self) -> float:
         return self.start_s + self.ramp_s + self.hold_s + self.release_s
@@ -316,50 +379,17 @@ class RegionForce:
         self.force_world = self.h.R_world_liver @ f if self.frame == "liver" else f
         self.node_force_world = np.outer(self.node_weights, self.force_world)  # (K, 3)
 
+    @classmethod
+    def from_section(cls, handles: LiverHandles, item: Any, mesh: Any) -> RegionForce:
+        """The force of one ``[[forces]]`` item on ``mesh`` (liver frame)."""
+        return cls(handles, mesh.regions[item.region], item.force_n, item.frame, item.start_s,
+                   item.end_s)
+
+    def configure_from(self, item: Any) -> None:
+        """Set again from a ``[[forces]]`` item (its force; the region and times are the
+        scene's)."""
+        self.configure(force_n=item.force_n)
+
     def apply(self, model, data, t_s: float) -> None:
         if self.start_s <= t_s < self.end_s:
             data.xfrc_applied[self.h.node_body_ids, :3] += self.node_force_world
-
-
-def free_node_bodies(model: mujoco.MjModel, node_bodies) -> np.ndarray:
-    """(K,) the distinct node bodies that move (have joints), in order of first appearance; the
-    pinned nodes are the base body, which has none."""
-    return np.asarray([b for b in dict.fromkeys(int(b) for b in node_bodies)
-                       if model.body_jntnum[b] >= 1], dtype=int)
-
-
-def vertex_node_weights(
-    model: mujoco.MjModel, data: mujoco.MjData, flex_id: int, vert_offset: int, n_vertices: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Trilinear weights of surface vertices on the free node bodies, by finite differences.
-
-    The vertex positions are linear in the node positions, so moving one node's x slide by eps
-    moves vertex i by w_ik * eps along that axis: exact up to rounding.
-
-    Returns (node_body_ids (K,), weights (N, K)).
-    """
-    nodes = model.flex_nodebodyid[
-        model.flex_nodeadr[flex_id] : model.flex_nodeadr[flex_id] + model.flex_nodenum[flex_id]
-    ]
-    free = free_node_bodies(model, nodes)
-    qpos0 = data.qpos.copy()
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_flex(model, data)
-    sl = slice(vert_offset, vert_offset + n_vertices)
-    x0 = data.flexvert_xpos[sl].copy()
-    W = np.zeros((n_vertices, len(free)))
-    eps = 1e-3
-    for k, b in enumerate(free):
-        j = model.body_jntadr[b]
-        axis_world = None
-        data.qpos[:] = qpos0
-        data.qpos[model.jnt_qposadr[j]] += eps
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_flex(model, data)
-        axis_world = data.xaxis[j]
-        W[:, k] = (data.flexvert_xpos[sl] - x0) @ axis_world / eps
-    data.qpos[:] = qpos0
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_flex(model, data)
-    W[np.abs(W) < 1e-9] = 0.0
-    return free, W
