@@ -10,7 +10,8 @@ each a frozen dataclass defined once with its defaults, ranges, allowed values a
     [ik]           lapservo.ik.config.IKConfig
     [tracker]      lapservo.tracking.config.TrackerConfig, with [tracker.klt] (KLTConfig)
     [controller]   lapservo.control.config.ControllerConfig
-    [plan] [run] [recording] [health] [estimator]   lapservo.run_config
+    [plan] [run] [recording] [health]   lapservo.run_config
+    [estimator]    lapservo.estimation.config.EstimatorConfig, with [estimator.<name>]
 
 :func:`load_config` validates every section of a file; an unknown section or key is a
 :class:`ConfigError` naming the file, the key and what is allowed. ``overrides`` (the CLI's
@@ -31,15 +32,10 @@ from typing import Any
 
 from lapservo.config_toml import config_to_dict, to_toml  # noqa: F401 - re-exported (the writer)
 from lapservo.control.config import ControllerConfig
+from lapservo.estimation.config import EstimatorConfig
 from lapservo.ik.config import IKConfig
 from lapservo.occluder_config import OccluderItem
-from lapservo.run_config import (
-    EstimatorSection,
-    HealthSection,
-    PlanSection,
-    RecordingSection,
-    RunSection,
-)
+from lapservo.run_config import HealthSection, PlanSection, RecordingSection, RunSection
 from lapservo.scenario import RandomizeSection, check_randomize
 from lapservo.scene.arm_config import ArmConfig
 from lapservo.scene.regions import REGION_NAMES
@@ -240,7 +236,7 @@ class SceneConfig:
     plan: PlanSection = field(default_factory=PlanSection)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    estimator: EstimatorSection = field(default_factory=EstimatorSection)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     ik: IKConfig = field(default_factory=IKConfig)
     run: RunSection = field(default_factory=RunSection)
     recording: RecordingSection = field(default_factory=RecordingSection)

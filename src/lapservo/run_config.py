@@ -1,5 +1,5 @@
 """Run-level sections of the configuration tree: ``[plan]``, ``[run]``, ``[recording]``,
-``[health]``, ``[estimator]``.
+``[health]`` (``[estimator]``: :mod:`lapservo.estimation.config`).
 
 They live in the same files as the scene sections (:mod:`lapservo.config` holds the tree and
 its loader); each field carries its default, range and doc (:mod:`lapservo.schema`).
@@ -154,20 +154,3 @@ class HealthSection:
     max_joint_limit_violations: int = param(
         0, range=(0, 1_000_000), doc="frames allowed with a joint outside its range"
     )
-
-
-@dataclass(frozen=True)
-class EstimatorSection:
-    """[estimator]: the surface estimator between tracking and control
-    (:mod:`lapservo.loop.estimate`)."""
-
-    name: str = param(
-        "none",
-        doc="'none' (no estimation stage: the numbers of a loop without one), a registered "
-        "estimator, or 'package.module:Class'",
-    )
-
-    def __post_init__(self) -> None:
-        check_fields(self)
-        if not self.name.strip():
-            raise ValueError("key 'name' is empty; use 'none', an estimator name or 'module:Class'")

@@ -120,10 +120,13 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        from lapservo.estimation.registry import ESTIMATORS
         from lapservo.plugins import is_import_path
 
-        if not (self.name == "none" or self.name in ESTIMATORS or is_import_path(self.name)):
+        if self.name == "none" or self.name in BUILTIN_ESTIMATORS or is_import_path(self.name):
+            return
+        from lapservo.estimation.registry import ESTIMATORS  # scipy: the estimators
+
+        if self.name not in ESTIMATORS:
             raise ValueError(
                 f"key 'name' = {self.name!r} is not an estimator; choose 'none', one of "
                 f"{ESTIMATORS.names()} or an import path 'package.module:ClassName'"

@@ -3,7 +3,7 @@
 ``[estimator] name = "none"`` (the default) means no stage at all: :meth:`EstimatorStage.update`
 returns None and touches nothing, so the loop's numbers are those without the slot. Any other
 name (a registered estimator, ``"module:Class"``, a class or an object) is built by
-:func:`lapservo.estimation.base.make_estimator` and given, each frame, only what a real robot
+:func:`lapservo.estimation.make_estimator` and given, each frame, only what a real robot
 has (:class:`lapservo.estimation.base.EstimatorInput`: the camera pose from the arm's
 kinematics, the intrinsics, the tracked pixels with their ids and validity, the depth image);
 it was reset with the rest surface as loaded (:class:`lapservo.estimation.base.RestSurface`).
@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from lapservo.errors import EstimatorOutputError, PluginError
+from lapservo.errors import EstimatorOutputError
+from lapservo.estimation.base import EstimatorInput, RestSurface
 from lapservo.loop.checks import plugin_call
 from lapservo.plugins import plugin_name
 
@@ -36,14 +37,8 @@ class EstimatorStage:
         self.estimator = None
         self.n_vertices = 0
         if not (isinstance(spec, str) and spec == NONE) and spec is not None:
-            try:  # the estimators' own package (lapservo.estimation)
-                from lapservo.estimation.base import make_estimator
-            except ModuleNotFoundError as e:
-                if not (e.name or "").startswith("lapservo.estimation"):
-                    raise
-                raise PluginError(
-                    f"key 'estimator.name' = {spec!r}: this lapservo has no estimators "
-                    "(no lapservo.estimation package); use 'none'") from e
+            from lapservo.estimation.registry import make_estimator  # scipy: the estimators
+
             self.estimator = make_estimator(spec, section)
 
     @property
@@ -55,8 +50,6 @@ class EstimatorStage:
         """A new episode: the estimator reset on the rest surface (nothing without one)."""
         if self.estimator is None:
             return
-        from lapservo.estimation.base import RestSurface
-
         self.n_vertices = len(V_rest_world)  # what every estimate must cover
         rest = RestSurface(V_world_m=V_rest_world, faces=faces, roi_mask=roi_mask)
         with plugin_call("estimator", self.estimator, "reset", 0):
@@ -67,8 +60,6 @@ class EstimatorStage:
         """The frame's :class:`SurfaceEstimate` (None without an estimator)."""
         if self.estimator is None:
             return None
-        from lapservo.estimation.base import EstimatorInput
-
         inp = EstimatorInput(t_s=t, T_world_cam=T_cam, camera=camera,
                              vertex_ids=track.vertex_ids, uv_px=track.uv_px, valid=track.valid,
                              depth_m=frame.depth_m)

@@ -41,6 +41,7 @@ from lapservo.config import SceneConfig, load_scene_config, resolve_liver_source
 from lapservo.resources import model_path
 from lapservo.scene import arm as arm_mod
 from lapservo.scene import deform, liver_flex
+from lapservo.scene import drivers as scene_drivers
 from lapservo.scene.compiled import Scene
 from lapservo.scene.free_camera import (  # noqa: F401 - re-exported
     FREE_CAM_SITE_NAME,
@@ -48,7 +49,6 @@ from lapservo.scene.free_camera import (  # noqa: F401 - re-exported
     _free_home_pose,
     add_free_scope,
 )
-from lapservo.scene import drivers as scene_drivers
 from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.scene.liver import LiverMesh, generate_liver_mesh
 from lapservo.scene.occluder import add_occluder_bodies, make_occluders

@@ -25,10 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lapservo.scene.regions import REGION_NAMES  # noqa: F401 - re-exported (config reads it there)
-
 # the mesh normals live with the other ground-truth geometry; importable here as before
 from lapservo.scene.ground_truth import VertexNormals, vertex_normals  # noqa: F401
+from lapservo.scene.regions import REGION_NAMES  # noqa: F401 - re-exported (config reads it there)
 
 #: Default overall size (transverse, cranio-caudal, antero-posterior) in metres
 #: (docs/method.md parameters: 20-22.5 x 15-17.5 x 10-12.5 cm).
