@@ -8,4 +8,4 @@ from pathlib import Path
 for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
-sys.path.insert(0, str(Path(__file__).parent))  # the synthetic cases (tests/estimation/synthetic.py)
+sys.path.insert(0, str(Path(__file__).parent))  # the synthetic cases (tests/estimation/estimation_cases.py; not "synthetic": tests/tracking has one)

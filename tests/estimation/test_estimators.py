@@ -1,6 +1,6 @@
 """Each estimator recovers a known synthetic deformation of the project's liver mesh.
 
-The cases (tests/estimation/synthetic.py): the generated 1,500-vertex liver, a camera 120 mm from
+The cases (tests/estimation/estimation_cases.py): the generated 1,500-vertex liver, a camera 120 mm from
 the region of interest at 320x240 (fovy 45 deg), 80 tracked visible vertices; the error is the
 RMS 3-D error over the visible vertices that are not tracked (~230). Bounds (mm) are stated
 per test; the rest model's error on the same cases is 8-10 mm.
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import CAMERA, frame, make_case, rms_mm
+from estimation_cases import CAMERA, frame, make_case, rms_mm
 
 from lapservo.estimation import DeformConfig, DeformEstimator, make_estimator
 
@@ -126,7 +126,7 @@ def test_sigma_is_small_where_tracked_and_grows_away_from_the_tracks():
 
 
 def test_prediction_follows_a_constant_velocity_motion():
-    from synthetic import rigid
+    from estimation_cases import rigid
 
     from lapservo.estimation.base import project_all
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import CAMERA, make_case, rest_surface
+from estimation_cases import CAMERA, make_case, rest_surface
 
 from lapservo.estimation.basis import eigenmodes, laplacian, strain_matrix
 from lapservo.estimation.model import SurfaceModel, camera_residuals, sample_depth, vertex_sigma

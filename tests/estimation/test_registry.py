@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from synthetic import CAMERA, frame, make_case
+from estimation_cases import CAMERA, frame, make_case
 
 from lapservo.errors import (
     ConfigError,
