@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
                            " or 'package.module:Class' (default: the file's controller.name)")
         p.add_argument("--tracker", metavar="SPEC", default=None,
                        help="klt, truth or 'package.module:Class' (default: the file's tracker.kind)")
+        p.add_argument("--estimator", metavar="SPEC", default=None,
+                       help="none, rest, rigid, deform, deform_depth or 'package.module:Class' "
+                       "(default: the file's estimator.name; docs/estimation.md)")
         p.add_argument("--seconds", type=float, default=None, help="sim time (default: run.seconds)")
         p.add_argument("--seed", type=int, default=None, help="seed (default: run.seed)")
         config_opts(p)

@@ -50,7 +50,8 @@ def load_cli_config(scene: str | None, sets: list[str], ns=None):
     sets = list(sets)
     if ns is not None:
         for opt, key in (("controller", "controller.name"), ("tracker", "tracker.kind"),
-                         ("seconds", "run.seconds"), ("seed", "run.seed")):
+                         ("estimator", "estimator.name"), ("seconds", "run.seconds"),
+                         ("seed", "run.seed")):
             v = getattr(ns, opt, None)
             if v is not None:
                 sets.append(f"{key}={json.dumps(v) if isinstance(v, str) else repr(v)}")

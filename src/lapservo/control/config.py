@@ -35,8 +35,16 @@ class ControllerConfig:
     )
     depth: str = param(
         "model",
-        choices=("model", "image"),
-        doc="depth of the tracked vertices: the rest mesh in the current camera, or the depth image",
+        choices=("model", "image", "estimate"),
+        doc="depth of the tracked vertices: the rest mesh in the current camera, the depth "
+        "image, or the surface estimate ([estimator])",
+    )
+    features: str = param(
+        "tracked",
+        choices=("tracked", "estimated"),
+        doc="the controller's points: the tracked vertices and the triangles over them, or "
+        "every ROI vertex visible in the surface estimate ([estimator]) on the mesh's own ROI "
+        "triangles",
     )
     thesis_floor_px2: float = param(
         2.0,

@@ -73,7 +73,7 @@ def observe(loop: Any, keys: tuple[str, ...], N: int) -> dict:
         v[:n] = np.asarray(track.valid, bool)
         out["valid"] = v
     if "uv_ref" in keys:
-        out["uv_ref"] = pad_uv(loop.measurement().uv_ref_px, N)
+        out["uv_ref"] = pad_uv(loop.measurement(tracked_reference=True), N)
     if "tracked" in keys:
         out["tracked"] = tracked
     return out

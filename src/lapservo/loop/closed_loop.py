@@ -42,6 +42,7 @@ from lapservo.loop.plan import check_plan, make_trajectory
 from lapservo.loop.pump import run_observed
 from lapservo.loop.record import STAGES, Episode, FrameRecord
 from lapservo.loop.reference import Reference
+from lapservo.loop.roi_features import check_features, roi_features_for
 from lapservo.loop.sensor import Sensor
 from lapservo.loop.shaping import TwistShaper
 from lapservo.loop.timing import StageTimer
@@ -80,6 +81,7 @@ class ClosedLoop:
         self.controller = make_controller(controller, cfg.controller)
         self.estimator = EstimatorStage(cfg.estimator.name if estimator is None else estimator,
                                         cfg.estimator)
+        check_features(cfg.controller, self.estimator.active)
         spec = cfg.tracker.kind if tracker is None else tracker
         if isinstance(spec, str) and is_import_path(spec):
             spec = load_object(spec, "tracker")
@@ -116,6 +118,7 @@ class ClosedLoop:
                                               self.R_scope_cv)
         self.reference = Reference(traj, self.camera, self.truth.V_rest, self.R_scope_cv,
                                    self.trocar_world, self.dt_frame, cfg.controller)
+        self.reference.roi = roi_features_for(cfg.controller, self.truth, home_T, self.camera)
         shaper = TwistShaper(self.caps, cfg.controller.max_twist_change, self.dt_frame)
         self.actuator = Actuator(self.scene, self.ik, shaper, self.n_sub, self.dt_frame)
         self.initializers = standard_initializers(cfg, self.scene, self.ik, self.camera,
@@ -128,7 +131,6 @@ class ClosedLoop:
         self._meas: tuple | None = None
         self.n_frames = int(round(cfg.run.seconds / self.dt_frame))
 
-    # the stages' parts that callers read on the loop
     traj = property(lambda self: self.reference.traj, doc="the episode's plan gamma(t)")
     tracker = property(lambda self: self.sensor.tracker, doc="the tracker in use")
     latency = property(lambda self: self.sensor.latency, doc="the track's latency buffer")
@@ -140,12 +142,10 @@ class ClosedLoop:
         rebuilding the model; choose the tracked vertices and register the tracker.
 
         ``seed`` (None: ``cfg.run.seed``) seeds the run's random streams (tracker noise and
-        dropout). With ``[randomize] enabled`` it also draws the episode's scenario
-        (:func:`lapservo.scenario.draw`) and applies it through the episode initializers
-        (drivers, stiffness, tracker noise, plan, start pose), drawing again up to
-        ``run.max_reset_attempts`` times when a draw cannot be applied. The drawn values are in
-        ``episode.info["scenario"]`` (and so in metrics.json); :attr:`scenario` and
-        :attr:`episode_cfg` (the tree with the drawn values) hold them until the next reset."""
+        dropout). With ``[randomize] enabled`` it draws the episode's scenario and applies it
+        through the episode initializers (:mod:`lapservo.loop.initializers`), drawing again up
+        to ``run.max_reset_attempts`` times when a draw cannot be applied; the drawn values are
+        in ``episode.info["scenario"]``, :attr:`scenario` and :attr:`episode_cfg`."""
         cfg = self.cfg
         seed = cfg.run.seed if seed is None else int(seed)
         self.episode = None
@@ -201,20 +201,23 @@ class ClosedLoop:
             self._sensed, self._meas = (self.k, frame, track), None
         return self._sensed[1], self._sensed[2]
 
-    def measurement(self) -> Measurement:
+    def measurement(self, tracked_reference: bool = False) -> Measurement | np.ndarray:
         """The controller's :class:`Measurement` of frame ``k`` (calls :meth:`sense`), what a
-        policy acting through ``step(action_twist=...)`` sees; cached for that step."""
+        policy acting through ``step(action_twist=...)`` sees; cached for that step.
+        ``tracked_reference``: the tracked vertices' reference pixels (N, 2) instead."""
         frame, track = self.sense()
         if self._meas is None:
             self._meas = self._estimate_and_measure(self.k * self.dt_frame, frame, track)
-        return self._meas[2]
+        return self._meas[5] if tracked_reference else self._meas[2]
 
     def _estimate_and_measure(self, t: float, frame, track) -> tuple:
-        """The stages estimate and reference: (T_cam, T_ref, Measurement, B_rcm, estimate)."""
+        """The stages estimate and reference: (T_cam, T_ref, Measurement, B_rcm, estimate, the
+        tracked vertices' reference pixels)."""
         T_cam, T_ref = self.scene.T_world_cam(), self.reference.gamma(t)
         est = self.estimator.update(t, T_cam, self.camera, track, frame, self.k)
-        meas, B_rcm = self.reference.measure(t, frame, track, T_cam, T_ref, self.episode, est)
-        return T_cam, T_ref, meas, B_rcm, est
+        meas, B_rcm, uv_ref = self.reference.measure(t, frame, track, T_cam, T_ref,
+                                                     self.episode, est)
+        return T_cam, T_ref, meas, B_rcm, est, uv_ref
 
     def step(self, action_twist: Any = None) -> FrameRecord:
         """One camera frame: every stage in order, then the physics up to the next frame.
@@ -227,15 +230,14 @@ class ClosedLoop:
         return self.record(self.step_state(action_twist))
 
     def step_state(self, action_twist: Any = None) -> FrameState:
-        """:meth:`step` up to its metrics: the five stages, and what the metrics of the frame
-        need (the frame's live state is gone after its physics)."""
+        """:meth:`step` up to its metrics: the five stages, and what its metrics need."""
         if self.episode is None:
             raise ResetNeeded("ClosedLoop.step() before reset()")
         k, timer, act = self.k, self.timer, self.actuator
         t = k * self.dt_frame
         frame, track = self.sense()  # 1. sense
         with timer("control"):
-            T_cam, T_ref, meas, B_rcm, est = (  # 2. estimate, 3. reference
+            T_cam, T_ref, meas, B_rcm, est, uv_ref = (  # 2. estimate, 3. reference
                 self._meas or self._estimate_and_measure(t, frame, track))
             self._sensed = self._meas = None
             out = self._control(meas, action_twist)  # 4. control
@@ -245,7 +247,8 @@ class ClosedLoop:
         with timer("metrics"):  # what the metrics need of this frame's live state
             state = FrameState(k, t, frame, track, meas, out, twist, q, ik, T_cam, T_ref,
                                self.scene.liver_surface_vertices_world(),
-                               self.scene.arm.qd(self.scene.data), act.shaper.last.copy(), est)
+                               self.scene.arm.qd(self.scene.data), act.shaper.last.copy(), est,
+                               uv_ref)
         with timer("physics"):
             act.advance(ik)
         self.k += 1
@@ -266,14 +269,15 @@ class ClosedLoop:
         :meth:`step_state`), as its :class:`FrameRecord`."""
         t0 = time.perf_counter()
         tf = self.truth.frame(s.V_now, s.T_cam, s.T_ref, s.frame.depth_m)
-        metrics, uv_true = frame_metrics(s, tf, self.episode, self.ik.q_lower, self.ik.q_upper)
+        metrics, uv_true = frame_metrics(s, tf, self.episode, self.ik.q_lower, self.ik.q_upper,
+                                         self.truth.roi_mask)
         dt = time.perf_counter() - t0
         self.timer.add("metrics", dt)
         timings = dict(s.timings_ms)
         timings["metrics"] = timings.get("metrics", 0.0) + dt * 1e3
         tr = s.track
         return FrameRecord(
-            s.index, s.t_s, tr.uv_px, tr.valid, s.meas.uv_ref_px, uv_true, s.out, s.twist, s.ik,
+            s.index, s.t_s, tr.uv_px, tr.valid, s.uv_ref_tracked, uv_true, s.out, s.twist, s.ik,
             s.T_cam, s.T_ref, metrics, timings, s.frame, s.V_now, s.estimate,
         )
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from lapservo.errors import OutputError  # noqa: F401 - re-exported here
 from lapservo.loop.record import STAGES, FrameRecord
+from lapservo.loop.roi_features import controller_triangles_px
 from lapservo.loop.view import LoopView
 from lapservo.metrics import MetricsLog, input_notes
 
@@ -324,7 +325,7 @@ class RecordingObserver(Observer):
             rec.valid if ov else None,
             rec.uv_ref_px if ov else None,
             rec.uv_true_px if ov else None,
-            rec.uv_tracked_px[loop.episode.faces[out.used]] if used else None,
+            controller_triangles_px(rec, loop.episode.faces, loop.roi_features) if used else None,
             out.weights[out.used] if used else None,
             {
                 "view_error_px/roi": m["roi_view_error_px"],

@@ -2,7 +2,7 @@
 
     ref = Reference(traj, camera, V_rest, R_scope_cv, trocar_world, dt_frame, controller_cfg)
     T_ref = ref.gamma(t)                                   # (4, 4), read-only, memoised
-    meas, B_rcm = ref.measure(t, frame, track, T_cam, episode)
+    meas, B_rcm, uv_ref_tracked = ref.measure(t, frame, track, T_cam, T_ref, episode)
 
 The Measurement holds the tracked pixels and depths, the reference pixels IM0(t) and depths of
 the rest surface seen from gamma(t), the triangles, the ROI multipliers and the trocar's
@@ -45,6 +45,9 @@ class Reference:
         self.dt_frame, self.cc = dt_frame, controller_cfg
         self._gamma_of: Any = None
         self._memo: dict[float, np.ndarray] = {}
+        #: the ROI's own mesh (:class:`lapservo.loop.roi_features.RoiFeatures`), set by the loop
+        #: when ``controller.features = "estimated"``
+        self.roi: Any = None
 
     def reset(self) -> None:
         """A new episode: gamma(t) evaluated afresh."""
@@ -71,17 +74,29 @@ class Reference:
         return rcm_twist_basis(T_cam, self.trocar_world, shaft_axis)
 
     def measure(self, t: float, frame: Any, track: Any, T_cam: np.ndarray, T_ref: np.ndarray,
-                episode: Any, estimate: Any = None) -> tuple[Measurement, np.ndarray]:
-        """The controller's input at time ``t`` and the trocar basis B_rcm (6, 4).
+                episode: Any, estimate: Any = None
+                ) -> tuple[Measurement, np.ndarray, np.ndarray]:
+        """The controller's input at time ``t``, the trocar basis B_rcm (6, 4) and the
+        reference pixels (N, 2) of the tracked vertices (the Measurement's own with tracked
+        features).
 
         ``estimate``: the estimator's :class:`SurfaceEstimate` of the frame (None: no estimator
-        stage; the features are the tracked ones)."""
+        stage). ``controller.features = "estimated"`` servoes on every ROI vertex visible in it
+        (:mod:`lapservo.loop.roi_features`); ``controller.depth = "estimate"`` takes the tracked
+        vertices' depths from it."""
         ids, cc = episode.vertex_ids, self.cc
         P_ref = world_to_camera(T_ref, self.V_rest[ids])
         uv_ref = self.camera.project(P_ref)
-        Z_model = world_to_camera(T_cam, self.V_rest[ids])[:, 2]
-        Z = Z_model if cc.depth == "model" else depth_from_image(frame, track.uv_px, Z_model)
         B_rcm = self.rcm_basis(T_cam)
+        if cc.features == "estimated":
+            return self._measure_estimated(t, T_cam, T_ref, estimate, B_rcm), B_rcm, uv_ref
+        Z_model = world_to_camera(T_cam, self.V_rest[ids])[:, 2]
+        if cc.depth == "model":
+            Z = Z_model
+        elif cc.depth == "estimate":
+            Z = world_to_camera(T_cam, estimate.V_world_m[ids])[:, 2]
+        else:
+            Z = depth_from_image(frame, track.uv_px, Z_model)
         meas = Measurement(
             uv_px=track.uv_px,
             valid=track.valid,
@@ -96,4 +111,28 @@ class Reference:
             t_s=t,
             dt_s=self.dt_frame,
         )
-        return meas, B_rcm
+        return meas, B_rcm, uv_ref
+
+    def _measure_estimated(self, t: float, T_cam: np.ndarray, T_ref: np.ndarray, estimate: Any,
+                           B_rcm: np.ndarray) -> Measurement:
+        """The Measurement over the ROI's own mesh: the estimated vertices' pixels and depths
+        where the estimate sees them, the rest surface's from gamma(t) as the reference."""
+        rf = self.roi
+        ids = rf.vertex_ids
+        P_ref = world_to_camera(T_ref, self.V_rest[ids])
+        uv_ref = self.camera.project(P_ref)
+        Z = world_to_camera(T_cam, estimate.V_world_m[ids])[:, 2]
+        return Measurement(
+            uv_px=np.asarray(estimate.uv_px)[ids],
+            valid=np.asarray(estimate.visible, bool)[ids] & (Z > 0),
+            Z_m=Z,
+            uv_ref_px=uv_ref,
+            Z_ref_m=P_ref[:, 2],
+            faces=rf.faces,
+            area_ref_px2=triangle_areas_2d(uv_ref, rf.faces),
+            roi=rf.roi_tri,
+            camera=self.camera,
+            basis=B_rcm if self.cc.rcm_subspace else None,
+            t_s=t,
+            dt_s=self.dt_frame,
+        )

@@ -35,7 +35,7 @@ class TruthFrame:
     roi_view_error_px: RMS pixel distance now vs reference over all / ROI vertices seen in both
     (NaN when none); roi_visible_fraction: visible ROI vertices; roi_in_view_fraction: ROI
     vertices projecting into the image (occlusion and facing ignored); rcm_error_m: the
-    shaft's distance from the trocar (m).
+    shaft's distance from the trocar (m); P_world (M, 3): the true rendered surface points.
     """
 
     uv_px: np.ndarray
@@ -48,6 +48,7 @@ class TruthFrame:
     roi_visible_fraction: float
     roi_in_view_fraction: float
     rcm_error_m: float
+    P_world: np.ndarray | None = None
 
 
 class GroundTruthView:
@@ -110,5 +111,5 @@ class GroundTruthView:
         return TruthFrame(
             uv, vis, uv_r, vis_r, view["_both"], view["view_error_px"],
             view["roi_view_error_px"], float(np.mean(vis[roi])), float(np.mean(in_img)),
-            self.rcm_error_m(T_world_cam),
+            self.rcm_error_m(T_world_cam), P,
         )

@@ -68,6 +68,12 @@ class LoopView:
         return self._loop.truth.R_scope_cv
 
     @property
+    def roi_features(self) -> Any:
+        """The ROI's own mesh the controller servoes on with ``controller.features =
+        "estimated"`` (:class:`lapservo.loop.roi_features.RoiFeatures`), else None."""
+        return self._loop.reference.roi
+
+    @property
     def truth(self) -> GroundTruthView:
         """The ground-truth view (rest geometry ``V_rest``, ``N_rest``, ``roi_mask``)."""
         return self._loop.truth
