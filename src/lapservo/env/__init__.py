@@ -10,26 +10,16 @@
 :class:`ViewHoldEnv` (:mod:`lapservo.env.view_hold`) drives the same
 :class:`lapservo.loop.ClosedLoop` as ``lapservo run``; :mod:`lapservo.env.policies` maps the
 loop's measurement to an action with any of the five built-in controllers. Spaces, units,
-reward, termination and options: docs/env.md. This package imports MuJoCo only when an
-environment is built.
+reward, termination and options: docs/env.md. The names load lazily (PEP 562,
+:mod:`lapservo._lazy`): this package imports MuJoCo only when an environment is built.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from lapservo._lazy import attach
 
-from lapservo.env.registration import ENV_ID, register_envs
-
-__all__ = ["ENV_ID", "ControllerPolicy", "ViewHoldEnv", "make_policy", "register_envs"]
-
-
-def __getattr__(name: str) -> Any:  # lazy: the environment module imports the loop
-    if name == "ViewHoldEnv":
-        from lapservo.env.view_hold import ViewHoldEnv
-
-        return ViewHoldEnv
-    if name in ("ControllerPolicy", "make_policy"):
-        from lapservo.env import policies
-
-        return getattr(policies, name)
-    raise AttributeError(f"module 'lapservo.env' has no attribute {name!r}")
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.env.registration": ["ENV_ID", "register_envs"],
+    "lapservo.env.view_hold": ["ViewHoldEnv"],  # the loop: MuJoCo when an environment is built
+    "lapservo.env.policies": ["ControllerPolicy", "make_policy"],
+})

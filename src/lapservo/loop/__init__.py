@@ -1,50 +1,26 @@
 """The closed loop: :class:`ClosedLoop` (build once, ``reset(seed)``, ``step()`` -> a frozen
-:class:`FrameRecord`), its observers and the one-call driver :func:`run_closed_loop`."""
+:class:`FrameRecord`), its observers and the one-call driver :func:`run_closed_loop`.
 
-from lapservo.loop.closed_loop import ClosedLoop
-from lapservo.loop.initializers import EpisodeDraw, EpisodeInitializer
-from lapservo.loop.observers import (
-    Callback,
-    MetricsWriter,
-    Observer,
-    Progress,
-    RecordingObserver,
-    RunResult,
-)
-from lapservo.loop.plan import PlanError, check_plan, feedforward_twist, make_trajectory
-from lapservo.loop.record import STAGES, Episode, FrameRecord
-from lapservo.loop.run import run_closed_loop
-from lapservo.loop.shaping import LatencyBuffer, TwistShaper, rate_limit
-from lapservo.loop.subset import select_tracked, subset_triangles
-from lapservo.loop.timing import StageTimer
-from lapservo.loop.truth import GroundTruthView, TruthFrame
-from lapservo.loop.view import LoopView
+The names load lazily (PEP 562, :mod:`lapservo._lazy`): ``import lapservo.loop.record`` loads
+neither the simulator nor the tracker; ``from lapservo.loop import ClosedLoop`` loads them when
+a loop is built.
+"""
 
-__all__ = [
-    "STAGES",
-    "Callback",
-    "ClosedLoop",
-    "Episode",
-    "EpisodeDraw",
-    "EpisodeInitializer",
-    "FrameRecord",
-    "GroundTruthView",
-    "LatencyBuffer",
-    "LoopView",
-    "MetricsWriter",
-    "Observer",
-    "PlanError",
-    "Progress",
-    "RecordingObserver",
-    "RunResult",
-    "StageTimer",
-    "TruthFrame",
-    "TwistShaper",
-    "check_plan",
-    "feedforward_twist",
-    "make_trajectory",
-    "rate_limit",
-    "run_closed_loop",
-    "select_tracked",
-    "subset_triangles",
-]
+from __future__ import annotations
+
+from lapservo._lazy import attach
+
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.loop.closed_loop": ["ClosedLoop"],  # MuJoCo, mink, OpenCV when a loop is built
+    "lapservo.loop.initializers": ["EpisodeDraw", "EpisodeInitializer"],
+    "lapservo.loop.observers": ["Callback", "MetricsWriter", "Observer", "Progress",
+                                "RecordingObserver", "RunResult"],
+    "lapservo.loop.plan": ["PlanError", "check_plan", "feedforward_twist", "make_trajectory"],
+    "lapservo.loop.record": ["STAGES", "Episode", "FrameRecord"],
+    "lapservo.loop.run": ["run_closed_loop"],
+    "lapservo.loop.shaping": ["LatencyBuffer", "TwistShaper", "rate_limit"],
+    "lapservo.loop.subset": ["select_tracked", "subset_triangles"],
+    "lapservo.loop.timing": ["StageTimer"],
+    "lapservo.loop.truth": ["GroundTruthView", "TruthFrame"],
+    "lapservo.loop.view": ["LoopView"],
+})
