@@ -29,7 +29,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPEN
 # incomplete recording itself, in one line (cli_outputs.finish_run_files). A user's RUST_LOG wins.
 os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
 
-from lapservo import interrupts  # noqa: E402 - after the thread settings
+from lapservo import __version__, interrupts  # noqa: E402 - after the thread settings
 from lapservo.cli_outputs import (  # noqa: E402, F401 - re-exported (the CLI's API)
     RUN_FILES,
     SUMMARY_KEYS,
@@ -40,8 +40,15 @@ from lapservo.cli_outputs import (  # noqa: E402, F401 - re-exported (the CLI's 
     write_comparison,
 )
 from lapservo.cli_run import DEMO, cmd_compare, cmd_run, load_cli_config  # noqa: E402, F401
+from lapservo.config import to_toml  # noqa: E402
 from lapservo.errors import InputError, LapservoError  # noqa: E402
 from lapservo.interrupts import RunInterrupted  # noqa: E402, F401 - re-exported
+from lapservo.replicate import main as replicate_main  # noqa: E402
+from lapservo.schema import ConfigError, read_toml  # noqa: E402
+from lapservo.sweep import SweepSpec, expand, load_spec  # noqa: E402
+from lapservo.sweep.report import write_reports  # noqa: E402
+from lapservo.sweep.runner import finished, result_row, run_sweep  # noqa: E402
+from lapservo.sweep.seeds import check_seeds_differ  # noqa: E402
 
 _SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 _BENCHES = {
@@ -72,8 +79,6 @@ def choose_gl_backend(environ=os.environ) -> str | None:
 
 
 def _version() -> str:
-    from lapservo import __version__
-
     return __version__
 
 
@@ -167,8 +172,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_config(ns) -> int:
-    from lapservo.config import to_toml
-
     cfg = load_cli_config(ns.scene, ns.sets)
     sys.stdout.write(to_toml(cfg))
     return 0
@@ -176,14 +179,9 @@ def cmd_config(ns) -> int:
 
 def cmd_sweep(ns) -> int:
     try:
-        import ray  # noqa: F401
+        import ray  # noqa: F401 - Ray: only to say it is missing, in one line
     except ImportError:
         raise BadInput("lapservo sweep needs Ray: pip install 'lapservo[sweep]'") from None
-    from lapservo.schema import ConfigError
-    from lapservo.sweep import SweepSpec, expand, load_spec
-    from lapservo.sweep.report import write_reports
-    from lapservo.sweep.runner import run_sweep
-    from lapservo.sweep.seeds import check_seeds_differ
 
     given = {k: getattr(ns, k) for k in ("controllers", "seeds", "variants", "seconds")
              if getattr(ns, k) is not None}
@@ -213,8 +211,6 @@ def cmd_sweep(ns) -> int:
     try:
         rows = run_sweep(runs, ns.out, address=ns.address, workers=ns.workers)
     except KeyboardInterrupt:
-        from lapservo.sweep.runner import finished, result_row
-
         rows = [result_row(m, r.labels, str(ns.out / "runs" / r.run_id)) for r in runs
                 if (m := finished(ns.out / "runs" / r.run_id)) is not None]
         write_reports(rows, spec.controllers, ns.out)
@@ -227,15 +223,11 @@ def cmd_sweep(ns) -> int:
 
 
 def _is_spec(path: str) -> bool:
-    from lapservo.schema import read_toml
-
     data, _ = read_toml(path)
     return "sweep" in data
 
 
 def cmd_replicate(ns) -> int:
-    from lapservo.replicate import main as replicate_main
-
     argv = [*ns.chapters, "--out", str(ns.out), *(["--quick"] if ns.quick else [])]
     return int(replicate_main(argv) or 0)
 

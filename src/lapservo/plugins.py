@@ -8,6 +8,8 @@ A plug-in is given as a registered name (``"thesis"``), an import path ``"pkg.mo
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -26,9 +28,6 @@ def load_object(spec: str, what: str = "plug-in") -> Any:
         raise PluginError(f"{what} {spec!r}: expected 'package.module:ClassName'")
     mod_name, _, attr = spec.partition(":")
     # Like ``python -m`` (and uvicorn, gunicorn): modules in the working directory are found.
-    import os
-    import sys
-
     if os.getcwd() not in sys.path:
         sys.path.insert(0, os.getcwd())
     try:

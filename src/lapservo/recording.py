@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+from rerun.chunk import RrdReader
 
 # the static scene (blueprint, arm geometry, liver texture) lives in lapservo.recording_static;
 # its names are importable here as before
@@ -69,7 +70,7 @@ def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     """(H, W, 3) uint8 RGB -> JPEG bytes (OpenCV's libjpeg-turbo, about 10x faster than
     ``rr.Image(...).compress``; optimised Huffman tables would save 9 % of the bytes at twice
     the encoding time)."""
-    import cv2
+    import cv2  # OpenCV: the JPEG encoder, only for compressed images
 
     ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
                            [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
@@ -80,7 +81,7 @@ def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
 
 def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     """(3, 3) rotation -> (4,) unit quaternion x, y, z, w (Rerun's order)."""
-    import mujoco
+    import mujoco  # MuJoCo: its quaternion conversion, only where the caller has the simulator
 
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
@@ -356,8 +357,6 @@ class RunRecorder:
 
 def read_entities(path: Path) -> dict[str, int]:
     """Entity path -> number of chunks in a recording (a reader for tests and checks)."""
-    from rerun.chunk import RrdReader
-
     counts: dict[str, int] = {}
     for ch in RrdReader(Path(path)).stream():
         counts[ch.entity_path] = counts.get(ch.entity_path, 0) + 1
@@ -367,8 +366,6 @@ def read_entities(path: Path) -> dict[str, int]:
 def read_rows(path: Path) -> dict[str, int]:
     """Entity path -> number of temporal rows in a recording (frames logged, whatever the
     chunking)."""
-    from rerun.chunk import RrdReader
-
     rows: dict[str, int] = {}
     for ch in RrdReader(Path(path)).stream():
         if not ch.is_static:

@@ -10,6 +10,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from lapservo.scene.liver import vertex_normals
+
 
 def blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None) -> rrb.Blueprint:
     """Default layout: 3-D scene | camera image | time series. ``eye``: (position, look
@@ -45,8 +47,6 @@ def blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None) -> rrb.Blueprint
 
 def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """(N, 3) float32 unit area-weighted vertex normals (:func:`lapservo.scene.liver.vertex_normals`)."""
-    from lapservo.scene.liver import vertex_normals
-
     return vertex_normals(np.asarray(V, np.float64), F).astype(np.float32)
 
 
@@ -173,7 +173,7 @@ def arm_parts(model, prefix: str) -> list[ArmPart]:
     laparoscope included), from the compiled model: mesh geoms (``mesh_vert``, ``mesh_face``
     through ``geom_dataid``), cylinders, capsules (as cylinders) and boxes, each baked into its
     body's frame with the geom's pose; colours from the geom's material (else its rgba)."""
-    import mujoco
+    import mujoco  # MuJoCo: only when the static scene is logged
 
     T = mujoco.mjtGeom
     parts: dict[int, ArmPart] = {}
@@ -241,8 +241,8 @@ def liver_texture(model, vert_offset: int, n_vertices: int, px: int, flex_name: 
     (None, None) when ``px`` is 0 or the flex has no texture. MuJoCo's texture coordinates
     already have Rerun's convention (origin at the top-left, first texture row at v = 0).
     ``skin_name``: read a decoupled liver's skin (``skin_texcoord``) instead of the flex."""
-    import cv2
-    import mujoco
+    import cv2  # OpenCV: the texture's image
+    import mujoco  # MuJoCo: only when the static scene is logged
 
     if skin_name is not None:
         sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SKIN, skin_name)

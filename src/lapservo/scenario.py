@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from lapservo.scene.regions import REGION_NAMES
 from lapservo.schema import ConfigError, check_fields, param
 
 #: Plan kinds a scenario may draw (``waypoints`` needs rows of its own).
@@ -105,8 +106,6 @@ class RandomizeSection:
             v = getattr(self, f.name)
             if f.metadata.get("length") == 2 and v is not None and v[0] > v[1]:
                 raise ValueError(f"key '{f.name}' = {list(v)!r}: lo must be <= hi")
-        from lapservo.scene.liver import REGION_NAMES
-
         for key, v, allowed in (
             ("retraction_regions", self.retraction_regions, REGION_NAMES),
             ("plan_kinds", self.plan_kinds, PLAN_KINDS),

@@ -10,6 +10,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from lapservo.loop.record import STAGES
+from lapservo.metrics import atomic_save_figure
+
 
 def summary_figure(series: dict, info: dict, path: Path) -> None:
     """Write a 2x3 panel figure of the per-frame series of a run."""
@@ -39,8 +42,6 @@ def summary_figure(series: dict, info: dict, path: Path) -> None:
     ax[1, 1].plot(t, 10 * s("tracker_valid_fraction"), label="10 x valid fraction")
     ax[1, 1].set(title="tracking", xlabel="t [s]")
     ax[1, 1].legend()
-    from lapservo.loop.record import STAGES
-
     stages = [k for k in STAGES if f"t_{k}_ms" in series]
     means = [float(np.nanmean(s(f"t_{k}_ms"))) for k in stages]
     ax[1, 2].bar(stages, means)
@@ -49,8 +50,6 @@ def summary_figure(series: dict, info: dict, path: Path) -> None:
         f"{info.get('scene')} | controller {info.get('controller')} | tracker {info.get('tracker')}"
         f" | plan {info.get('plan')} | seed {info.get('seed')}"
     )
-    from lapservo.metrics import atomic_save_figure
-
     try:
         # never a half-written summary.png; a full disk may use the run's reserved space
         atomic_save_figure(fig, Path(path), dpi=80, reserve=True, fault="summary")

@@ -11,7 +11,7 @@ ENTRY_POINT = "lapservo.env.view_hold:ViewHoldEnv"
 def register_envs() -> None:
     """Register the lapservo environments with Gymnasium (once; a second call does nothing).
     Called on ``import lapservo``; also usable as a plug-in hook."""
-    import gymnasium
+    import gymnasium  # Gymnasium: optional (lapservo[env]); `import lapservo` works without it
 
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT)

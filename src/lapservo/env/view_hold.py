@@ -48,6 +48,8 @@ from lapservo.errors import (
     ResetNeeded,
     SimulationDiverged,
 )
+from lapservo.loop import ClosedLoop
+from lapservo.resources import scene_path
 
 __all__ = ["ACTION_MODES", "DEFAULT_OBS", "OBS_KEYS", "ViewHoldEnv", "default_reward"]
 
@@ -170,13 +172,9 @@ class ViewHoldEnv(gymnasium.Env):
             return config_from_dict(config, "<ViewHoldEnv config>", ".", sets)
         if config is not None:
             raise TypeError(f"ViewHoldEnv: config must be a SceneConfig or a dict, got {config!r}")
-        from lapservo.resources import scene_path
-
         return load_config(scene_path(scene), sets)
 
     def _build(self) -> None:
-        from lapservo.loop import ClosedLoop
-
         cfg = dataclasses.replace(self.cfg, recording=dataclasses.replace(self.cfg.recording, enabled=False))
         self.loop = ClosedLoop(cfg, tracker=self.tracker_spec)
 

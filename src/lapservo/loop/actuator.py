@@ -55,7 +55,7 @@ class Actuator:
         try:
             ik = self.ik.step(q, twist, self.dt_frame)
         except RuntimeError as e:
-            import mink  # the IK's solver (loaded already by lapservo.ik)
+            import mink  # mink: its error type, only on a failed solve (lapservo.ik loads it)
 
             # ScopeIK raises "no joint motion satisfies the limits" as a RuntimeError from
             # mink's NoSolutionFound; anything else is not an infeasible IK and goes on up

@@ -48,6 +48,8 @@ from lapservo.loop.timing import StageTimer
 from lapservo.loop.truth import GroundTruthView
 from lapservo.loop.view import LoopView
 from lapservo.plugins import is_import_path, load_object
+from lapservo.scene.laparoscope import R_scope_cv
+from lapservo.tracking.registry import make_tracker
 
 
 class ClosedLoop:
@@ -70,8 +72,6 @@ class ClosedLoop:
                  scene=None, estimator: Any = None):
         from lapservo.ik import HalfSpace, ScopeIK  # MuJoCo and mink: the scene's layer
         from lapservo.scene import build_scene
-        from lapservo.scene.laparoscope import R_scope_cv
-        from lapservo.tracking.registry import make_tracker
 
         if cfg.arm.kind != "jaco":
             raise ConfigError("the closed loop needs arm.kind = 'jaco' (the free camera has no IK)")

@@ -26,9 +26,11 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 
 from lapservo.errors import EpisodeInitializationError, PlanError, SoftBodyError
-from lapservo.loop.plan import check_plan, make_trajectory
-from lapservo.scenario import Scenario
+from lapservo.geometry import pose_error
+from lapservo.loop.plan import check_plan, make_trajectory, pose_twist
+from lapservo.scenario import Scenario, apply, draw
 from lapservo.tracking.noise import NoiseConfig, NoisyTracker
+from lapservo.trajectory import RCMPose
 
 
 @dataclass(frozen=True)
@@ -96,7 +98,7 @@ class StiffnessInitializer:
                 scene.model, scene.flex_id, lc.cellcount, scene.model.opt.timestep, lc.damping)
 
     def initialize(self, draw: EpisodeDraw) -> None:
-        from lapservo.scene import deform
+        from lapservo.scene import deform  # MuJoCo: the model's stiffness
 
         E = float(draw.cfg.liver.young_pa)
         k = E / self.E0
@@ -105,8 +107,9 @@ class StiffnessInitializer:
         deform.set_stiffness_scale(self.scene.model, self.scene.flex_id, k)
 
     def _check(self, E: float, k: float, draw: EpisodeDraw) -> None:
+        # MuJoCo: lapservo.scene.liver_flex builds the flex's model
         from lapservo.scene import liver_flex
-        from lapservo.scene.liver_flex import STABILITY_LIMIT, FlexParams
+        from lapservo.scene.liver_flex import STABILITY_LIMIT, FlexParams  # MuJoCo (as above)
 
         lc = self.liver
         params = FlexParams(young_pa=E, poisson=lc.poisson, damping=lc.damping,
@@ -189,10 +192,6 @@ class StartPoseInitializer:
         self.scene, self.ik, self.holder = scene, ik, holder
 
     def initialize(self, draw: EpisodeDraw) -> None:
-        from lapservo.geometry import pose_error
-        from lapservo.loop.plan import pose_twist
-        from lapservo.trajectory import RCMPose
-
         pan, tilt, roll, dd_mm = draw.scenario.start_offset
         if not any((pan, tilt, roll, dd_mm)):
             return
@@ -247,8 +246,6 @@ def initialize_episode(cfg: Any, seed: int, initializers: list, reset_state) -> 
     cannot be applied is drawn again (the seed's next draw), up to ``run.max_reset_attempts``;
     then its :class:`EpisodeInitializationError` is raised. None (only ``reset_state()``)
     without a ``[randomize]`` section enabled."""
-    from lapservo.scenario import apply, draw
-
     if not initializers:
         reset_state()
         return None

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from lapservo.errors import OutputError  # noqa: F401 - re-exported here
+from lapservo.loop.health import assess, status_of
 from lapservo.loop.record import STAGES, FrameRecord
 from lapservo.loop.view import LoopView
 from lapservo.metrics import MetricsLog, input_notes
@@ -126,8 +127,6 @@ class MetricsWriter(Observer):
     def on_end(self, loop: LoopView, error: BaseException | None) -> None:
         """summary.png, then the final metrics.json; a file that cannot be written (a full
         disk) makes the run ``failed``, its :class:`OutputError` named."""
-        from lapservo.loop.health import assess, status_of
-
         out_err = self.output_error
         self.wall_end = time.perf_counter()  # the stepping's end (before the summary is drawn)
         self.completed = error is None and loop.done
@@ -247,8 +246,9 @@ class RecordingObserver(Observer):
             self._fail("starting the recording", e)
 
     def _start(self, loop: LoopView) -> None:
-        import mujoco
+        import mujoco  # MuJoCo: the arm's kinematics, only when a recording is made
 
+        # Rerun: only when a recording is made
         from lapservo.recording import RunRecorder, arm_parts, liver_texture
 
         cfg, ep, scene = loop.cfg, loop.episode, loop.scene
@@ -301,7 +301,7 @@ class RecordingObserver(Observer):
             self._fail(f"logging frame {rec.index}", e)
 
     def _body_poses(self, loop: LoopView, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        import mujoco
+        import mujoco  # MuJoCo: the arm's kinematics, only when a recording is made
 
         d = self.kin_data
         d.qpos[self.arm.qpos_adr] = q
@@ -367,7 +367,7 @@ class Progress(Observer):
         self.n = loop.n_frames
         self.t0 = self.last = time.perf_counter()
         if getattr(self.stream, "isatty", lambda: False)():
-            from tqdm import tqdm
+            from tqdm import tqdm  # tqdm: only on a terminal
 
             self.bar = tqdm(total=self.n, file=self.stream, unit="frame", leave=False,
                             desc=loop.cfg.name)

@@ -8,13 +8,12 @@ from lapservo.camera import PinholeCamera, world_to_camera
 from lapservo.errors import PlanError  # noqa: F401 - re-exported here
 from lapservo.geometry import adjoint, pose_error, se3_inv, se3_log
 from lapservo.run_config import PlanSection
+from lapservo.scene.laparoscope import R_scope_cv
 from lapservo.trajectory import PlanLimits, RCMFrame, RCMPose, Trajectory
 
 
 def make_trajectory(scene, plan: PlanSection) -> Trajectory:
     """gamma(t) about the scene's trocar, starting at the home pose."""
-    from lapservo.scene.laparoscope import R_scope_cv
-
     home = scene.home_pose
     frame = RCMFrame.from_home(
         home["T_world_cam"], R_scope_cv(scene.cfg.arm.scope_type), scene.trocar_world

@@ -21,6 +21,7 @@ from lapservo.loop.shaping import LatencyBuffer
 from lapservo.loop.timing import StageTimer
 from lapservo.plugins import plugin_name
 from lapservo.tracking.base import is_image_only, seed_tracker
+from lapservo.tracking.remote import TrackerProcess
 
 
 class Sensor:
@@ -80,8 +81,6 @@ class Sensor:
         self.frame0 = frame0
         if self.pipeline:  # the registered tracker goes on in its own process
             if self.remote is None:
-                from lapservo.tracking.remote import TrackerProcess
-
                 self.remote = TrackerProcess()
             self.remote.load(self.tracker)
 

@@ -18,6 +18,7 @@ def select_tracked(
 ) -> np.ndarray:
     """Tracked vertex ids: ``roi_fraction`` of the ``n_vertices`` budget well spread over the
     region of interest, the rest well spread over the whole visible liver (no duplicates)."""
+    # OpenCV: the tracker's selection module
     from lapservo.tracking.selection import select_vertices
 
     n_roi = int(round(roi_fraction * n_vertices))
@@ -42,7 +43,7 @@ def select_tracked(
 def subset_triangles(ids: np.ndarray, uv0: np.ndarray, V_rest: np.ndarray) -> np.ndarray:
     """Triangles (T, 3) over the tracked subset (indices into ``ids``): Delaunay in the reference
     image, without long edges (3-D edge > 2.5x the median), positive area in the image."""
-    from scipy.spatial import Delaunay
+    from scipy.spatial import Delaunay  # SciPy
 
     if len(ids) < 3:
         return np.zeros((0, 3), dtype=np.int64)

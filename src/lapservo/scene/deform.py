@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from lapservo.scene.laparoscope import mat_to_quat_wxyz
 from lapservo.scene.node_weights import free_node_bodies, vertex_node_weights  # noqa: F401
 from lapservo.scene.stiffness import (  # noqa: F401
     compiled_stiffness,
@@ -323,8 +324,6 @@ class Probe:
 def paddle_quat_world(push_world: np.ndarray) -> np.ndarray:
     """(4,) wxyz quaternion of the probe body whose -z (the paddle normal) points along the push
     direction ``push_world`` (the construction of :func:`lapservo.scene.compose.build_scene`)."""
-    from lapservo.scene.laparoscope import mat_to_quat_wxyz
-
     z = -np.asarray(push_world, dtype=float)
     z = z / np.linalg.norm(z)
     a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])

@@ -98,7 +98,7 @@ def summary_figure(rows: list[dict], controllers: list[str], path: Path) -> None
     import matplotlib  # deferred: matplotlib, only when the figures are written
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when a figure is drawn
 
     groups = sorted(_groups(rows).items())
     if not groups:
@@ -127,7 +127,7 @@ def paired_figure(rows: list[dict], controllers: list[str], path: Path) -> None:
     import matplotlib  # deferred: matplotlib, only when the figures are written
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when a figure is drawn
 
     groups = sorted(_groups(rows).items())
     panels = []

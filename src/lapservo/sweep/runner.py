@@ -22,6 +22,7 @@ import time
 from collections import OrderedDict
 from pathlib import Path
 
+from lapservo.config import config_from_dict
 from lapservo.errors import LapservoError
 from lapservo.metrics import read_metrics
 from lapservo.sweep.spec import RunSpec
@@ -62,9 +63,8 @@ def run_one(config: dict, seed: int, run_dir: str, labels: dict) -> dict:
     """One run (inside a Ray task or in-process): metrics.json etc. in ``run_dir``; returns
     the row of results.csv."""
     # deferred: the loop and the scene (MuJoCo, OpenCV, mink) load in the worker, not the driver
-    from lapservo.config import config_from_dict
-    from lapservo.loop import ClosedLoop, run_closed_loop
-    from lapservo.scene import build_scene
+    from lapservo.loop import ClosedLoop, run_closed_loop  # SciPy, MuJoCo, OpenCV, mink
+    from lapservo.scene import build_scene  # MuJoCo, dm_control
 
     # one core per run: the loop's observer thread and tracking process would only contend with
     # the other workers (both give the same numbers without them)

@@ -25,6 +25,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lapservo.config import config_to_dict, load_config
+from lapservo.resources import scene_path
 from lapservo.schema import ConfigError, check_fields, from_dict, param, read_toml
 
 #: Variant name -> ``--set`` overrides (``name:value``).
@@ -150,10 +152,6 @@ def config_hash(config: dict, seed: int) -> str:
 def expand(spec: SweepSpec) -> list[RunSpec]:
     """Every run of the sweep, resolved and validated (a bad scene, key or controller fails
     here, before anything runs)."""
-    # deferred: lapservo.config (the whole configuration tree) only when runs are expanded
-    from lapservo.config import config_to_dict, load_config
-    from lapservo.resources import scene_path
-
     runs = []
     for scene in spec.scenes:
         path = scene_path(scene)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from lapservo.scene.ground_truth import surface_points, vertex_normals  # noqa: F401 - here too
+from lapservo.scene.ground_truth import project_vertices, surface_points, vertex_normals  # noqa: F401 - here too
 from lapservo.tracking.base import TrackResult, check_registration
 
 
@@ -72,8 +72,6 @@ class OracleTracker:
 
     def update(self, frame: Any) -> TrackResult:
         """Ground-truth projection of the registered vertices into ``frame``."""
-        from lapservo.scene.ground_truth import project_vertices
-
         if self._ids is None:
             raise RuntimeError("OracleTracker.update() called before register()")
         V = self._vertices()

@@ -12,12 +12,14 @@ from typing import Any
 
 from lapservo.plugins import Registry, check_kind, is_import_path, load_object
 from lapservo.tracking.config import TrackerConfig
+from lapservo.tracking.noise import NoiseConfig, NoisyTracker
+from lapservo.tracking.oracle import OracleTracker
 
 TRACKERS = Registry("tracker")
 
 
 def _klt(cfg: TrackerConfig, **context: Any):
-    from lapservo.tracking.klt import KLTTracker
+    from lapservo.tracking.klt import KLTTracker  # OpenCV: only when a KLT tracker is made
 
     tr = KLTTracker(cfg.klt)
     tr.name = "klt"
@@ -25,8 +27,6 @@ def _klt(cfg: TrackerConfig, **context: Any):
 
 
 def _truth(cfg: TrackerConfig, scene=None, surface_offset_m: float = 0.0, **context: Any):
-    from lapservo.tracking.oracle import OracleTracker
-
     if scene is None:
         raise ValueError("the 'truth' tracker needs the scene (ground-truth vertex positions)")
     tr = OracleTracker(scene.liver_surface_vertices_world, surface_offset_m)
@@ -43,8 +43,6 @@ def make_tracker(spec: Any, cfg: TrackerConfig | None = None, **context: Any):
     wrapped in :class:`lapservo.tracking.noise.NoisyTracker` when the section asks for pixel
     noise or dropout. A constructor that raises, or an object without ``register()`` and
     ``update()``, is a :class:`PluginError` naming the class."""
-    from lapservo.tracking.noise import NoiseConfig, NoisyTracker
-
     cfg = cfg or TrackerConfig()
     spec = cfg.kind if spec is None else spec
     tracker = check_kind(TRACKERS.build(spec, cfg, **context), "tracker", ("register", "update"),
