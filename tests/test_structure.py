@@ -19,14 +19,15 @@ MATH = ["camera.py", "geometry.py", "features", "control", "trajectory.py", "tro
 SCENE = ["scene", "render.py", "tracking", "ik"]
 LOOP = ["loop", "recording.py", "metrics.py", "summary.py", "provenance.py"]
 #: The configuration tree's own modules: read without the simulator, the tracker or the loop.
-CONFIG = ["config.py", "config_toml.py", "scenario.py", "run_config.py", "occluder_config.py"]
+CONFIG = ["config.py", "config_toml.py", "scenario.py", "run_config.py", "occluder_config.py",
+          "scene/config.py"]
 #: What the configuration layer may import from lapservo: the schema and errors, the pure math,
 #: the other sections' config modules and the scene's name-only modules.
 CONFIG_ALLOWED = ["lapservo.schema", "lapservo.errors", "lapservo.plugins", "lapservo.camera",
                   "lapservo.geometry", "lapservo.trocar", "lapservo.trajectory",
                   "lapservo.config", "lapservo.config_toml", "lapservo.scenario",
                   "lapservo.run_config", "lapservo.control.config", "lapservo.ik.config",
-                  "lapservo.tracking.config", "lapservo.scene.arm_config",
+                  "lapservo.tracking.config", "lapservo.scene.arm_config", "lapservo.scene.config",
                   "lapservo.scene.regions", "lapservo.occluder_config",
                   "lapservo.estimation.config"]
 #: Heavy dependencies: importing one at module level makes a light module heavy.
@@ -82,14 +83,8 @@ def test_the_configuration_layer_imports_only_schema_errors_math_and_config_modu
     for f in _files(CONFIG):
         for mod in _imports(f):
             if mod.startswith("lapservo") and not _under(mod, CONFIG_ALLOWED):
-                if (f.name, mod) not in CONFIG_PENDING:
-                    bad.append(f"{f.relative_to(SRC)} imports {mod}")
+                bad.append(f"{f.relative_to(SRC)} imports {mod}")
     assert not bad, bad
-
-
-#: Imports of the configuration layer that go when their owners' branches merge (scenario.py:
-#: REGION_NAMES now lives in lapservo.scene.regions; lapservo.scene.liver re-exports it).
-CONFIG_PENDING = {("scenario.py", "lapservo.scene.liver")}
 
 
 def _heavy_loaded(code: str) -> list[str]:
@@ -121,9 +116,6 @@ def test_every_packaged_scene_config_loads_without_the_simulator_the_tracker_or_
 
 # --------------------------------------------------------------------------- lazy package faces
 
-#: Package faces (``__init__.py``) still importing their modules eagerly: they go lazy with
-#: lapservo._lazy.attach when their owner's branch merges (the loop imports the simulator).
-EAGER_FACES_PENDING = {"loop/__init__.py"}
 #: Light modules a face may import eagerly (numpy and the standard library only).
 FACE_LIGHT = ["lapservo._lazy", "lapservo.ik.config", "lapservo.ik.regions", "lapservo.ik.result",
               "lapservo.trocar", "lapservo.env.registration"]
@@ -142,22 +134,19 @@ def test_package_faces_are_lazy():
         mods |= {a.name for n in tree.body if isinstance(n, ast.Import) for a in n.names}
         heavy = sorted(m for m in mods if _under(m, HEAVY) or (
             m.startswith("lapservo") and not _under(m, FACE_LIGHT)))
-        if heavy and rel not in EAGER_FACES_PENDING:
+        if heavy:
             eager.append(f"{rel} imports {heavy} at import time")
-        if not heavy and rel in EAGER_FACES_PENDING:
-            eager.append(f"{rel} is lazy now: remove it from EAGER_FACES_PENDING")
     assert not eager, eager
 
 
 def test_importing_every_lazy_face_loads_no_heavy_dependency():
-    faces = [".".join(("lapservo", *f.relative_to(SRC).parent.parts)) for f in _faces()
-             if str(f.relative_to(SRC)) not in EAGER_FACES_PENDING]
+    faces = [".".join(("lapservo", *f.relative_to(SRC).parent.parts)) for f in _faces()]
     loaded = _heavy_loaded("\n".join(f"import {m}" for m in faces))
     assert loaded == ["gymnasium"], loaded  # gymnasium: `import lapservo` registers the env
 
 
 @pytest.mark.parametrize("face", ["tracking", "tracking.klt", "features", "control", "kinematic",
-                                  "sweep", "ik.limits", "ik.tasks", "scene"])
+                                  "sweep", "ik.limits", "ik.tasks", "scene", "loop", "env"])
 def test_every_name_of_a_lazy_face_resolves(face):
     import importlib
 
@@ -176,15 +165,6 @@ def test_every_name_of_a_lazy_face_resolves(face):
 #: on its line or the line above.
 DEFERRED = re.compile(r"ray|opencv|cv2|mujoco|matplotlib|rerun|dm_control|mink|trimesh|scipy|"
                       r"qpsolvers|gymnasium|networkx|fast_simplification|tqdm", re.IGNORECASE)
-#: Files owned by the other developers of issue 19 whose function-level imports are not all
-#: cleaned yet: entries go as their branches merge (the test fails on a stale entry).
-FUNCTION_IMPORTS_PENDING = {
-    "cli.py", "env/__init__.py", "env/registration.py", "env/view_hold.py",
-    "loop/closed_loop.py", "loop/observers.py", "loop/plan.py", "loop/subset.py",
-    "plugins.py", "recording.py", "scenario.py", "scene/deform.py",
-    "summary.py", "sweep/report.py", "sweep/runner.py", "sweep/spec.py", "tracking/oracle.py",
-    "tracking/registry.py",
-}
 #: Single imports kept inside a function for a reason other than a heavy dependency.
 FUNCTION_IMPORTS_KEPT = {
     # an import cycle: control/controllers.py (the registry) imports ControllerConfig from here
@@ -193,9 +173,6 @@ FUNCTION_IMPORTS_KEPT = {
     ("estimation/config.py", "lapservo.estimation.registry"),
     ("estimation/config.py", "lapservo.plugins"),
     ("estimation/registry.py", "lapservo.estimation.config"),
-    # stability_number is being edited on another branch (scipy.sparse: comment it there)
-    ("scene/liver_flex.py", "scipy.sparse"),
-    ("scene/liver_flex.py", "scipy.sparse.linalg"),
 }
 
 
@@ -219,33 +196,20 @@ def _uncommented_function_imports(path: Path) -> list[tuple[int, str]]:
 
 
 def test_imports_inside_functions_only_defer_heavy_dependencies_and_say_which():
-    bad, stale = [], []
+    bad = []
     for f in sorted(SRC.rglob("*.py")):
         rel = str(f.relative_to(SRC))
         found = [(n, m) for n, m in _uncommented_function_imports(f)
                  if (rel, m) not in FUNCTION_IMPORTS_KEPT]
-        if rel in FUNCTION_IMPORTS_PENDING:
-            if not found:
-                stale.append(rel)
-            continue
         bad += [f"{rel}:{n} imports {m} inside a function without saying which heavy "
                 "dependency it defers" for n, m in found]
     assert not bad, bad
-    assert not stale, f"clean now, remove from FUNCTION_IMPORTS_PENDING: {stale}"
 
 
 # ------------------------------------------------------------------------------- short units
 
 MAX_FUNCTION_LINES = 100
 MAX_FILE_LINES = 400
-#: Files over a cap that their owners (issue 19, other branches) bring under it: the entries go
-#: as the branches merge; the test fails on an entry that is under both caps already.
-LONG_PENDING = {
-    "loop/closed_loop.py",  # ClosedLoop split into stages and initializers
-    "recording.py",  # RunRecorder split by responsibility
-    "cli.py",  # the CLI's commands
-    "scene/organ_mesh.py",  # load_organ_mesh (114 lines)
-}
 
 
 def _over_caps(path: Path) -> list[str]:
@@ -263,17 +227,12 @@ def _over_caps(path: Path) -> list[str]:
 
 
 def test_no_function_over_100_lines_and_no_file_over_400_lines_in_src():
-    long, stale = [], []
+    long = []
     for f in sorted(SRC.rglob("*.py")):
-        rel = str(f.relative_to(SRC))
         over = _over_caps(f)
-        if rel in LONG_PENDING:
-            if not over:
-                stale.append(rel)
-        elif over:
-            long.append(f"{rel}: {', '.join(over)}")
+        if over:
+            long.append(f"{f.relative_to(SRC)}: {', '.join(over)}")
     assert not long, long
-    assert not stale, f"under the caps now, remove from LONG_PENDING: {stale}"
 
 
 def test_docs_and_docstrings_cite_only_files_inside_the_repository():
