@@ -59,7 +59,7 @@ class VertexNormals:
     the time at 24k faces (tests/scene/test_liver.py). For a mesh whose faces do not change."""
 
     def __init__(self, faces: np.ndarray, n_vertices: int) -> None:
-        from scipy.sparse import csr_matrix  # SciPy: only when a view is built
+        from scipy.sparse import csr_matrix  # SciPy: only when a VertexNormals is built
 
         F = np.asarray(faces, dtype=np.int64)
         self.n_faces = len(F)
