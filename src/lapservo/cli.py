@@ -6,6 +6,8 @@
     lapservo config SCENE [--set ...]         the fully resolved configuration as TOML
     lapservo replicate ch2|ch3|ch4|ch5|all    the thesis's experiments (free camera)
     lapservo bench NAME                       benchmarks (from a source checkout)
+    lapservo train --timesteps N --out DIR    PPO on vectorized envs (needs lapservo[rl])
+    lapservo evaluate [--policy P.zip]        a policy beside the controllers, paired seeds
 
 SCENE is a TOML file or the name of a packaged scene (``combined``, ``breathing``, ...).
 Every option that sets a configuration value goes through the same validation as the file.
@@ -154,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("chapters", nargs="+", choices=["ch2", "ch3", "ch4", "ch5", "all"])
     p.add_argument("--out", type=out_path, required=True, help="output folder")
     p.add_argument("--quick", action="store_true", help="small sizes (tests, CI)")
+    from lapservo.learn.commands import add_parsers as add_learn_parsers
+
+    add_learn_parsers(sub, fmt)  # train, evaluate (lapservo.learn; docs/learning.md)
     p = sub.add_parser("bench", help="run a benchmark (source checkout)", formatter_class=fmt)
     p.add_argument("name", choices=sorted(_BENCHES))
     p.add_argument("args", nargs=argparse.REMAINDER, help="the benchmark's own options")
@@ -255,7 +260,15 @@ _COMMANDS = {
     "replicate": cmd_replicate,
     "sweep": cmd_sweep,
     "bench": cmd_bench,
+    "train": lambda ns: _learn("cmd_train", ns),
+    "evaluate": lambda ns: _learn("cmd_evaluate", ns),
 }
+
+
+def _learn(name: str, ns) -> int:
+    from lapservo.learn import commands
+
+    return getattr(commands, name)(ns)
 
 
 def main(argv: list[str] | None = None) -> int:
