@@ -1,0 +1,97 @@
+"""The learning pieces that need no training: seeds, statistics, the observation flattening,
+the policy files' errors and the CLI's bad options."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lapservo.cli import main
+from lapservo.errors import ConfigError, InputError
+from lapservo.learn.seeds import EVAL_SEED_END, evaluation_seeds, first_training_seeds, training_seeds
+from lapservo.learn.stats import interval95, paired
+
+
+def test_training_seed_streams_differ_per_env_repeat_per_seed_and_avoid_evaluation_seeds():
+    a = [s for s, _ in zip(training_seeds(0, 0), range(500), strict=False)]
+    b = [s for s, _ in zip(training_seeds(0, 1), range(500), strict=False)]
+    again = [s for s, _ in zip(training_seeds(0, 0), range(500), strict=False)]
+    assert a == again
+    assert not set(a) & set(b)
+    assert min(a + b) >= EVAL_SEED_END
+    assert not set(a) & set(evaluation_seeds(20))
+    assert first_training_seeds(0, 2, 3) == [a[0], b[0], a[1]]
+    with pytest.raises(ConfigError, match="training seeds"):
+        evaluation_seeds(5, EVAL_SEED_END - 2)
+
+
+def test_interval_needs_three_values_and_a_spread():
+    assert interval95([1.0, 2.0])["half"] is None and "n = 2" in interval95([1.0, 2.0])["why"]
+    assert interval95([3.0, 3.0, 3.0])["half"] is None
+    assert "zero spread" in interval95([3.0, 3.0, 3.0])["why"]
+    iv = interval95([1.0, 2.0, 3.0, math.nan])  # t(0.975, 2) = 4.303, sd 1, n 3
+    assert iv["n"] == 3 and iv["mean"] == pytest.approx(2.0)
+    assert iv["half"] == pytest.approx(4.302653 / math.sqrt(3), rel=1e-6)
+    d = paired([10.0, 11.0, 13.0], [9.0, 9.0, 9.0])
+    assert d["mean"] == pytest.approx(7.0 / 3) and d["half"] is not None
+
+
+def test_flattening_normalizes_pixels_and_refuses_images():
+    import gymnasium as gym
+
+    import lapservo  # noqa: F401
+    from lapservo.learn.observations import PIXEL_CLIP, FlattenState
+
+    env = FlattenState(gym.make("lapservo/ViewHold-v0", tracker="truth", seconds=0.2,
+                                observations=("uv", "valid", "uv_ref", "tracked")))
+    try:
+        N = env.unwrapped.cfg.tracker.n_vertices
+        W, H = env.unwrapped.cfg.render.width, env.unwrapped.cfg.render.height
+        assert env.observation_space.shape == (6 * N,)
+        raw = {"uv": np.tile([W, H / 2], (N, 1)), "valid": np.ones(N), "uv_ref": np.full((N, 2), 1e4),
+               "tracked": np.zeros(N)}
+        x = env.observation(raw)
+        assert x.dtype == np.float32 and x.shape == (6 * N,)
+        assert env.keys == ("tracked", "uv", "uv_ref", "valid")  # the Dict space's (sorted) order
+        parts = dict(zip(env.keys, np.split(x, np.cumsum([N, 2 * N, 2 * N])), strict=True))
+        np.testing.assert_allclose(parts["uv"].reshape(N, 2), np.tile([1.0, 0.0], (N, 1)))
+        assert np.all(parts["uv_ref"] == PIXEL_CLIP)  # a far prediction is clipped
+        assert np.all(parts["valid"] == 1) and np.all(parts["tracked"] == 0)
+        obs, _ = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="images cannot be flattened"):
+        FlattenState(gym.make("lapservo/ViewHold-v0", observations=("rgb", "uv")))
+
+
+def test_a_policy_without_its_json_is_refused_naming_the_option(tmp_path):
+    from lapservo.learn.policy_files import read_meta
+
+    z = tmp_path / "p.zip"
+    z.write_bytes(b"PK")
+    with pytest.raises(InputError, match="--policy .*p.json"):
+        read_meta(z)
+    with pytest.raises(InputError, match="not a policy file"):
+        read_meta(tmp_path / "missing.zip")
+
+
+@pytest.mark.parametrize("args, names", [
+    (["train", "--timesteps", "0"], "--timesteps 0"),
+    (["train", "--envs", "0"], "--envs 0"),
+    (["train", "--action-mode", "joint"], "--action-mode joint"),
+    (["train", "--obs", "rgb,uv"], "--obs"),
+    (["train", "--batch-size", "999", "--n-steps", "10", "--envs", "1"], "--batch-size 999"),
+    (["train", "--set", "controller.gain=fast"], "controller.gain"),
+    (["train", "--scene", "no_such_scene"], "no_such_scene"),
+    (["evaluate", "--policy", "nowhere.zip"], "--policy nowhere.zip"),
+    (["evaluate", "--seeds", "0"], "evaluation seeds"),
+])
+def test_bad_options_exit_2_with_one_line_naming_the_option(args, names, tmp_path, capsys):
+    out = [] if args[0] == "evaluate" else ["--out", str(tmp_path / "t")]
+    assert main([*args, *out]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and names in err[0], err
+    assert not (tmp_path / "t").exists()
