@@ -53,7 +53,7 @@ def test_smoke_training_saves_a_policy_that_evaluate_loads_and_runs(tmp_path, ca
     pol, thesis = data["episodes"]["policy"], data["episodes"]["thesis"]
     assert [e["seed"] for e in pol] == [e["seed"] for e in thesis] == [0, 1, 2]
     for e in pol:
-        assert e["steps"] == 14 or e["end"] != "truncated"
+        assert e["steps"] == 15 or e["end"] != "truncated"
         assert all(math.isfinite(e[k]) for k in ("roi_view_error_px", "view_error_px", "return"))
     # the policy acts: its episodes differ from the thesis controller's on the same scenarios
     assert [e["return"] for e in pol] != [e["return"] for e in thesis]

@@ -10,7 +10,12 @@ import pytest
 
 from lapservo.cli import main
 from lapservo.errors import ConfigError, InputError
-from lapservo.learn.seeds import EVAL_SEED_END, evaluation_seeds, first_training_seeds, training_seeds
+from lapservo.learn.seeds import (
+    EVAL_SEED_END,
+    evaluation_seeds,
+    first_training_seeds,
+    training_seeds,
+)
 from lapservo.learn.stats import interval95, paired
 
 

@@ -69,8 +69,9 @@ def summarize(episodes: dict[str, list[dict]], references: Sequence[str]) -> dic
     table = {}
     for name, eps in episodes.items():
         row: dict[str, Any] = {m: interval95([e[m] for e in eps]) for m in METRICS}
-        for ref in references:
-            if ref in episodes and ref != name:
+        refs = list(references)
+        for ref in refs:  # a pair of references once: the later one minus the earlier one
+            if ref in episodes and ref != name and not (name in refs and refs.index(name) < refs.index(ref)):
                 for m in METRICS:
                     row[f"{m}_minus_{ref}"] = paired([e[m] for e in eps],
                                                      [e[m] for e in episodes[ref]])
