@@ -100,3 +100,40 @@ def test_bad_options_exit_2_with_one_line_naming_the_option(args, names, tmp_pat
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and names in err[0], err
     assert not (tmp_path / "t").exists()
+
+
+#: A meta-path finder that makes torch and stable-baselines3 unimportable (as if not installed).
+_BLOCK_RL = ("import sys\n"
+             "class _NoRL:\n"
+             "    def find_spec(self, name, path=None, target=None):\n"
+             "        if name.split('.')[0] in ('torch', 'stable_baselines3'):\n"
+             "            raise ModuleNotFoundError(f'No module named {name!r}', name=name)\n"
+             "sys.meta_path.insert(0, _NoRL())\n")
+
+
+def _run_without_rl(code: str):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[2] / "src"
+    return subprocess.run([sys.executable, "-c", _BLOCK_RL + code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(src)}, timeout=120)
+
+
+def test_without_the_rl_extra_train_exits_2_naming_it_and_evaluate_runs_the_controllers(tmp_path):
+    p = _run_without_rl("from lapservo.cli import main; raise SystemExit(main(['train', '--out', "
+                        f"{str(tmp_path / 't')!r}]))")
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.strip().count("\n") == 0 and "lapservo[rl]" in p.stderr
+    out = tmp_path / "e.json"
+    p = _run_without_rl("from lapservo.cli import main; raise SystemExit(main(['evaluate', "
+                        "'--controllers', 'thesis', '--seeds', '1', '--seconds', '0.2', "
+                        f"'--tracker', 'truth', '--quiet', '--out', {str(out)!r}]))")
+    assert p.returncode == 0, p.stderr
+    import json
+
+    ep = json.loads(out.read_text())["episodes"]["thesis"][0]
+    assert ep["seed"] == 0 and ep["steps"] == 6 and 0 < ep["roi_view_error_px"] < 50
+    assert "n = 1 < 3: no interval" in p.stdout

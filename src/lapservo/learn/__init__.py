@@ -27,9 +27,11 @@ RL_HINT = "pip install 'lapservo[rl]' (stable-baselines3 and CPU torch)"
 
 
 def require_rl(what: str) -> None:
-    """Raise :class:`InputError` naming ``what`` when stable-baselines3 or torch is missing."""
-    import importlib.util
-
-    missing = [m for m in ("torch", "stable_baselines3") if importlib.util.find_spec(m) is None]
-    if missing:
-        raise InputError(f"{what} needs {' and '.join(missing)}: {RL_HINT}")
+    """Raise :class:`InputError` naming ``what`` when stable-baselines3 or torch cannot be
+    imported (as ``lapservo sweep`` does for Ray)."""
+    try:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as e:
+        raise InputError(f"{what} needs stable-baselines3 and torch ({e.name or e} is missing): "
+                         f"{RL_HINT}") from None
