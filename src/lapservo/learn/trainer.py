@@ -214,7 +214,7 @@ def _finish(s, out, model, vec, monitor, baseline, status, stop, wall_s) -> None
             (out / "train.json").write_text(json.dumps(summary, indent=1, default=str))
         except OSError as e:
             raise OutputError(f"cannot write {out / 'train.json'}: {e}") from e
-        if s.progress:
+        if s.progress and status != "failed":  # a failure's own error is the one line
             print(f"train: {status} at {steps} env steps in {wall_s:.0f} s; wrote {out}/policy.zip",
                   file=sys.stderr, flush=True)
     finally:
