@@ -91,6 +91,8 @@ def test_a_policy_without_its_json_is_refused_naming_the_option(tmp_path):
     (["train", "--batch-size", "999", "--n-steps", "10", "--envs", "1"], "--batch-size 999"),
     (["train", "--set", "controller.gain=fast"], "controller.gain"),
     (["train", "--scene", "no_such_scene"], "no_such_scene"),
+    (["train", "--tracker", "sift"], "--tracker sift"),
+    (["train", "--tracker", "nope:Nope", "--baseline-episodes", "0"], "nope:Nope"),
     (["evaluate", "--policy", "nowhere.zip"], "--policy nowhere.zip"),
     (["evaluate", "--seeds", "0"], "evaluation seeds"),
 ])

@@ -119,6 +119,15 @@ def check_env_kwargs(kw: dict) -> None:
         bad = [v for v in given if v not in allowed]
         if bad:
             raise ConfigError(f"{opt} {','.join(map(str, bad))}: choose from {', '.join(allowed)}")
+    tracker = kw.get("tracker")
+    if isinstance(tracker, str):
+        from lapservo.plugins import is_import_path
+        from lapservo.tracking.registry import TRACKERS, check_tracker_spec
+
+        if not is_import_path(tracker) and tracker not in TRACKERS:
+            raise ConfigError(f"--tracker {tracker}: choose from {', '.join(TRACKERS.names())} "
+                              "or give 'package.module:Class'")
+        check_tracker_spec(tracker)  # PluginError naming the class
     gymnasium.make(ENV_ID, **kw).close()
 
 

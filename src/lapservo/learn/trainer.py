@@ -155,8 +155,7 @@ def train(s: TrainSettings) -> int:
 
     pin_threads()
     out = Path(s.out)
-    check_out_dir(out, s.overwrite)
-    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    check_out_dir(out, s.overwrite)  # creates nothing: bad input found below leaves no folder
     stop = _Stop()
     stop.install()
     t0 = time.perf_counter()
@@ -164,6 +163,10 @@ def train(s: TrainSettings) -> int:
     status = "failed"  # unless the training ends or is interrupted
     try:
         baseline, vec, model = _start(s, stop)
+        try:
+            (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"--out {out}: cannot write there ({e})") from e
         if model is not None:
             from lapservo.learn.monitor import TrainingMonitor
             from lapservo.learn.policy_files import save_policy
@@ -189,6 +192,10 @@ def _finish(s, out, model, vec, monitor, baseline, status, stop, wall_s) -> None
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda n, f: None)
     try:
+        if model is None and status == "failed":  # bad input (a tracker plug-in): nothing written
+            if vec is not None:
+                vec.close()
+            return
         steps = model.num_timesteps if model is not None else 0
         if model is not None:
             from lapservo.learn.policy_files import save_policy
