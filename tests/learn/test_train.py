@@ -99,3 +99,29 @@ def test_sigterm_with_two_env_processes_keeps_the_checkpoint_and_exits_143(tmp_p
     assert p.returncode == 143, p.stderr[-2000:]
     _check_kept(out, 240)
     assert json.loads((out / "train.json").read_text())["signal"] == "SIGTERM"
+
+
+@pytest.mark.slow
+def test_the_same_seed_gives_the_same_training(tmp_path):
+    """Deterministic given the settings and the seed: the log (but its wall times) and the
+    policy's parameters repeat; another seed gives another training."""
+    import torch
+    from stable_baselines3 import PPO
+
+    def run(name: str, seed: int):
+        out = tmp_path / name
+        args = ["train", "--timesteps", "128", "--envs", "1", "--seed", str(seed), "--seconds",
+                "0.5", "--n-steps", "64", "--batch-size", "32", "--epochs", "2",
+                "--checkpoint-every", "0", "--baseline-episodes", "0", "--quiet", "--out", str(out)]
+        assert main(args) == 0
+        rows = [{k: v for k, v in r.items() if k != "wall_s"}
+                for r in csv.DictReader((out / "train_log.csv").open())]
+        params = PPO.load(str(out / "policy.zip"), device="cpu").policy.state_dict()
+        return rows, params
+
+    rows_a, pa = run("a", 3)
+    rows_b, pb = run("b", 3)
+    rows_c, pc = run("c", 4)
+    assert rows_a == rows_b and len(rows_a) == 2
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)
+    assert rows_c != rows_a and not all(torch.equal(pa[k], pc[k]) for k in pa)
