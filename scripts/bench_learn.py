@@ -71,6 +71,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the JSON here")
     args = ap.parse_args(argv)
     pin_threads()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).parent).stdout.strip()  # at the start: the code run
     kw = {"scene": "randomized", "tracker": "truth", "seconds": args.seconds,
           "observations": STATE_KEYS}
     rows = []
@@ -82,8 +84,6 @@ def main(argv=None) -> int:
                      "load_after": os.getloadavg()[0]})
         print(f"{name}, {n} env(s): {r['steps_per_s']:.1f} env steps/s ({r['steps']} steps, "
               f"{r['wall_s']:.1f} s; load {load0:.1f} -> {rows[-1]['load_after']:.1f})", flush=True)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).parent).stdout.strip()
     print("\n| loop | envs | env steps/s | steps | wall s | load (1 min) before -> after |")
     print("|---|---|---|---|---|---|")
     for r in rows:
