@@ -36,7 +36,7 @@ def plot_learning_curve(csv_path: str | Path, png_path: str | Path, baseline: di
             ax.plot(*zip(*pts, strict=True), "o-", ms=3, label="PPO (episodes ended per rollout)")
         if baseline is not None and math.isfinite(baseline.get(bkey, math.nan)):
             ax.axhline(baseline[bkey], color="k", ls="--",
-                       label=f"{baseline['name']} controller ({baseline['n']} of the same seeds)")
+                       label=f"{baseline['name']} controller (the first {baseline['n']} training seeds)")
         ax.set_xlabel("env steps")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
