@@ -32,7 +32,8 @@ CONFIG_ALLOWED = ["lapservo.schema", "lapservo.errors", "lapservo.plugins", "lap
                   "lapservo.estimation.config"]
 #: Heavy dependencies: importing one at module level makes a light module heavy.
 HEAVY = ["cv2", "mujoco", "rerun", "dm_control", "mink", "trimesh", "matplotlib", "ray",
-         "scipy", "gymnasium", "networkx", "fast_simplification", "qpsolvers"]
+         "scipy", "gymnasium", "networkx", "fast_simplification", "qpsolvers", "torch",
+         "stable_baselines3"]
 
 
 def _files(entries):
@@ -164,7 +165,8 @@ def test_every_name_of_a_lazy_face_resolves(face):
 #: An import inside a function must defer a heavy optional dependency and say which in a comment
 #: on its line or the line above.
 DEFERRED = re.compile(r"ray|opencv|cv2|mujoco|matplotlib|rerun|dm_control|mink|trimesh|scipy|"
-                      r"qpsolvers|gymnasium|networkx|fast_simplification|tqdm", re.IGNORECASE)
+                      r"qpsolvers|gymnasium|networkx|fast_simplification|tqdm|torch|"
+                      r"stable_baselines3", re.IGNORECASE)
 #: Single imports kept inside a function for a reason other than a heavy dependency.
 FUNCTION_IMPORTS_KEPT = {
     # an import cycle: control/controllers.py (the registry) imports ControllerConfig from here

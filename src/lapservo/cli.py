@@ -45,6 +45,7 @@ from lapservo.cli_run import DEMO, cmd_compare, cmd_run, load_cli_config  # noqa
 from lapservo.config import to_toml  # noqa: E402
 from lapservo.errors import InputError, LapservoError  # noqa: E402
 from lapservo.interrupts import RunInterrupted  # noqa: E402, F401 - re-exported
+from lapservo.learn import commands as learn_commands  # noqa: E402
 from lapservo.replicate import main as replicate_main  # noqa: E402
 from lapservo.schema import ConfigError, read_toml  # noqa: E402
 from lapservo.sweep import SweepSpec, expand, load_spec  # noqa: E402
@@ -60,6 +61,8 @@ _BENCHES = {
     "ik": "bench_ik.py",
     "loop": "bench_loop.py",
     "growth": "bench_growth.py",
+    "estimator": "bench_estimator.py",
+    "learn": "bench_learn.py",
 }
 
 
@@ -167,9 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("chapters", nargs="+", choices=["ch2", "ch3", "ch4", "ch5", "all"])
     p.add_argument("--out", type=out_path, required=True, help="output folder")
     p.add_argument("--quick", action="store_true", help="small sizes (tests, CI)")
-    from lapservo.learn.commands import add_parsers as add_learn_parsers
 
-    add_learn_parsers(sub, fmt)  # train, evaluate (lapservo.learn; docs/learning.md)
+    learn_commands.add_parsers(sub, fmt)  # train, evaluate (lapservo.learn; docs/learning.md)
     p = sub.add_parser("bench", help="run a benchmark (source checkout)", formatter_class=fmt)
     p.add_argument("name", choices=sorted(_BENCHES))
     p.add_argument("args", nargs=argparse.REMAINDER, help="the benchmark's own options")
@@ -268,9 +270,8 @@ _COMMANDS = {
 
 
 def _learn(name: str, ns) -> int:
-    from lapservo.learn import commands
 
-    return getattr(commands, name)(ns)
+    return getattr(learn_commands, name)(ns)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,6 +14,7 @@ Needs the optional extra ``pip install 'lapservo[rl]'``. One concept per module:
     evaluate.py      a saved policy beside the built-in controllers on the same seeds
     trainer.py       ``train(TrainSettings)``: the whole training run
     commands.py      the ``lapservo train`` and ``lapservo evaluate`` subcommands
+    rl.py            the optional extra's check (``require_rl``)
 
 Only ``commands.py`` is imported by the CLI at start; torch and stable-baselines3 are imported
 when a training or a policy evaluation runs. Guide: docs/learning.md.
@@ -21,17 +22,8 @@ when a training or a policy evaluation runs. Guide: docs/learning.md.
 
 from __future__ import annotations
 
-from lapservo.errors import InputError
+from lapservo._lazy import attach
 
-RL_HINT = "pip install 'lapservo[rl]' (stable-baselines3 and CPU torch)"
-
-
-def require_rl(what: str) -> None:
-    """Raise :class:`InputError` naming ``what`` when stable-baselines3 or torch cannot be
-    imported (as ``lapservo sweep`` does for Ray)."""
-    try:
-        import stable_baselines3  # noqa: F401
-        import torch  # noqa: F401
-    except ImportError as e:
-        raise InputError(f"{what} needs stable-baselines3 and torch ({e.name or e} is missing): "
-                         f"{RL_HINT}") from None
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "lapservo.learn.rl": ["RL_HINT", "require_rl"],
+})

@@ -7,12 +7,25 @@ controllers alone and needs neither).
 
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 from pathlib import Path
 
+import lapservo  # noqa: F401 - registers the env
+from lapservo.env import ENV_ID, make_policy
 from lapservo.errors import ConfigError
+from lapservo.learn import require_rl
+from lapservo.learn.evaluate import METRICS, evaluate, policy_actor, summarize
 from lapservo.learn.observations import IMAGE_KEYS, STATE_KEYS
+from lapservo.learn.policy_files import load_policy, read_meta
+from lapservo.learn.seeds import evaluation_seeds
+from lapservo.learn.stats import fmt
+from lapservo.learn.threads import pin_threads
+from lapservo.learn.trainer import TrainSettings, train
+from lapservo.learn.vec import make_eval_env
+from lapservo.plugins import is_import_path
+from lapservo.tracking.registry import TRACKERS, check_tracker_spec
 
 
 def _env_opts(p, defaults: bool) -> None:
@@ -92,12 +105,9 @@ def env_kwargs_from(ns, base: dict | None = None) -> dict:
 
 def _env_constant(name: str):
     """A constant of the env's module (``ACTION_MODES``, ``OBS_KEYS``), or None."""
-    import importlib
 
-    import gymnasium
+    import gymnasium  # gymnasium: deferred
 
-    import lapservo  # noqa: F401 - registers the env
-    from lapservo.env import ENV_ID
 
     module = str(gymnasium.spec(ENV_ID).entry_point).split(":")[0]
     return getattr(importlib.import_module(module), name, None)
@@ -106,9 +116,8 @@ def _env_constant(name: str):
 def check_env_kwargs(kw: dict) -> None:
     """Build (not reset) one env: a bad scene or --set fails here with its ConfigError, a bad
     action mode or observation key with one naming the option, before any process starts."""
-    import gymnasium
+    import gymnasium  # gymnasium: deferred
 
-    from lapservo.env import ENV_ID
 
     for opt, key, const in (("--action-mode", "action_mode", "ACTION_MODES"),
                             ("--obs", "observations", "OBS_KEYS")):
@@ -121,8 +130,6 @@ def check_env_kwargs(kw: dict) -> None:
             raise ConfigError(f"{opt} {','.join(map(str, bad))}: choose from {', '.join(allowed)}")
     tracker = kw.get("tracker")
     if isinstance(tracker, str):
-        from lapservo.plugins import is_import_path
-        from lapservo.tracking.registry import TRACKERS, check_tracker_spec
 
         if not is_import_path(tracker) and tracker not in TRACKERS:
             raise ConfigError(f"--tracker {tracker}: choose from {', '.join(TRACKERS.names())} "
@@ -133,8 +140,6 @@ def check_env_kwargs(kw: dict) -> None:
 
 def cmd_train(ns) -> int:
     """``lapservo train``: exit 0 completed, 2 bad input, 128 + N interrupted by signal N."""
-    from lapservo.learn import require_rl
-    from lapservo.learn.trainer import TrainSettings, train
 
     kw = env_kwargs_from(ns)
     kw["observations"] = _obs_keys(ns.obs)
@@ -155,14 +160,10 @@ def _names(text: str) -> list[str]:
 
 def cmd_evaluate(ns) -> int:
     """``lapservo evaluate``: the table on stdout, the episodes in ``--out`` (JSON)."""
-    from lapservo.learn.evaluate import evaluate, policy_actor, summarize
-    from lapservo.learn.seeds import evaluation_seeds
 
     seeds = evaluation_seeds(ns.seeds, ns.first_seed)
     model, meta = None, {}
     if ns.policy is not None:
-        from lapservo.learn import require_rl
-        from lapservo.learn.policy_files import read_meta
 
         meta = read_meta(ns.policy)
         if ns.action_mode is not None:
@@ -175,14 +176,10 @@ def cmd_evaluate(ns) -> int:
     if model is None and ns.policy is None and not controllers:
         raise ConfigError("lapservo evaluate: nothing to evaluate (give --policy or --controllers)")
     check_env_kwargs(kw)
-    from lapservo.env import make_policy
-    from lapservo.learn.vec import make_eval_env
 
     env = make_eval_env(kw)
     actors = {}
     if ns.policy is not None:
-        from lapservo.learn.policy_files import load_policy
-        from lapservo.learn.threads import pin_threads
 
         pin_threads()
         model, meta = load_policy(ns.policy)
@@ -210,8 +207,6 @@ def cmd_evaluate(ns) -> int:
 
 def format_report(episodes: dict, table: dict, seeds: list[int], kw: dict) -> str:
     """Markdown: per-seed values, then means with 95 % intervals and paired differences."""
-    from lapservo.learn.evaluate import METRICS
-    from lapservo.learn.stats import fmt
 
     names = list(episodes)
     lines = [f"env: {kw}; seeds {seeds[0]}..{seeds[-1]} (n = {len(seeds)})", "",

@@ -20,10 +20,10 @@ def plot_learning_curve(csv_path: str | Path, png_path: str | Path, baseline: di
                         title: str) -> Path:
     """Write the two-panel PNG; ``baseline``: ``{"name", "return_mean",
     "roi_view_error_px_mean", "n"}`` of a controller on the training's first seeds (or None)."""
-    import matplotlib
+    import matplotlib  # matplotlib: deferred
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: deferred
 
     log = read_log(csv_path)
     steps = log.get("env_steps", [])

@@ -57,6 +57,6 @@ def read_meta(zip_path: str | Path, option: str = "--policy") -> dict:
 def load_policy(zip_path: str | Path, option: str = "--policy") -> tuple[Any, dict]:
     """(the PPO model on the CPU, its JSON)."""
     meta = read_meta(zip_path, option)
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO  # stable_baselines3: deferred
 
     return PPO.load(str(zip_path), device="cpu"), meta

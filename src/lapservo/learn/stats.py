@@ -19,7 +19,7 @@ MIN_N = 3
 def interval95(values: Sequence[float]) -> dict:
     """``{"mean", "half", "n", "why"}``: the mean of the finite values and the half-width of
     their 95 % t-interval (None with ``why`` when n < 3 or the spread is zero)."""
-    from scipy.stats import t
+    from scipy.stats import t  # scipy: deferred
 
     x = np.asarray([v for v in values if v is not None and math.isfinite(v)], float)
     n = len(x)

@@ -19,7 +19,7 @@ def pin_threads() -> None:
     """
     for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
-    import torch
+    import torch  # torch: deferred
 
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)

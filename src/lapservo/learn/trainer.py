@@ -24,11 +24,19 @@ import sys
 import time
 from pathlib import Path
 
+from lapservo import __version__
 from lapservo.cli_outputs import check_out_dir
+from lapservo.env import make_policy
 from lapservo.errors import ConfigError, OutputError
 from lapservo.interrupts import RunInterrupted
 from lapservo.learn import require_rl
+from lapservo.learn.curve import plot_learning_curve
+from lapservo.learn.evaluate import run_episode
 from lapservo.learn.observations import STATE_KEYS
+from lapservo.learn.policy_files import save_policy
+from lapservo.learn.seeds import first_training_seeds
+from lapservo.learn.threads import pin_threads
+from lapservo.learn.vec import make_eval_env, make_vec_env
 
 
 @dataclasses.dataclass
@@ -89,10 +97,9 @@ class _Stop:
 
 
 def _versions() -> dict:
-    import stable_baselines3
-    import torch
+    import stable_baselines3  # stable_baselines3: deferred
+    import torch  # torch: deferred
 
-    from lapservo import __version__
 
     return {"lapservo": __version__, "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__}
@@ -100,9 +107,6 @@ def _versions() -> dict:
 
 def measure_baseline(env_kwargs: dict, seeds: list[int], controller: str = "thesis") -> dict:
     """A built-in controller's mean return and ROI error on ``seeds`` (the curve's line)."""
-    from lapservo.env import make_policy
-    from lapservo.learn.evaluate import run_episode
-    from lapservo.learn.vec import make_eval_env
 
     env = make_eval_env(env_kwargs)
     try:
@@ -125,10 +129,8 @@ def _meta(s: TrainSettings, steps: int, status: str) -> dict:
 def _start(s: TrainSettings, stop: _Stop):
     """The baseline, the vectorized envs and the PPO model (None, None, None when a signal
     came during the baseline)."""
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO  # stable_baselines3: deferred
 
-    from lapservo.learn.seeds import first_training_seeds
-    from lapservo.learn.vec import make_vec_env
 
     baseline = None
     if s.baseline_episodes > 0:
@@ -151,7 +153,6 @@ def train(s: TrainSettings) -> int:
     128 + N interrupted by signal N (the policy saved either way)."""
     s.validate()
     require_rl("lapservo train")
-    from lapservo.learn.threads import pin_threads
 
     pin_threads()
     out = Path(s.out)
@@ -168,8 +169,7 @@ def train(s: TrainSettings) -> int:
         except OSError as e:
             raise OutputError(f"--out {out}: cannot write there ({e})") from e
         if model is not None:
-            from lapservo.learn.monitor import TrainingMonitor
-            from lapservo.learn.policy_files import save_policy
+            from lapservo.learn.monitor import TrainingMonitor  # stable_baselines3: deferred
 
             def save(stem: str) -> None:
                 save_policy(model, out / "checkpoints" / f"{stem}.zip",
@@ -198,14 +198,12 @@ def _finish(s, out, model, vec, monitor, baseline, status, stop, wall_s) -> None
             return
         steps = model.num_timesteps if model is not None else 0
         if model is not None:
-            from lapservo.learn.policy_files import save_policy
 
             meta = _meta(s, steps, status)
             save_policy(model, out / "checkpoints" / f"ppo_{steps}_steps.zip", meta)
             save_policy(model, out / "policy.zip", meta)
         if monitor is not None:
             monitor.flush()
-            from lapservo.learn.curve import plot_learning_curve
 
             plot_learning_curve(out / "train_log.csv", out / "learning_curve.png", baseline,
                                 f"PPO on ViewHold-v0: {steps} env steps, {s.n_envs} envs, "

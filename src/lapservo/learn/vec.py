@@ -15,14 +15,15 @@ from typing import Any
 
 import gymnasium
 
+import lapservo  # noqa: F401 - registers lapservo/ViewHold-v0
+from lapservo.env import ENV_ID
 from lapservo.learn.episodes import TrainingEpisodes
 from lapservo.learn.observations import FlattenState
+from lapservo.learn.threads import pin_threads
 
 
 def make_env(env_kwargs: dict, seed: int = 0, env_index: int = 0) -> gymnasium.Env:
     """One flattened env seeded by stream ``(seed, env_index)``."""
-    import lapservo  # noqa: F401 - registers lapservo/ViewHold-v0
-    from lapservo.env import ENV_ID
 
     env = gymnasium.make(ENV_ID, **env_kwargs)
     return FlattenState(TrainingEpisodes(env, seed, env_index))
@@ -30,15 +31,12 @@ def make_env(env_kwargs: dict, seed: int = 0, env_index: int = 0) -> gymnasium.E
 
 def make_eval_env(env_kwargs: dict) -> gymnasium.Env:
     """One flattened env whose ``reset(seed=s)`` plays episode seed ``s`` (evaluation)."""
-    import lapservo  # noqa: F401 - registers lapservo/ViewHold-v0
-    from lapservo.env import ENV_ID
 
     return FlattenState(gymnasium.make(ENV_ID, **env_kwargs))
 
 
 def _worker_factory(env_kwargs: dict, seed: int, env_index: int, subprocess: bool) -> Callable:
     def _make() -> gymnasium.Env:
-        from lapservo.learn.threads import pin_threads
 
         pin_threads()
         if subprocess:  # Ctrl-C reaches the whole process group: the trainer alone handles it
@@ -50,7 +48,10 @@ def _worker_factory(env_kwargs: dict, seed: int, env_index: int, subprocess: boo
 
 def make_vec_env(n_envs: int, env_kwargs: dict, seed: int = 0) -> Any:
     """``n_envs`` training envs as a stable-baselines3 VecEnv (env i: stream ``(seed, i)``)."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import (  # stable_baselines3: deferred
+        DummyVecEnv,
+        SubprocVecEnv,
+    )
 
     sub = n_envs > 1
     fns = [_worker_factory(dict(env_kwargs), seed, i, sub) for i in range(n_envs)]
