@@ -420,3 +420,28 @@ def test_the_docs_first_examples_draw_different_scenarios(tmp_path):
     p = tmp_path / "s.toml"
     p.write_text('[sweep]\nscenes = ["breathing"]\nseeds = "0-2"\nallow_identical_seeds = true\n')
     assert load_spec(p).allow_identical_seeds is True
+
+
+def test_keys_added_later_leave_the_run_ids_of_older_folders_unchanged_at_their_defaults():
+    """A sweep folder written before ``run.max_reset_attempts``, ``liver.repair``,
+    ``[estimator]``, ``[[occluders]]`` and ``controller.features`` existed resumes: those keys
+    at their defaults do not enter the run id; set otherwise, they do."""
+    import copy
+
+    from lapservo.config import SceneConfig, config_to_dict
+    from lapservo.sweep.spec import LATER_KEYS, config_hash
+
+    cfg = config_to_dict(SceneConfig())
+    old = copy.deepcopy(cfg)
+    for path in LATER_KEYS:  # the tree as it was before these keys
+        d = old
+        for k in path[:-1]:
+            d = d[k]
+        del d[path[-1]]
+    assert config_hash(cfg, 3) == config_hash(old, 3)
+    changed = copy.deepcopy(cfg)
+    changed["run"]["max_reset_attempts"] = 3
+    assert config_hash(changed, 3) != config_hash(cfg, 3)
+    changed = copy.deepcopy(cfg)
+    changed["estimator"]["name"] = "deform"
+    assert config_hash(changed, 3) != config_hash(cfg, 3)

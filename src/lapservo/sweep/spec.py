@@ -25,7 +25,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lapservo.config import config_to_dict, load_config
+from lapservo.config import SceneConfig, config_to_dict, load_config
 from lapservo.resources import scene_path
 from lapservo.schema import ConfigError, check_fields, from_dict, param, read_toml
 
@@ -143,9 +143,30 @@ class RunSpec:
                 "variant": self.variant, "run_id": self.run_id}
 
 
+#: Keys added to the configuration tree after sweep folders were first written (2026-12-22):
+#: left out of a run's hash while they hold their defaults, so a folder written before them
+#: resumes (a run with these keys at their defaults is the same run, bit for bit).
+LATER_KEYS = (("run", "max_reset_attempts"), ("liver", "repair"), ("estimator",),
+              ("occluders",), ("controller", "features"))
+
+
+def _without_later_defaults(config: dict) -> dict:
+    default = config_to_dict(SceneConfig())
+    out = json.loads(json.dumps(config))
+    for path in LATER_KEYS:
+        d, c = default, out
+        for k in path[:-1]:
+            d, c = d.get(k, {}), c.get(k, {})
+        if path[-1] in c and c[path[-1]] == d.get(path[-1]):
+            del c[path[-1]]
+    return out
+
+
 def config_hash(config: dict, seed: int) -> str:
-    """12 hex digits of the SHA-256 of the resolved configuration and seed."""
-    blob = json.dumps({"config": config, "seed": seed}, sort_keys=True, separators=(",", ":"))
+    """12 hex digits of the SHA-256 of the resolved configuration and seed (keys added later,
+    :data:`LATER_KEYS`, left out at their defaults)."""
+    blob = json.dumps({"config": _without_later_defaults(config), "seed": seed},
+                      sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
