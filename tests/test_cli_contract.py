@@ -28,6 +28,7 @@ def cli(*args, cwd):
                           capture_output=True, text=True, timeout=600)
 
 
+@pytest.mark.slow
 def test_healthy_run_exits_0_with_status_ok(tmp_path):
     p = cli("run", "breathing", "--seconds", "1", "--no-record", "--quiet", "--out", "r",
             cwd=tmp_path)
@@ -70,6 +71,7 @@ def test_bad_files_and_output_paths_exit_2(tmp_path):
     assert p.returncode == 2 and "cannot write there" in p.stderr and "Traceback" not in p.stderr
 
 
+@pytest.mark.slow
 def test_reused_output_folder_is_refused_and_overwrite_clears_the_old_run(tmp_path):
     p = cli("run", "breathing", "--seconds", "0.3", "--quiet", "--out", "r", cwd=tmp_path)
     assert p.returncode == 0 and (tmp_path / "r" / "recording.rrd").exists()
@@ -96,6 +98,7 @@ end_s = 3.0
 """
 
 
+@pytest.mark.slow
 def test_a_run_that_loses_the_liver_exits_3_degraded_and_says_why(tmp_path):
     (tmp_path / "lost.toml").write_text(_LOST)
     p = cli("run", "lost.toml", "--seconds", "2.5", "--no-record", "--quiet", "--out", "r",
@@ -109,6 +112,7 @@ def test_a_run_that_loses_the_liver_exits_3_degraded_and_says_why(tmp_path):
     assert "frames)" in p.stdout and "warning: view of the ROI lost" in p.stdout
 
 
+@pytest.mark.slow
 def test_sigterm_finalises_the_recording_and_marks_the_metrics_interrupted(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "lapservo.cli", "run", "breathing", "--seconds", "60", "--quiet",
@@ -307,6 +311,7 @@ def test_replicate_parses_like_the_other_subcommands(tmp_path):
     assert p.returncode == 2 and "invalid choice: 'ch9'" in p.stderr
 
 
+@pytest.mark.slow
 def test_a_clamped_tracked_subset_is_a_note_not_a_degradation(tmp_path):
     p = cli("run", "breathing", "--seconds", "0.3", "--no-record", "--quiet", "--set",
             "tracker.n_vertices=5000", "--out", "r", cwd=tmp_path)
@@ -318,6 +323,7 @@ def test_a_clamped_tracked_subset_is_a_note_not_a_degradation(tmp_path):
     assert any(note in x for x in m["notes"]) and f"note: {note}" in p.stdout
 
 
+@pytest.mark.slow
 def test_files_are_written_with_the_users_umask(tmp_path):
     run = subprocess.run(
         [sys.executable, "-m", "lapservo.cli", "run", "breathing", "--seconds", "0.3", "--quiet",

@@ -74,6 +74,7 @@ def test_a_signal_while_the_scene_is_built_leaves_nothing(tmp_path):
     ("frame:3", "SIGINT", 5),
     ("frame:3", "SIGHUP", 5),
 ])
+@pytest.mark.slow
 def test_a_signal_during_the_run_stops_it_at_a_frame_end(tmp_path, point, sig, frames):
     p = cli(*RUN, cwd=tmp_path, fault=f"{point}={sig}")
     signum = getattr(signal, sig)
@@ -87,6 +88,7 @@ def test_a_signal_during_the_run_stops_it_at_a_frame_end(tmp_path, point, sig, f
     assert "recording.rrd" in names and rrd_verifies(tmp_path / "r" / "recording.rrd")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("point", ["last_frame", "metrics_final", "summary"])
 def test_a_signal_after_the_last_frame_finishes_every_file_then_says_interrupted(tmp_path, point):
     p = cli(*RUN, cwd=tmp_path, fault=f"{point}=SIGTERM")
@@ -116,6 +118,7 @@ def test_an_error_while_building_is_a_failure_with_its_trace(tmp_path):
 
 @pytest.mark.parametrize("point,frames,completed", [("frame:3", 4, False),
                                                     ("metrics_final", FRAMES, False)])
+@pytest.mark.slow
 def test_an_error_during_a_frame_or_the_final_write_is_failed(tmp_path, point, frames, completed):
     p = cli(*RUN, cwd=tmp_path, fault=f"{point}=error")
     assert p.returncode == 1, p.stderr[-2000:]
@@ -129,6 +132,7 @@ def test_an_error_during_a_frame_or_the_final_write_is_failed(tmp_path, point, f
     assert "traceback.txt" in assert_listed_files_exist(p, tmp_path / "r")
 
 
+@pytest.mark.slow
 def test_a_summary_that_cannot_be_drawn_is_a_warning_and_not_listed(tmp_path):
     p = cli(*RUN, cwd=tmp_path, fault="summary=error")
     assert p.returncode == 3, p.stderr[-2000:]
@@ -141,6 +145,7 @@ def test_a_summary_that_cannot_be_drawn_is_a_warning_and_not_listed(tmp_path):
 # ----------------------------------------------------------------------------- a full disk
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("point", ["metrics", "metrics_final"])
 def test_a_full_disk_injected_is_a_clear_failure(tmp_path, point):
     p = cli(*RUN, "--no-record", cwd=tmp_path, fault=f"{point}=enospc")
@@ -168,6 +173,7 @@ def small_disk(tmp_path):
         subprocess.run(["umount", str(d)], check=False)
 
 
+@pytest.mark.slow
 def test_a_real_full_disk_fails_clearly_and_keeps_what_was_written(small_disk):
     p = cli("run", "breathing", "--seconds", "3", "--quiet", "--out", "r", cwd=small_disk)
     assert p.returncode == 1, p.stderr[-3000:]
@@ -192,6 +198,7 @@ def test_a_real_full_disk_fails_clearly_and_keeps_what_was_written(small_disk):
     assert not tb.exists() or tb.stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_a_signal_during_compare_stops_it_with_a_true_table(tmp_path):
     p = cli("compare", "breathing", "--controllers", "open_loop,thesis", "--seconds", "0.5",
             "--no-record", "--quiet", "--out", "c", cwd=tmp_path, fault="frame:3=SIGTERM")

@@ -236,6 +236,7 @@ def ray_local(other_ray):
     ray.shutdown()
 
 
+@pytest.mark.slow
 def test_sweep_runs_on_ray_resumes_and_reports(ray_local, tmp_path):
     from lapservo.sweep.report import write_reports
     from lapservo.sweep.runner import run_sweep
@@ -282,6 +283,7 @@ def _cli(*args, cwd, **kw):
 PHASE = ("--set", "randomize.enabled=true", "--set", "randomize.breathing_phase=[0.0, 1.0]")
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(other_ray, tmp_path):
     import signal
     import time
@@ -310,6 +312,7 @@ def test_ctrl_c_keeps_the_finished_runs_and_writes_their_reports(other_ray, tmp_
     assert f"{len(table)} already finished (skipped)" in out + err
 
 
+@pytest.mark.slow
 def test_the_address_path_joins_the_given_cluster(other_ray, tmp_path):
     """--address joins the given cluster (here the module's `ray start --head`, as on a
     cluster's head node): the runs land in the sweep folder, not the cluster's working folder."""
@@ -328,6 +331,7 @@ def _workers_of(ray_instance) -> int:
     return len(list(ray_instance.temp.glob("session_*/logs/python-core-worker-*.log")))
 
 
+@pytest.mark.slow
 def test_an_allowed_degenerate_sweep_runs_on_its_own_ray_and_claims_nothing(other_ray, tmp_path):
     """--allow-identical-seeds: the degenerate sweep of the issue runs (without --address, on a
     private Ray while another instance is announced) and its report shows no interval and no
@@ -344,6 +348,7 @@ def test_an_allowed_degenerate_sweep_runs_on_its_own_ray_and_claims_nothing(othe
     assert _workers_of(other_ray) == before  # it never joined the running instance
 
 
+@pytest.mark.slow
 def test_failed_runs_name_their_error_type(ray_local, tmp_path):
     from lapservo.sweep.report import summary_markdown
     from lapservo.sweep.runner import run_one, run_sweep
@@ -373,6 +378,7 @@ def _clear_worker_caches():
     runner._scenes.clear()
 
 
+@pytest.mark.slow
 def test_a_worker_reusing_what_it_built_gives_the_numbers_of_fresh_runs(tmp_path):
     """A worker keeps the scenes and loops it built across runs: the rows must be those of
     runs that built everything afresh, also when the draw rescales the liver's stiffness (a
@@ -397,6 +403,7 @@ def test_a_worker_reusing_what_it_built_gives_the_numbers_of_fresh_runs(tmp_path
         assert {k: a.get(k) for k in keys} == {k: b.get(k) for k in keys}, (a, b)
 
 
+@pytest.mark.slow
 def test_the_docs_first_examples_draw_different_scenarios(tmp_path):
     """docs/sweeps.md's first commands (as printed) are not refused: their seeds draw
     different scenarios; and a spec file's allow_identical_seeds is read."""

@@ -15,6 +15,7 @@ from lapservo.env.view_hold import OBS_KEYS
 from tests.env.conftest import short
 
 
+@pytest.mark.slow
 def test_registered_on_import_and_check_env_passes():
     assert ENV_ID in gym.registry
     env = gym.make(ENV_ID, overrides=short(0.3), observations=OBS_KEYS, render_mode="rgb_array")
@@ -122,6 +123,7 @@ def test_twist_action_mode_reward_fn_and_termination_on_rcm():
     env.close()
 
 
+@pytest.mark.slow
 def test_async_vector_env_with_two_envs():
     venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="async",
                         vector_kwargs={"context": "spawn"}, overrides=short(0.2),

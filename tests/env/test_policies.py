@@ -38,6 +38,7 @@ def _through_env(env, name, seed, dtype=np.float32):
 # flip on such a difference, one vertex more or less in a frame, and the closed loop carries it
 # on: 0.06 px of tracker error and 0.11 px of ROI error in single frames after 0.7 s (seed 3).
 # With the KLT the frames are therefore compared until 0.5 s, the whole run by its means.
+@pytest.mark.slow
 @pytest.mark.parametrize("tracker,dtype,tol", [("truth", np.float32, 1e-6), ("klt", np.float64, 0.05)])
 def test_thesis_policy_through_the_env_equals_run_closed_loop(tracker, dtype, tol):
     env = ViewHoldEnv(overrides=short(1.0, f"tracker.kind='{tracker}'"), observations=("uv",))

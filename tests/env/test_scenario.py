@@ -24,6 +24,7 @@ def _cfg(*sets):
     return load_config(scene_path("randomized"), list(sets))
 
 
+@pytest.mark.slow
 def test_same_seed_same_scenario_bit_for_bit_and_different_seeds_differ():
     cfg = _cfg()
     a, b = draw(cfg.randomize, cfg, 7), draw(cfg.randomize, cfg, 7)
@@ -128,6 +129,7 @@ def test_reset_applies_the_scenario_without_rebuilding(randomized_loop):
         assert rec.metrics["pose_deviation_mm"] > 0.5  # off the reference: the offset is real
 
 
+@pytest.mark.slow
 def test_same_seed_same_series_through_one_loop_and_the_scenario_in_metrics(tmp_path):
     cfg = _cfg(*short(0.4))
     a = run_closed_loop(cfg, tmp_path / "a", seed=11)

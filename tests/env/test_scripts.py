@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 ENV = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
 
@@ -19,6 +21,7 @@ def _run(*args: str) -> str:
     return p.stdout
 
 
+@pytest.mark.slow
 def test_example_gym_prints_both_returns():
     out = _run(str(ROOT / "scripts/example_gym.py"), "--seconds", "0.5", "--seed", "1")
     lines = [ln for ln in out.splitlines() if "return" in ln]
@@ -26,6 +29,7 @@ def test_example_gym_prints_both_returns():
     assert "scenario of seed 1" in out
 
 
+@pytest.mark.slow
 def test_evaluate_controllers_writes_a_table(tmp_path):
     out = tmp_path / "e.json"
     text = _run(str(ROOT / "scripts/evaluate_controllers.py"), "--seeds", "2", "--seconds", "0.3",

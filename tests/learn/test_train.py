@@ -21,6 +21,7 @@ from tests.learn.conftest import SMOKE
 SRC = Path(__file__).resolve().parents[2] / "src"
 
 
+@pytest.mark.slow
 def test_smoke_training_saves_a_policy_that_evaluate_loads_and_runs(tmp_path, capsys):
     out = tmp_path / "train"
     assert main(["train", *SMOKE, "--out", str(out)]) == 0
@@ -87,6 +88,7 @@ def _check_kept(out: Path, at: int) -> None:
     assert int(rows[-1]["env_steps"]) == at  # the partial rollout's episodes are logged
 
 
+@pytest.mark.slow
 def test_sigint_during_training_keeps_a_loadable_checkpoint_and_exits_130(tmp_path):
     p, out = _train_with_signal(tmp_path, "SIGINT", 1, 150)
     assert p.returncode == 130, p.stderr[-2000:]

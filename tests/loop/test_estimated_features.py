@@ -46,6 +46,7 @@ def open_loop_roi_px():
     return float(np.mean(run_closed_loop(_cfg("open_loop"), None).series["roi_view_error_px"]))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CONTROLLERS[1:])
 def test_every_controller_servoes_on_the_estimated_roi(name, open_loop_roi_px):
     """The feedback controllers on the estimated ROI (the retraction starts at 0.2 s) use the

@@ -59,6 +59,7 @@ def test_servoing_with_truth_tracking_beats_open_loop_under_breathing():
     assert thesis.metrics["rcm_error_mm"]["max"] < 1.0
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers_and_reset_repeats_the_episode():
     cfg = make_cfg(0.5)
     a = run_closed_loop(cfg)
@@ -106,6 +107,7 @@ def test_recording_and_metrics_survive_a_killed_process(tmp_path):
     assert ents.get("/world/camera/image", 0) >= 12 and "/world/liver" in ents
 
 
+@pytest.mark.slow
 def test_bad_scene_files_and_infeasible_plans(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[breathing]\nenabled = true\namplitude_m = 0.5\n")
@@ -130,6 +132,7 @@ def test_scene_files_in_repo_load():
         load_config(p)
 
 
+@pytest.mark.slow
 def test_cli_compare_writes_comparison_table(tmp_path):
     scene = tmp_path / "s.toml"
     scene.write_text(

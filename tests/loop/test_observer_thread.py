@@ -14,6 +14,7 @@ from lapservo.loop import ClosedLoop, run_closed_loop
 from tests.loop.conftest import make_cfg
 
 
+@pytest.mark.slow
 def test_same_numbers_and_order_with_and_without_the_thread(tmp_path):
     series, seen, threads = {}, {}, {}
     for ot in (False, True):

@@ -26,6 +26,7 @@ class FailsAtFrame5(KLTTracker):
         return super().update(frame)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("extra", [(), ("tracker.pixel_noise_px=0.5", "tracker.dropout=0.05")])
 def test_same_numbers_as_the_serial_loop_with_that_latency(tmp_path, extra):
     series = {}
@@ -41,6 +42,7 @@ def test_same_numbers_as_the_serial_loop_with_that_latency(tmp_path, extra):
             np.testing.assert_array_equal(np.asarray(series[True][k]), np.asarray(v), err_msg=k)
 
 
+@pytest.mark.slow
 def test_step_by_step_and_reset_with_the_pipeline():
     """The environment's path (sense, step, reset with another seed) gives the serial numbers."""
     out = {}
@@ -55,6 +57,7 @@ def test_step_by_step_and_reset_with_the_pipeline():
     assert out[True] == out[False]
 
 
+@pytest.mark.slow
 def test_refuses_no_latency_and_a_tracker_that_reads_the_scene():
     with pytest.raises(ConfigError, match=r"controller\.latency_s.*>= 0\.034"):
         ClosedLoop(make_cfg(0.2, "run.pipeline=true"))

@@ -161,6 +161,7 @@ def test_a_sigkill_loses_only_the_unflushed_stretch(tmp_path):
     assert last + 1 - 16 <= rows["/plots/a/x"] <= last + 1
 
 
+@pytest.mark.slow
 def test_arm_parts_are_the_model_geoms_in_their_bodies():
     import mujoco
 

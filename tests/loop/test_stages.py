@@ -28,6 +28,7 @@ class Recorder:
         pass
 
 
+@pytest.mark.slow
 def test_roi_metric_equals_a_recomputation_from_the_roi_ground_truth():
     from lapservo.scene.ground_truth import project_vertices
     from lapservo.scene.liver import vertex_normals
@@ -70,6 +71,7 @@ class Huge:
         return m.basis @ np.array([2.0, -1.0, 3.0, 0.5])  # rad/s about the trocar, 0.5 m/s in
 
 
+@pytest.mark.slow
 def test_oversized_feedback_twist_comes_out_within_the_scope_caps_direction_kept():
     obs = Recorder()
     cfg = make_cfg(0.2, "tracker.kind='truth'", "controller.max_twist_change=[100.0, 100.0]")
@@ -92,6 +94,7 @@ def test_oversized_feedback_twist_comes_out_within_the_scope_caps_direction_kept
         assert cos > 1 - 1e-9  # direction kept
 
 
+@pytest.mark.slow
 def test_feedforward_moves_the_camera_with_the_reference_in_the_camera_frame():
     """Applied in the camera frame, the feed-forward moves the camera by the reference's world
     motion even when the camera is off the reference (a twist left in the reference frame
@@ -143,6 +146,7 @@ def test_the_reference_pose_is_evaluated_once_per_time_and_is_the_same():
         loop.close()
 
 
+@pytest.mark.slow
 def test_feedforward_keeps_an_open_loop_camera_on_a_circle_plan():
     obs = Recorder()
     cfg = make_cfg(2.0, "tracker.kind='truth'", "controller.name='open_loop'",

@@ -113,6 +113,7 @@ def test_user_mesh_scene_builds_and_renders(tmp_path):
     assert np.isfinite(sc.liver_surface_vertices_world()).all()
 
 
+@pytest.mark.slow
 def test_large_mesh_is_decimated_to_the_budget_with_progress_lines(tmp_path):
     """The 200k-face case of the issue: fast-simplification to MAX_FACES (0.8 s here for the
     decimation itself on 2 shared cores; the pure-Python edge collapse took 319 s)."""
