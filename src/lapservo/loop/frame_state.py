@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lapservo.control.controllers import ControlOutput, Measurement
-from lapservo.loop.frame_metrics import pose_metrics, tracked_metrics
+from lapservo.loop.frame_metrics import pose_metrics, rms_px, tracked_metrics
 
 if TYPE_CHECKING:
     from lapservo.ik.result import IKResult
@@ -108,10 +108,9 @@ def estimate_metrics(est: Any, tf: TruthFrame, ep: Episode, roi_mask: np.ndarray
         return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
 
     vis = roi & tf.visible & np.isfinite(np.asarray(est.uv_px)).all(axis=1)
-    duv = np.asarray(est.uv_px)[vis] - tf.uv_px[vis]
     return {
         "estimate_error_mm": rms(d),
         "estimate_roi_error_mm": rms(d[roi]),
         "estimate_roi_untracked_error_mm": rms(d[untracked]),
-        "estimate_view_error_px": rms(np.linalg.norm(duv, axis=1)),
+        "estimate_view_error_px": rms_px(np.asarray(est.uv_px)[vis] - tf.uv_px[vis]),
     }

@@ -97,20 +97,8 @@ class Reference:
             Z = world_to_camera(T_cam, estimate.V_world_m[ids])[:, 2]
         else:
             Z = depth_from_image(frame, track.uv_px, Z_model)
-        meas = Measurement(
-            uv_px=track.uv_px,
-            valid=track.valid,
-            Z_m=Z,
-            uv_ref_px=uv_ref,
-            Z_ref_m=P_ref[:, 2],
-            faces=episode.faces,
-            area_ref_px2=triangle_areas_2d(uv_ref, episode.faces),
-            roi=episode.roi_tri,
-            camera=self.camera,
-            basis=B_rcm if cc.rcm_subspace else None,
-            t_s=t,
-            dt_s=self.dt_frame,
-        )
+        meas = self._measurement(t, track.uv_px, track.valid, Z, uv_ref, P_ref, episode.faces,
+                                 episode.roi_tri, B_rcm)
         return meas, B_rcm, uv_ref
 
     def _measure_estimated(self, t: float, T_cam: np.ndarray, T_ref: np.ndarray, estimate: Any,
@@ -122,15 +110,24 @@ class Reference:
         P_ref = world_to_camera(T_ref, self.V_rest[ids])
         uv_ref = self.camera.project(P_ref)
         Z = world_to_camera(T_cam, estimate.V_world_m[ids])[:, 2]
+        valid = np.asarray(estimate.visible, bool)[ids] & (Z > 0)
+        return self._measurement(t, np.asarray(estimate.uv_px)[ids], valid, Z, uv_ref, P_ref,
+                                 rf.faces, rf.roi_tri, B_rcm)
+
+    def _measurement(self, t: float, uv: np.ndarray, valid: np.ndarray, Z: np.ndarray,
+                     uv_ref: np.ndarray, P_ref: np.ndarray, faces: np.ndarray, roi: np.ndarray,
+                     B_rcm: np.ndarray) -> Measurement:
+        """The :class:`Measurement` of points (uv, valid, Z) against their reference (uv_ref,
+        P_ref in the reference camera) over ``faces`` with the ROI multipliers ``roi``."""
         return Measurement(
-            uv_px=np.asarray(estimate.uv_px)[ids],
-            valid=np.asarray(estimate.visible, bool)[ids] & (Z > 0),
+            uv_px=uv,
+            valid=valid,
             Z_m=Z,
             uv_ref_px=uv_ref,
             Z_ref_m=P_ref[:, 2],
-            faces=rf.faces,
-            area_ref_px2=triangle_areas_2d(uv_ref, rf.faces),
-            roi=rf.roi_tri,
+            faces=faces,
+            area_ref_px2=triangle_areas_2d(uv_ref, faces),
+            roi=roi,
             camera=self.camera,
             basis=B_rcm if self.cc.rcm_subspace else None,
             t_s=t,

@@ -82,9 +82,6 @@ class Occluder:
         p_cam = np.array([uv[0] * self.tan_half[0] * d, uv[1] * self.tan_half[1] * d, d])
         return self.T_home[:3, :3] @ p_cam + self.T_home[:3, 3]
 
-    def active(self, t_s: float) -> bool:
-        return self.item.tip_uv(t_s) is not None
-
     def apply(self, model, data, t_s: float) -> None:
         p = self.tip_world(t_s)
         if p is None:

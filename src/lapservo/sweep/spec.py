@@ -20,6 +20,7 @@ started again finds the runs it already has.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -150,8 +151,14 @@ LATER_KEYS = (("run", "max_reset_attempts"), ("liver", "repair"), ("estimator",)
               ("occluders",), ("controller", "features"))
 
 
+@functools.cache
+def _tree_defaults() -> dict:
+    """The configuration tree's defaults as a dict (built once: every run's hash reads it)."""
+    return config_to_dict(SceneConfig())
+
+
 def _without_later_defaults(config: dict) -> dict:
-    default = config_to_dict(SceneConfig())
+    default = _tree_defaults()
     out = json.loads(json.dumps(config))
     for path in LATER_KEYS:
         d, c = default, out
