@@ -3,10 +3,6 @@ output is checked, and the loop's numbers do not change while no controller read
 
 from __future__ import annotations
 
-import sys
-import types
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
 
@@ -17,41 +13,11 @@ from tests.loop.conftest import make_cfg
 
 
 @pytest.fixture
-def estimation_base(monkeypatch):
-    """The agreed interface of lapservo.estimation.base (owned by the estimator's package):
-    the three records and make_estimator for objects, as a module of this test."""
+def estimation_base():
+    """The estimator package's interface module (its records)."""
+    import lapservo.estimation.base as base
 
-    @dataclass(frozen=True)
-    class RestSurface:
-        V_world_m: np.ndarray
-        faces: np.ndarray
-        roi_mask: np.ndarray
-
-    @dataclass(frozen=True)
-    class EstimatorInput:
-        t_s: float
-        T_world_cam: np.ndarray
-        camera: object
-        vertex_ids: np.ndarray
-        uv_px: np.ndarray
-        valid: np.ndarray
-        depth_m: np.ndarray | None
-
-    @dataclass(frozen=True)
-    class SurfaceEstimate:
-        V_world_m: np.ndarray
-        sigma_m: np.ndarray
-        uv_px: np.ndarray
-        visible: np.ndarray
-        V_next_world_m: np.ndarray | None = None
-
-    mod = types.ModuleType("lapservo.estimation.base")
-    mod.RestSurface, mod.EstimatorInput, mod.SurfaceEstimate = (RestSurface, EstimatorInput,
-                                                                SurfaceEstimate)
-    mod.make_estimator = lambda spec, section: spec
-    monkeypatch.setitem(sys.modules, "lapservo.estimation", types.ModuleType("lapservo.estimation"))
-    monkeypatch.setitem(sys.modules, "lapservo.estimation.base", mod)
-    return mod
+    return base
 
 
 class RestEstimator:
@@ -73,12 +39,8 @@ class RestEstimator:
 def test_none_is_no_stage_and_an_unknown_package_is_named():
     st = EstimatorStage("none")
     assert not st.active and st.update(0.0, None, None, None, None, 0) is None
-    if "lapservo.estimation" not in sys.modules:
-        try:
-            import lapservo.estimation  # noqa: F401
-        except ModuleNotFoundError:
-            with pytest.raises(PluginError, match="estimator.name.*'deform'.*use 'none'"):
-                EstimatorStage("deform")
+    with pytest.raises(PluginError, match=r"unknown estimator 'nope'.*rest, rigid, deform"):
+        EstimatorStage("nope")
 
 
 def test_an_estimator_sees_what_a_robot_has_and_changes_no_number(estimation_base):
