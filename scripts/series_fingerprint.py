@@ -9,7 +9,8 @@ metrics.json (timings ``t_*_ms`` left out: wall clock) and of the tracked pixels
 key order. The cases: the demo (KLT), the five controllers on two scenes with the KLT and the
 truth tracker, the environment's thesis policy (its rewards and infos), and a 2-seed sweep's
 results.csv (without the wall-clock column). ``--quick`` keeps one scene. Exit 1 on any
-difference, naming the cases and the first differing series.
+difference in a series the reference holds, naming the cases and the first differing series;
+series the reference lacks (metrics added since) are listed as new.
 """
 
 from __future__ import annotations
@@ -128,16 +129,20 @@ def main(argv=None) -> int:
     if not args.compare:
         return 0
     ref = json.loads(args.compare.read_text())["cases"]
-    bad = []
+    bad, added = [], set()
     for name, d in got.items():
         if name not in ref:
             continue
-        diff = [k for k in sorted(set(d) | set(ref[name])) if d.get(k) != ref[name].get(k)]
+        # A series the reference lacks is new (a metric added since): listed, not a difference.
+        added |= set(d) - set(ref[name])
+        diff = [k for k in sorted(ref[name]) if d.get(k) != ref[name][k]]
         if diff:
             bad.append(f"{name}: {', '.join(diff[:5])}{' ...' if len(diff) > 5 else ''}")
     missing = sorted(set(ref) - set(got))
     print(f"{len(got) - len(bad)} of {len(got)} cases bit-identical"
           + (f"; not run here: {', '.join(missing)}" if missing else ""))
+    if added:
+        print(f"  new series (not in the reference): {', '.join(sorted(added))}")
     for b in bad:
         print("  DIFFERS", b)
     return 1 if bad else 0
