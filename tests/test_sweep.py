@@ -161,6 +161,30 @@ def test_specs_seeds_variants_and_hashes():
         SweepSpec(scenes=[])
 
 
+def test_joined_variants_apply_each_part_and_the_estimate_columns_only_where_an_estimator_ran():
+    from lapservo.sweep.runner import result_row
+
+    sets = variant_sets("estimator:deform+features:estimated+noise:3")
+    assert sets == ['estimator.name="deform"', 'controller.features="estimated"',
+                    "tracker.pixel_noise_px=3.0"]
+    for bad in ("none+noise:3", "estimator:deform+", "noise:3+wind:1"):
+        with pytest.raises(ConfigError, match="variant"):
+            variant_sets(bad)
+    spec = SweepSpec(scenes=["combined"], controllers=["thesis"], seeds="0",
+                     variants=["none", "estimator:deform+features:estimated"], seconds=0.5)
+    cfg_none, cfg_est = (r.config for r in expand(spec))
+    assert cfg_none["estimator"]["name"] == "none"
+    assert cfg_none["controller"]["features"] == "tracked"
+    assert cfg_est["estimator"]["name"] == "deform"
+    assert cfg_est["controller"]["features"] == "estimated"
+    labels = {"scene": "combined", "controller": "thesis", "seed": 0, "variant": "none",
+              "run_id": "x"}
+    plain = result_row({"status": "ok"}, labels, "d")
+    assert not any(k.startswith("estimate_") for k in plain)
+    est = result_row({"status": "ok", "estimate_roi_untracked_error_mm": {"mean": 1.5}}, labels, "d")
+    assert est["estimate_roi_untracked_error_mm_mean"] == 1.5
+
+
 @pytest.fixture(scope="module")
 def other_ray():
     """Another Ray instance running on the machine for the whole module (a user's `ray start

@@ -97,12 +97,18 @@ METRICS = (
     "pose_deviation_deg", "rcm_error_mm", "tracker_error_px", "tracker_valid_fraction",
     "twist_lin_mm_s", "twist_ang_deg_s", "scope_liver_clearance_mm",
 )
+#: The estimate's metrics (issue 20): columns only in sweeps where some run had an estimator,
+#: so a sweep without one writes the same results.csv as before they existed.
+ESTIMATE_METRICS = (
+    "estimate_error_mm", "estimate_roi_error_mm", "estimate_roi_untracked_error_mm",
+    "estimate_view_error_px",
+)
 
 
 def result_row(m: dict, labels: dict, run_dir: str) -> dict:
     row = {k: labels[k] for k in ("scene", "controller", "seed", "variant", "run_id")}
     row["status"] = m.get("status")
-    for k in METRICS:
+    for k in METRICS + tuple(k for k in ESTIMATE_METRICS if k in m):
         v = m.get(k) or {}
         for stat in ("mean", "p95", "max"):
             row[f"{k}_{stat}"] = v.get(stat)

@@ -6,7 +6,7 @@ A spec comes from the command line or a TOML file (``studies/*.toml``)::
     scenes = ["breathing", "retraction", "combined"]
     controllers = ["open_loop", "stacked", "thesis"]
     seeds = "0-9"                       # or [0, 1, 2]
-    variants = ["none", "noise:3", "latency:0.1"]
+    variants = ["none", "noise:3", "latency:0.1"]   # or joined: "estimator:deform+noise:3"
     set = ["randomize.enabled=true"]    # --set overrides for every run
     seconds = 10.0
     allow_identical_seeds = false       # refuse seeds that all draw the same scenario
@@ -39,21 +39,27 @@ VARIANTS = {
     "gain": lambda v: [f"controller.gain={float(v)}"],
     "depth": lambda v: [f"controller.depth={json.dumps(v)}"],
     "interaction": lambda v: [f"controller.interaction={json.dumps(v)}"],
+    "estimator": lambda v: [f"estimator.name={json.dumps(v)}"],
+    "features": lambda v: [f"controller.features={json.dumps(v)}"],
 }
 
 
 def variant_sets(variant: str) -> list[str]:
-    """The overrides of a variant (``none``, ``noise:3``, ``latency:0.1``, ...)."""
-    kind, _, val = variant.partition(":")
-    if kind not in VARIANTS or (kind != "none" and not val):
-        raise ConfigError(
-            f"variant {variant!r}: use none or KIND:VALUE with KIND one of "
-            f"{', '.join(k for k in VARIANTS if k != 'none')}"
-        )
-    try:
-        return VARIANTS[kind](val)
-    except ValueError as e:
-        raise ConfigError(f"variant {variant!r}: {e}") from None
+    """The overrides of a variant: ``none``, ``noise:3``, ``latency:0.1``, ... or several joined
+    by ``+`` (``estimator:deform+features:estimated+noise:3``), applied left to right."""
+    out = []
+    for part in variant.split("+"):
+        kind, _, val = part.partition(":")
+        if kind not in VARIANTS or (kind != "none" and not val) or (kind == "none" and "+" in variant):
+            raise ConfigError(
+                f"variant {variant!r}: use none, KIND:VALUE or KIND:VALUE+KIND:VALUE... with KIND "
+                f"one of {', '.join(k for k in VARIANTS if k != 'none')}"
+            )
+        try:
+            out += VARIANTS[kind](val)
+        except ValueError as e:
+            raise ConfigError(f"variant {variant!r}: {e}") from None
+    return out
 
 
 def parse_seeds(spec) -> list[int]:
@@ -85,7 +91,10 @@ class SweepSpec:
     scenes: list[str] = param([], doc="scene files or packaged scene names")
     controllers: list[str] = param(["open_loop", "stacked", "thesis"], doc="controller specs")
     seeds: str = param("0-9", doc="seeds: 0-9, or 0,3,5")
-    variants: list[str] = param(["none"], doc="none | noise:PX | latency:S | gain:G | ...")
+    variants: list[str] = param(
+        ["none"], doc="none | noise:PX | latency:S | gain:G | estimator:NAME | features:F | ..., "
+        "or several joined by +"
+    )
     set: list[str] = param([], doc="--set overrides applied to every run")
     scene_set: dict = param({}, doc="scene name -> more --set overrides for that scene's runs")
     seconds: float = param(10.0, range=(0.1, 3600.0), doc="sim time of each run")
