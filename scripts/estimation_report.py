@@ -1,0 +1,237 @@
+"""The goals table of the estimate study (issue 20) from a sweep folder's results.csv.
+
+    lapservo sweep studies/estimation_core.toml --out runs/estimation   # or studies/estimation.toml
+    python scripts/estimation_report.py runs/estimation [--json out.json] [--md out.md]
+
+Every comparison is paired on the seeds both sides have (the same drawn scenario), with a
+95 % Student-t interval over those seeds (lapservo.sweep.stats: none below 3 seeds or without
+spread). The rows, each against its goal:
+
+- accuracy: the estimate's RMS error on the ROI vertices the tracker does not follow
+  (``estimate_roi_untracked_error_mm``, mean over the run), per estimator, the thesis and stacked
+  runs of one seed averaged first, noise-free variants, retraction and combined pooled (seeds of
+  the two scenes are different scenarios); the fine-grid scene beside;
+- whole ROI: thesis on the estimated ROI (``estimator:deform+features:estimated``) over stacked on
+  the tracked features (``none``), ratio of ``roi_view_error_px`` means per seed; the whole view's
+  ratio beside;
+- noise: the ROI error's increase under 3 px noise, thesis + estimate minus stacked;
+- harsh: the runs' status and the ROI ratio on scenes/harsh.toml;
+- occlusion: the ROI error while an occluder is scheduled (its [start_s, end_s]), occlusion scene
+  over the combined scene on the same seeds, per controller and variant.
+A row whose runs are missing says so instead of a number.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from lapservo.sweep.stats import Interval, mean_interval
+
+EST = "estimator:{}+features:estimated"
+ESTIMATORS = ("rest", "rigid", "deform", "deform_depth")
+BASE = ("retraction", "combined")
+
+
+def load_rows(folder: Path) -> list[dict]:
+    with open(folder / "results.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _num(v) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+    return x if math.isfinite(x) else float("nan")
+
+
+def index(rows: list[dict]) -> dict:
+    """(scene, controller, variant) -> {seed: row} for the runs that finished (ok or degraded)."""
+    out: dict = defaultdict(dict)
+    for r in rows:
+        if r.get("status") in ("ok", "degraded"):
+            out[(r["scene"], r["controller"], r["variant"])][int(r["seed"])] = r
+    return out
+
+
+def per_seed(idx, scene, ctrl, variant, col) -> dict:
+    return {s: _num(r.get(col)) for s, r in idx.get((scene, ctrl, variant), {}).items()}
+
+
+def ratio(a: dict, b: dict) -> Interval:
+    """Interval of a[seed] / b[seed] over the shared seeds."""
+    return mean_interval([a[s] / b[s] for s in sorted(set(a) & set(b)) if b[s] > 0])
+
+
+def diff(a: dict, b: dict) -> Interval:
+    return mean_interval([a[s] - b[s] for s in sorted(set(a) & set(b))])
+
+
+def _row(what, iv: Interval, goal: str, met: bool | None, note: str = "") -> dict:
+    verdict = "no data" if iv.n == 0 else ("met" if met else ("missed" if met is not None else "-"))
+    return {"what": what, "value": iv.fmt(2) if iv.n else "-", "n": iv.n, "goal": goal,
+            "verdict": verdict, "note": note, "mean": iv.mean, "lo": iv.lo, "hi": iv.hi}
+
+
+def accuracy_rows(idx) -> list[dict]:
+    out = []
+    col = "estimate_roi_untracked_error_mm_mean"
+    goals = {"deform": 2.0, "deform_depth": 1.0}
+    for scenes, label in ((BASE, "retraction + combined"), (("fine_grid",), "fine grid")):
+        for est in ESTIMATORS:
+            vals = []
+            for scene in scenes:
+                a = per_seed(idx, scene, "thesis", EST.format(est), col)
+                b = per_seed(idx, scene, "stacked", EST.format(est), col)
+                vals += [np.nanmean([a.get(s, np.nan), b.get(s, np.nan)]) for s in sorted(set(a) | set(b))]
+            iv = mean_interval(vals)
+            g = goals.get(est) if label != "fine grid" else None
+            out.append(_row(f"untracked-ROI estimate error, {est}, {label} [mm]", iv,
+                            f"<= {g}" if g else "reported", (iv.mean <= g) if g and iv.n else None))
+    return out
+
+
+def whole_roi_rows(idx) -> list[dict]:
+    out = []
+    for scene in BASE + ("fine_grid", "occlusion"):
+        for est in ("deform", "deform_depth"):
+            v = EST.format(est)
+            r = ratio(per_seed(idx, scene, "thesis", v, "roi_view_error_px_mean"),
+                      per_seed(idx, scene, "stacked", "none", "roi_view_error_px_mean"))
+            met = r.mean <= 0.85 and r.hi is not None and r.hi < 1.0
+            out.append(_row(f"{scene}: ROI error, thesis on the {est} estimate / stacked tracked",
+                            r, "<= 0.85, interval below 1", met if scene in BASE else None))
+            w = ratio(per_seed(idx, scene, "thesis", v, "view_error_px_mean"),
+                      per_seed(idx, scene, "stacked", "none", "view_error_px_mean"))
+            out.append(_row(f"{scene}: whole view, thesis on the {est} estimate / stacked tracked",
+                            w, "<= 1.05", (w.mean <= 1.05) if scene in BASE else None))
+    return out
+
+
+def noise_rows(idx) -> list[dict]:
+    out = []
+    col = "roi_view_error_px_mean"
+    for scene in BASE:
+        for est in ("deform", "deform_depth"):
+            v = EST.format(est)
+            th = diff(per_seed(idx, scene, "thesis", v + "+noise:3", col),
+                      per_seed(idx, scene, "thesis", v, col))
+            st = diff(per_seed(idx, scene, "stacked", "noise:3", col),
+                      per_seed(idx, scene, "stacked", "none", col))
+            seeds_th = {s: a - b for s, a, b in _zip(idx, scene, "thesis", v + "+noise:3", v, col)}
+            seeds_st = {s: a - b for s, a, b in _zip(idx, scene, "stacked", "noise:3", "none", col)}
+            d = diff(seeds_th, seeds_st)
+            out.append(_row(f"{scene}: ROI error increase under 3 px noise, thesis + {est} "
+                            f"estimate minus stacked [px]", d, "<= 0", (d.mean <= 0) if d.n else None,
+                            f"thesis + estimate {th.fmt(2)}, stacked {st.fmt(2)}"))
+    return out
+
+
+def _zip(idx, scene, ctrl, va, vb, col):
+    a, b = per_seed(idx, scene, ctrl, va, col), per_seed(idx, scene, ctrl, vb, col)
+    return [(s, a[s], b[s]) for s in sorted(set(a) & set(b))]
+
+
+def harsh_rows(rows, idx) -> list[dict]:
+    out = []
+    by_var = defaultdict(list)
+    for r in rows:
+        if r["scene"] == "harsh":
+            by_var[(r["controller"], r["variant"])].append(r.get("status"))
+    for (ctrl, var), st in sorted(by_var.items()):
+        ok = sum(s == "ok" for s in st)
+        out.append({"what": f"harsh: status ok, {ctrl} {var}", "value": f"{ok} of {len(st)}",
+                    "n": len(st), "goal": ">= 9 of 10 (with the estimate)" if var != "none" else
+                    "reported", "verdict": "-", "note": "", "mean": ok, "lo": None, "hi": None})
+    for est in ("deform", "deform_depth"):
+        r = ratio(per_seed(idx, "harsh", "thesis", EST.format(est), "roi_view_error_px_mean"),
+                  per_seed(idx, "harsh", "stacked", "none", "roi_view_error_px_mean"))
+        out.append(_row(f"harsh: ROI error, thesis on the {est} estimate / stacked tracked", r,
+                        "<= 0.7", (r.mean <= 0.7) if r.n else None))
+    return out
+
+
+def _window_means(idx, scene, ctrl, var) -> dict:
+    """Per seed: the mean ROI error of the ``scene`` run over the frames while the occlusion
+    run of the same seed, controller and variant has an occluder scheduled ([start_s, end_s])."""
+    out = {}
+    for s, r in idx.get((scene, ctrl, var), {}).items():
+        src = idx.get(("occlusion", ctrl, var), {}).get(s)
+        if src is None:
+            continue
+        m = json.loads((Path(src["run_dir"]) / "metrics.json").read_text())
+        occ = m["config"]["occluders"]
+        mm = json.loads((Path(r["run_dir"]) / "metrics.json").read_text())
+        t = np.asarray(mm["series"]["t_s"], float)
+        y = np.asarray(mm["series"]["roi_view_error_px"], float)
+        inside = np.zeros(t.shape, bool)
+        for o in occ:
+            inside |= (t >= o["start_s"]) & (t <= o["end_s"])
+        out[s] = float(np.nanmean(y[inside])) if inside.any() else float("nan")
+    return out
+
+
+def occlusion_rows(idx) -> list[dict]:
+    out = []
+    variants = sorted({v for (sc, _c, v) in idx if sc == "occlusion"})
+    for ctrl in ("thesis", "stacked"):
+        for var in variants:
+            a = _window_means(idx, "occlusion", ctrl, var)
+            b = _window_means(idx, "combined", ctrl, var)
+            r = ratio(a, b)
+            estimate = "features:estimated" in var
+            out.append(_row(f"occlusion: ROI error while occluded / same seeds without, {ctrl} "
+                            f"{var}", r, "<= 1.2" if estimate else "reported",
+                            (r.mean <= 1.2) if estimate and r.n else None))
+    return out
+
+
+def markdown(sections: dict) -> str:
+    lines = []
+    for title, rows in sections.items():
+        lines += [f"### {title}", "", "| what | measured (95 % CI) | n | goal | verdict | note |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['what']} | {r['value']} | {r['n']} | {r['goal']} | {r['verdict']} | "
+                  f"{r['note']} |" for r in rows]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("folder", type=Path, help="a sweep folder (holds results.csv)")
+    ap.add_argument("--json", type=Path, default=None, help="also write the rows as JSON here")
+    ap.add_argument("--md", type=Path, default=None, help="also write the tables as markdown here")
+    args = ap.parse_args(argv)
+    if not (args.folder / "results.csv").is_file():
+        print(f"estimation_report: {args.folder}/results.csv not found: run the sweep first",
+              file=sys.stderr)
+        return 2
+    rows = load_rows(args.folder)
+    idx = index(rows)
+    sections = {
+        "Accuracy on the untracked ROI vertices": accuracy_rows(idx),
+        "The whole ROI": whole_roi_rows(idx),
+        "Tracker noise": noise_rows(idx),
+        "Harsh scene": harsh_rows(rows, idx),
+        "Occlusion": occlusion_rows(idx),
+    }
+    text = markdown(sections)
+    print(text)
+    if args.md:
+        args.md.write_text(text)
+    if args.json:
+        args.json.write_text(json.dumps(sections, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
