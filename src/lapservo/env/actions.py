@@ -1,7 +1,8 @@
 """The actions of ``ViewHoldEnv``: rates about the trocar or a camera twist, in [-1, 1].
 
 ``trocar``: 4 rates (pan about the scope's y axis, tilt about its x axis, roll about the shaft,
-insertion along it), each times its speed cap; ``twist``: a 6-DoF camera twist (v, w) times the
+insertion along it), each times its speed cap; ``residual``: the same 4 rates, added (times
+``residual_scale``) to a built-in controller's twist (:mod:`lapservo.env.residual`); ``twist``: a 6-DoF camera twist (v, w) times the
 (insertion, pan/tilt) caps, realised by the IK as far as the trocar allows (docs/env.md).
 """
 
@@ -14,14 +15,15 @@ from gymnasium import spaces
 
 from lapservo.trocar import rcm_twist_basis
 
-ACTION_MODES = ("trocar", "twist")
+ACTION_MODES = ("trocar", "twist", "residual")
 
 
 class ActionMap:
     """The action space of a mode and the maps between actions and feedback twists.
 
     Args:
-        mode: ``"trocar"`` or ``"twist"``; caps: the scope's speed caps
+        mode: ``"trocar"``, ``"twist"`` or ``"residual"`` (the trocar rates; the env adds the
+        controller's twist); caps: the scope's speed caps
         (:class:`lapservo.trocar.ScopeSpeedCaps`).
     """
 
@@ -29,7 +31,7 @@ class ActionMap:
         if mode not in ACTION_MODES:
             raise ValueError(f"ViewHoldEnv: action_mode = {mode!r}; choose one of {ACTION_MODES}")
         self.mode = mode
-        n = 4 if mode == "trocar" else 6
+        n = 6 if mode == "twist" else 4
         self.space = spaces.Box(-1.0, 1.0, (n,), np.float32)
         pt, roll, ins = caps.as_si()
         #: action -> rates: (pan, tilt rad/s, roll rad/s, insertion m/s) or (v m/s, w rad/s)
@@ -39,7 +41,7 @@ class ActionMap:
         """The action as floats clipped to [-1, 1]; ValueError for a wrong shape or NaN."""
         a = np.asarray(action, dtype=float)
         if a.shape != self.space.shape:
-            names = "pan, tilt, roll, insertion" if self.mode == "trocar" else "vx, vy, vz, wx, wy, wz"
+            names = "vx, vy, vz, wx, wy, wz" if self.mode == "twist" else "pan, tilt, roll, insertion"
             raise ValueError(
                 f"ViewHoldEnv: action of shape {a.shape}; expected {self.space.shape} "
                 f"({names} in [-1, 1])"

@@ -2,7 +2,8 @@
 
 Keys (docs/env.md): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 m clipped to
 [0, DEPTH_MAX_M], ``uv`` / ``uv_ref`` (N, 2) float32 px (tracked and reference pixels, padded
-to ``tracker.n_vertices`` rows, clipped to +-UV_LIMIT_PX), ``valid`` / ``tracked`` (N,) int8.
+to ``tracker.n_vertices`` rows, clipped to +-UV_LIMIT_PX), ``valid`` / ``tracked`` (N,) int8,
+and the scope's state (``trocar``, ``trocar_rate``, ``plan_time``; :mod:`lapservo.env.state`).
 """
 
 from __future__ import annotations
@@ -12,9 +13,13 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from lapservo.env.state import STATE_KEYS, state_spaces
+
 #: Observation keys and what they are (docs/env.md).
-OBS_KEYS = ("rgb", "depth", "uv", "valid", "uv_ref", "tracked")
+OBS_KEYS = ("rgb", "depth", "uv", "valid", "uv_ref", "tracked") + STATE_KEYS
 DEFAULT_OBS = ("rgb", "uv", "valid", "uv_ref")
+#: The keys that need a rendered image (the others allow the fast state mode).
+IMAGE_KEYS = ("rgb", "depth")
 #: Pixel coordinates in the observation are clipped to +- this (predictions may leave the image).
 UV_LIMIT_PX = 1.0e4
 #: Depth observations are clipped to [0, DEPTH_MAX_M].
@@ -42,6 +47,7 @@ def observation_space(cfg: Any, keys: tuple[str, ...]) -> spaces.Dict:
         "valid": spaces.MultiBinary(N),
         "uv_ref": spaces.Box(-UV_LIMIT_PX, UV_LIMIT_PX, (N, 2), np.float32),
         "tracked": spaces.MultiBinary(N),
+        **state_spaces(),
     }
     return spaces.Dict({k: all_spaces[k] for k in keys})
 
@@ -54,8 +60,9 @@ def pad_uv(uv: np.ndarray, N: int) -> np.ndarray:
     return out
 
 
-def observe(loop: Any, keys: tuple[str, ...], N: int) -> dict:
-    """The observation of the loop's current (sensed) frame: the keys asked for."""
+def observe(loop: Any, keys: tuple[str, ...], N: int, scope: Any = None) -> dict:
+    """The observation of the loop's current (sensed) frame: the keys asked for (``scope``: the
+    :class:`lapservo.env.state.ScopeState` of the state keys)."""
     frame, track = loop.sense()
     n = len(loop.episode.vertex_ids)
     out: dict = {}
@@ -76,4 +83,6 @@ def observe(loop: Any, keys: tuple[str, ...], N: int) -> dict:
         out["uv_ref"] = pad_uv(loop.measurement(tracked_reference=True), N)
     if "tracked" in keys:
         out["tracked"] = tracked
+    if scope is not None and any(k in keys for k in STATE_KEYS):
+        out.update(scope.observe(loop, keys))
     return out

@@ -31,15 +31,19 @@ import numpy as np
 
 from lapservo.config import SceneConfig, config_from_dict, load_config, with_overrides
 from lapservo.env.actions import ACTION_MODES, ActionMap
+from lapservo.env.fast import apply_fast_mode
 from lapservo.env.observations import (  # noqa: F401 - the names importable here as before
     DEFAULT_OBS,
     DEPTH_MAX_M,
+    IMAGE_KEYS,
     OBS_KEYS,
     UV_LIMIT_PX,
     check_keys,
     observation_space,
     observe,
 )
+from lapservo.env.residual import RESIDUAL_SCALE, ResidualBase, check_scale
+from lapservo.env.state import ScopeState
 from lapservo.errors import (
     IKInfeasible,
     InputError,
@@ -59,7 +63,8 @@ FAILURES = ((SimulationDiverged, "simulation_diverged"), (IKInfeasible, "ik_infe
 
 
 def _check_options(max_rcm_error_mm: float, min_roi_in_view: float, seconds: float | None,
-                   roi_lost_penalty_px: float | None) -> None:
+                   roi_lost_penalty_px: float | None, termination_penalty: float | None,
+                   fast: Any) -> None:
     """The constructor's numeric options in their ranges (InputError naming the option)."""
     def bad(name: str, value: Any, allowed: str) -> InputError:
         return InputError(f"ViewHoldEnv: {name} = {value!r}; allowed: {allowed}")
@@ -83,6 +88,13 @@ def _check_options(max_rcm_error_mm: float, min_roi_in_view: float, seconds: flo
         if not (math.isfinite(x) and x >= 0.0):
             raise bad("roi_lost_penalty_px", roi_lost_penalty_px,
                       "None (the image diagonal) or a finite number of px >= 0")
+    if termination_penalty is not None:
+        x = num("termination_penalty", termination_penalty)
+        if not (math.isfinite(x) and x >= 0.0):
+            raise bad("termination_penalty", termination_penalty,
+                      "None (the worst step's reward) or a finite number >= 0 per step left")
+    if fast not in (None, True, False):
+        raise bad("fast", fast, "None (when nothing reads the image), True or False")
 
 
 def default_reward(view: dict, rec: Any, env: ViewHoldEnv) -> float:
@@ -104,8 +116,9 @@ class ViewHoldEnv(gymnasium.Env):
         tracker: ``"klt"``, ``"truth"``, ``"package.module:Class"``, a class or an object
             (None: the scene's ``tracker.kind``).
         action_mode: ``"trocar"`` (4 rates pan, tilt, roll, insertion in [-1, 1] of the speed
-            caps) or ``"twist"`` (6-DoF camera twist in [-1, 1], realised by the IK as far as
-            the trocar allows).
+            caps), ``"twist"`` (6-DoF camera twist in [-1, 1], realised by the IK as far as
+            the trocar allows) or ``"residual"`` (the trocar rates times ``residual_scale``,
+            added to ``residual_controller``'s twist; :mod:`lapservo.env.residual`).
         reward_fn: ``f(view, rec, env) -> float`` replacing :func:`default_reward` (``view``:
             the new frame's ground truth, ``rec``: the applied frame's FrameRecord).
         seconds: episode length (s; None: the scene's ``run.seconds``): truncation.
@@ -115,6 +128,12 @@ class ViewHoldEnv(gymnasium.Env):
         roi_lost_penalty_px: the reward's error when the ROI error is undefined (None: the
             image diagonal).
         render_mode: None or ``"rgb_array"`` (``render()`` returns the scope image).
+        residual_controller, residual_scale: the controller under a residual action (default
+            ``"thesis"``) and the share of the speed caps an action of 1.0 adds (0.25).
+        termination_penalty: reward added on a terminating step per step left in the episode
+            (None: the worst step's reward, ``max(image diagonal, roi_lost_penalty_px)``; 0: none).
+        fast: the fast state mode (:mod:`lapservo.env.fast`): None renders nothing when nothing
+            reads the image, False always renders, True requires the fast mode.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -133,9 +152,14 @@ class ViewHoldEnv(gymnasium.Env):
         min_roi_in_view: float = 0.5,
         roi_lost_penalty_px: float | None = None,
         render_mode: str | None = None,
+        residual_controller: Any = "thesis",
+        residual_scale: float = RESIDUAL_SCALE,
+        termination_penalty: float | None = None,
+        fast: bool | None = None,
     ) -> None:
         super().__init__()
-        _check_options(max_rcm_error_mm, min_roi_in_view, seconds, roi_lost_penalty_px)
+        _check_options(max_rcm_error_mm, min_roi_in_view, seconds, roi_lost_penalty_px,
+                       termination_penalty, fast)
         self.cfg = self._load(scene, config, overrides, seconds)
         self.obs_keys = check_keys(observations)
         self.actions = ActionMap(action_mode, self.cfg.ik.speed_caps)
@@ -152,6 +176,14 @@ class ViewHoldEnv(gymnasium.Env):
         self.roi_lost_penalty_px = (
             float(math.hypot(W, H)) if roi_lost_penalty_px is None else float(roi_lost_penalty_px)
         )
+        worst = max(float(math.hypot(W, H)), self.roi_lost_penalty_px)
+        self.termination_penalty = worst if termination_penalty is None else float(termination_penalty)
+        self.fast_option, self.fast = fast, False
+        self.residual = None
+        if action_mode == "residual":
+            self.residual = ResidualBase(residual_controller, self.cfg.controller,
+                                         check_scale(residual_scale))
+        self.scope_state = ScopeState(self.cfg.ik.speed_caps)
         self.metadata = {**self.metadata, "render_fps": self.cfg.render.fps_hz}
         self.observation_space = observation_space(self.cfg, self.obs_keys)
         self.action_space = self.actions.space
@@ -177,6 +209,12 @@ class ViewHoldEnv(gymnasium.Env):
     def _build(self) -> None:
         cfg = dataclasses.replace(self.cfg, recording=dataclasses.replace(self.cfg.recording, enabled=False))
         self.loop = ClosedLoop(cfg, tracker=self.tracker_spec)
+        try:
+            self.fast = apply_fast_mode(self.loop, self.fast_option, self.obs_keys, IMAGE_KEYS)
+        except BaseException:
+            self.loop.close()
+            self.loop = None
+            raise
 
     # ------------------------------------------------------------------ gymnasium API
 
@@ -194,6 +232,8 @@ class ViewHoldEnv(gymnasium.Env):
         if self.loop is None:
             self._build()
         t0 = time.perf_counter()
+        if self.residual is not None:
+            self.residual.clear()
         episode = self.loop.reset(int(ep_seed))
         frame, _track = self.loop.sense()
         self.last_reset_s = time.perf_counter() - t0
@@ -210,13 +250,15 @@ class ViewHoldEnv(gymnasium.Env):
     def step(self, action):
         if self.loop is None or self._ended:
             raise ResetNeeded("ViewHoldEnv.step() before reset() or after the episode ended")
-        twist = self.action_to_twist(action)
-        loop = self.loop
+        loop, k0 = self.loop, self.loop.k
         try:
+            twist = self.action_to_twist(action)
+            if self.residual is not None:
+                twist = self.residual.combine(loop, twist)
             rec = loop.step(action_twist=twist)
             loop.sense()  # frame k + 1: the new observation
         except (SimulationDiverged, IKInfeasible, PluginOutputError, PluginFailure) as e:
-            return self._failed(e)
+            return self._failed(e, k0)
         self._obs = self._observe()
         view = self.view_now()
         reward = float(self.reward_fn(view, rec, self))
@@ -227,6 +269,8 @@ class ViewHoldEnv(gymnasium.Env):
             term = "roi_left_view"
         truncated = term is None and loop.done
         self._ended = term is not None or truncated
+        if term is not None:
+            reward -= self.termination_penalty * self.steps_left()
         info = {k: float(v) for k, v in rec.metrics.items()}
         info.update({f"next_{k}": float(v) for k, v in view.items()})
         info["frame"] = int(rec.index)
@@ -234,7 +278,7 @@ class ViewHoldEnv(gymnasium.Env):
             info["termination"] = term
         return self._copy_obs(), reward, term is not None, truncated, info
 
-    def _failed(self, e: BaseException):
+    def _failed(self, e: BaseException, k0: int):
         """The step's answer when the physics, the IK or a plug-in failed: terminated, the last
         observation, the reason (``simulation_diverged``, ``ik_infeasible``, ``plugin_error``
         with ``info["plugin"]`` the plug-in's class) and the error in ``info["failure"]``."""
@@ -243,7 +287,14 @@ class ViewHoldEnv(gymnasium.Env):
         info = {"failure": f"{type(e).__name__}: {e}", "termination": term}
         if term == "plugin_error":
             info["plugin"] = e.plugin
-        return self._copy_obs(), -float(self.roi_lost_penalty_px), True, False, info
+        left = max(0, self.loop.n_frames - (k0 + 1))
+        reward = -float(self.roi_lost_penalty_px) - self.termination_penalty * left
+        return self._copy_obs(), reward, True, False, info
+
+    def steps_left(self) -> int:
+        """The steps still to come in the episode after the one just taken (the terminal
+        penalty counts them)."""
+        return max(0, self.loop.n_frames - self.loop.k)
 
     def render(self):
         """The scope image of the current frame (H, W, 3) uint8 (``render_mode="rgb_array"``)."""
@@ -253,6 +304,8 @@ class ViewHoldEnv(gymnasium.Env):
         if self.loop is None or self.loop.episode is None:
             return None
         frame, _ = self.loop.sense()
+        if frame.rgb is None:  # the fast state mode renders on demand only
+            return self.loop.sensor.renderer.render(self.loop.scene.data, index=frame.index).rgb
         return frame.rgb.copy()
 
     def close(self) -> None:
@@ -276,7 +329,11 @@ class ViewHoldEnv(gymnasium.Env):
         """The action (``dtype``: the space's float32; float64 keeps the twist to 1e-16) whose
         :meth:`action_to_twist` is ``twist``, scaled down (its direction kept) into [-1, 1]: the
         loop would scale a faster twist to the caps anyway. ``trocar``: the twist's
-        least-squares trocar rates (exact for a feasible twist)."""
+        least-squares trocar rates (exact for a feasible twist). ``residual``: the action whose
+        residual, added to the controller's twist of this frame, gives ``twist``."""
+        if self.residual is not None:
+            base = self.residual.output(self.loop).twist
+            twist = (np.asarray(twist, float) - base) / self.residual.scale
         return self.actions.to_action(twist, self.loop, dtype)
 
     def measurement(self):
@@ -289,7 +346,7 @@ class ViewHoldEnv(gymnasium.Env):
     # ------------------------------------------------------------------ observations
 
     def _observe(self) -> dict:
-        return observe(self.loop, self.obs_keys, self.cfg.tracker.n_vertices)
+        return observe(self.loop, self.obs_keys, self.cfg.tracker.n_vertices, self.scope_state)
 
     def _copy_obs(self) -> dict:
         return {k: v.copy() for k, v in self._obs.items()}

@@ -7,6 +7,11 @@ Each frame is rendered from the scene's live data, tracked (here, or with ``run.
 the tracking process of :mod:`lapservo.tracking.remote`), checked
 (:func:`lapservo.loop.checks.check_track`) and passed through the latency buffer: the
 controller acts on the track of frame ``k - lag``.
+
+``render_frames = False`` (the Gymnasium environment's fast state mode, for a tracker that reads
+no image) renders nothing after frame 0: each frame is a :class:`lapservo.render.Frame` with the
+camera pose, intrinsics and time but no pixels (``rgb``, ``depth_m``, ``seg`` None), so the
+ground truth and the ``truth`` tracker test no occlusion in a depth image.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from lapservo.camera import T_world_cam_from_mujoco
 from lapservo.errors import ConfigError
 from lapservo.loop.checks import check_track, plugin_call
 from lapservo.loop.shaping import LatencyBuffer
@@ -43,6 +49,8 @@ class Sensor:
         self.remote = None  # run.pipeline: the tracker's process, started at the first episode
         self.vertex_ids = np.zeros(0, np.int64)
         self.frame0 = None
+        #: False: no render after frame 0, pixel-less frames (:meth:`pose_frame`)
+        self.render_frames = True
 
     def check_pipeline(self, dt_frame: float, latency_s: float) -> None:
         """``run.pipeline`` needs a lag of one frame or more and a tracker that reads only its
@@ -89,7 +97,10 @@ class Sensor:
         timer = self.timer
         timer.start_frame()
         with timer("render"):
-            frame = self.frame0 if k == 0 else self.renderer.render(data, index=k)
+            if not self.render_frames:
+                frame = self.pose_frame(k, data)
+            else:
+                frame = self.frame0 if k == 0 else self.renderer.render(data, index=k)
         if not self.pipeline:
             with timer("track"):
                 with plugin_call("tracker", self.tracker, "update", k):
@@ -104,6 +115,16 @@ class Sensor:
         timer.frame_ms["track"] = dt * 1e3  # the tracking time of the track used
         timer.add("track", dt, new_frame=True)
         return frame, track
+
+    def pose_frame(self, k: int, data: Any) -> Any:
+        """Frame ``k`` without pixels: the camera pose (4, 4, OpenCV axes) read as the renderer
+        reads it, the intrinsics, the time; ``rgb``, ``depth_m``, ``seg``, ``seg_liver`` None."""
+        from lapservo.render import Frame  # mujoco (the renderer's module): only with a renderer
+
+        r = self.renderer
+        T = T_world_cam_from_mujoco(data.cam_xpos[r.cam_id], data.cam_xmat[r.cam_id])
+        return Frame(rgb=None, depth_m=None, seg_liver=None, seg=None, camera=r.camera,
+                     K=r.camera.K, T_world_cam=T, t_s=float(data.time), index=int(k))
 
     def drain(self) -> None:
         """Wait for the frames still being tracked (a reset or the end does not use them)."""
