@@ -116,8 +116,9 @@ def test_twist_action_mode_reward_fn_and_termination_on_rcm():
     assert env.action_space.shape == (6,)
     env.reset(seed=1)
     obs, r, term, trunc, info = env.step(np.zeros(6, np.float32))
-    assert calls == [0] and r == -info["next_view_error_px"]
-    assert term and info["termination"] == "rcm_error"
+    left = env.loop.n_frames - 1  # the terminal penalty: the worst step's reward per step left
+    assert calls == [0] and r == -info["next_view_error_px"] - env.termination_penalty * left
+    assert term and info["termination"] == "rcm_error" and left == 14
     with pytest.raises(RuntimeError, match="after the episode ended"):
         env.step(np.zeros(6))
     env.close()

@@ -65,7 +65,9 @@ def test_a_plugin_error_and_diverged_physics_are_told_apart():
     obs, r, term, trunc, info = env.step(np.zeros(4, np.float32))  # frame 3 is tracked: fails
     assert term and not trunc and info["termination"] == "plugin_error"
     assert info["plugin"].endswith(":FailsAtFrame3") and "ZeroDivisionError" in info["failure"]
-    assert r == -env.roi_lost_penalty_px and obs in env.observation_space
+    left = env.loop.n_frames - 3  # the steps after the failed third one: the terminal penalty
+    assert r == -env.roi_lost_penalty_px - env.termination_penalty * left
+    assert left == 26 and obs in env.observation_space
 
     env.reset(seed=0)
     loop = env.unwrapped.loop

@@ -41,7 +41,10 @@ def _through_env(env, name, seed, dtype=np.float32):
 @pytest.mark.slow
 @pytest.mark.parametrize("tracker,dtype,tol", [("truth", np.float32, 1e-6), ("klt", np.float64, 0.05)])
 def test_thesis_policy_through_the_env_equals_run_closed_loop(tracker, dtype, tol):
-    env = ViewHoldEnv(overrides=short(1.0, f"tracker.kind='{tracker}'"), observations=("uv",))
+    # fast=False: the run renders and tests occlusion in the depth image; the fast state mode
+    # does not (tests/env/test_fast_and_residual.py)
+    env = ViewHoldEnv(overrides=short(1.0, f"tracker.kind='{tracker}'"), observations=("uv",),
+                      fast=False)
     infos, _, term = _through_env(env, "thesis", seed=3, dtype=dtype)
     run = run_closed_loop(env.cfg, seed=3)
     env.close()

@@ -3,7 +3,8 @@
 Only state keys are used (images are for a CNN policy, not built here). Pixel keys (``uv``,
 ``uv_ref``: shape (N, 2), px) are normalized to the image, ``(u - W/2) / (W/2)`` and
 ``(v - H/2) / (H/2)``, and clipped to +-``PIXEL_CLIP``; every other key (``valid``,
-``tracked``, and the state keys the env's fast mode adds) is raveled as it is. The vector is the
+``tracked``, and the scope keys ``trocar``, ``trocar_rate``, ``plan_time``, which the env
+gives normalized) is raveled as it is. The vector is the
 keys in the order of the observation space, each raveled in C order.
 """
 
@@ -21,8 +22,9 @@ IMAGE_KEYS = ("rgb", "depth")
 PIXEL_KEYS = ("uv", "uv_ref")
 #: Normalized pixel coordinates are clipped to +- this (tracker predictions may leave the image).
 PIXEL_CLIP = 5.0
-#: The default observation keys for learning (state only).
-STATE_KEYS = ("uv", "valid", "uv_ref", "tracked")
+#: The default observation keys for learning (state only: the env's fast state mode with the
+#: ``truth`` tracker renders nothing).
+STATE_KEYS = ("uv", "valid", "uv_ref", "tracked", "trocar", "trocar_rate", "plan_time")
 
 
 class FlattenState(gymnasium.ObservationWrapper):
