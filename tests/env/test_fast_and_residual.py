@@ -16,6 +16,7 @@ from tests.env.conftest import short
 STATE = ("uv", "valid", "uv_ref", "tracked", "trocar", "trocar_rate", "plan_time")
 
 
+@pytest.mark.slow
 def test_fast_mode_renders_nothing_and_gives_the_image_modes_pixels():
     """Same seed, same actions: the tracked and reference pixels and the scope state are the
     image mode's bit for bit; validity differs only where the depth image occludes a vertex."""
@@ -69,6 +70,7 @@ def test_trocar_coordinates_invert_the_rcm_frame(randomized_loop):
         np.testing.assert_allclose(x, p.as_array(), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_residual_with_zero_action_is_the_controllers_own_run():
     """Zero residual: every metric and reward of lapservo run's thesis controller, bit for bit."""
     env = ViewHoldEnv(overrides=short(1.0, "tracker.kind='truth'"), observations=("uv",),
@@ -123,6 +125,7 @@ def _pan_episode(**options) -> tuple[list[float], dict]:
             return rewards, {**info, "penalty": env.termination_penalty, "term": term}
 
 
+@pytest.mark.slow
 def test_terminating_early_never_pays():
     """The terminating step adds the worst step's reward for every step left: the return is
     below that of the same episode going on (min_roi_in_view = 0: no termination)."""
