@@ -18,7 +18,8 @@ from tests.env.conftest import short
 @pytest.mark.slow
 def test_registered_on_import_and_check_env_passes():
     assert ENV_ID in gym.registry
-    env = gym.make(ENV_ID, overrides=short(0.3), observations=OBS_KEYS, render_mode="rgb_array")
+    env = gym.make(ENV_ID, overrides=short(0.3, "estimator.name='deform'"), observations=OBS_KEYS,
+                   render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)
@@ -30,6 +31,13 @@ def test_registered_on_import_and_check_env_passes():
     assert (obs["tracked"].sum() == info["n_tracked"]) and not obs["valid"][info["n_tracked"]:].any()
     img = env.render()
     assert img.shape == (240, 320, 3) and img.dtype == np.uint8
+    state = [k for k in OBS_KEYS if k not in ("rgb", "depth", "estimate")]
+    fast = gym.make(ENV_ID, overrides=short(0.3), observations=state, tracker="truth",
+                    render_mode="rgb_array")
+    check_env(fast.unwrapped)  # the fast state mode: no image, render() still draws one
+    fast.reset(seed=2)
+    assert fast.unwrapped.fast and fast.render().shape == (240, 320, 3)
+    fast.close()
     np.testing.assert_array_equal(img, obs["rgb"])
     env.close()
     assert u.loop is None  # the renderer is freed

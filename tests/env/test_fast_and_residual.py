@@ -144,3 +144,32 @@ def test_terminating_early_never_pays():
     unpenalized, _ = _pan_episode(termination_penalty=0.0)
     assert unpenalized[-1] == pytest.approx(step_reward)
     assert sum(unpenalized) > sum(going_on)  # without the penalty, ending early pays
+
+
+@pytest.mark.slow
+def test_the_estimate_key_holds_the_estimated_roi_where_the_truth_is():
+    """With the deform estimator (no depth image: the fast mode), the ROI's estimated pixels lie
+    within a pixel of its true pixels, and the depths are those of the scope's view."""
+    with pytest.raises(InputError, match="estimator.name"):
+        ViewHoldEnv(overrides=short(0.3), observations=("estimate",))
+    env = ViewHoldEnv(overrides=short(0.7, "estimator.name='deform'"),
+                      observations=("uv", "estimate"), tracker="truth")
+    env.reset(seed=3)
+    loop = env.loop
+    roi = np.flatnonzero(loop.truth.roi_mask)
+    assert env.fast and env.observation_space["estimate"].shape == (roi.size, 4)
+    half = np.array([160.0, 120.0])
+    for _ in range(20):
+        obs, *_ = env.step(np.zeros(4, np.float32))
+        assert obs in env.observation_space
+        e = obs["estimate"]
+        T = loop.scene.T_world_cam()
+        tf = loop.truth.frame(loop.scene.liver_surface_vertices_world(), T,
+                              loop.traj.T_world_cam(loop.k * loop.dt_frame), None)
+        seen = (e[:, 3] > 0) & tf.visible[roi]
+        assert seen.mean() > 0.5
+        err_px = np.linalg.norm(e[seen, :2] * half + half - tf.uv_px[roi][seen], axis=1)
+        assert np.median(err_px) < 1.0 and err_px.max() < 10.0
+        Z_true = ((tf.P_world[roi] - T[:3, 3]) @ T[:3, :3])[:, 2]
+        np.testing.assert_allclose(e[seen, 2], Z_true[seen], atol=5e-3)  # m
+    env.close()

@@ -3,7 +3,8 @@
 Keys (docs/env.md): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 m clipped to
 [0, DEPTH_MAX_M], ``uv`` / ``uv_ref`` (N, 2) float32 px (tracked and reference pixels, padded
 to ``tracker.n_vertices`` rows, clipped to +-UV_LIMIT_PX), ``valid`` / ``tracked`` (N,) int8,
-and the scope's state (``trocar``, ``trocar_rate``, ``plan_time``; :mod:`lapservo.env.state`).
+the scope's state (``trocar``, ``trocar_rate``, ``plan_time``; :mod:`lapservo.env.state`) and
+the estimated ROI (``estimate``; :mod:`lapservo.env.estimate_obs`).
 """
 
 from __future__ import annotations
@@ -13,10 +14,11 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from lapservo.env.estimate_obs import estimate_space, observe_estimate, roi_size
 from lapservo.env.state import STATE_KEYS, state_spaces
 
 #: Observation keys and what they are (docs/env.md).
-OBS_KEYS = ("rgb", "depth", "uv", "valid", "uv_ref", "tracked") + STATE_KEYS
+OBS_KEYS = ("rgb", "depth", "uv", "valid", "uv_ref", "tracked") + STATE_KEYS + ("estimate",)
 DEFAULT_OBS = ("rgb", "uv", "valid", "uv_ref")
 #: The keys that need a rendered image (the others allow the fast state mode).
 IMAGE_KEYS = ("rgb", "depth")
@@ -49,6 +51,8 @@ def observation_space(cfg: Any, keys: tuple[str, ...]) -> spaces.Dict:
         "tracked": spaces.MultiBinary(N),
         **state_spaces(),
     }
+    if "estimate" in keys:  # sized by the mesh's ROI (the mesh is loaded for it)
+        all_spaces["estimate"] = estimate_space(roi_size(cfg))
     return spaces.Dict({k: all_spaces[k] for k in keys})
 
 
@@ -60,9 +64,11 @@ def pad_uv(uv: np.ndarray, N: int) -> np.ndarray:
     return out
 
 
-def observe(loop: Any, keys: tuple[str, ...], N: int, scope: Any = None) -> dict:
+def observe(loop: Any, keys: tuple[str, ...], N: int, scope: Any = None,
+            estimate: tuple | None = None) -> dict:
     """The observation of the loop's current (sensed) frame: the keys asked for (``scope``: the
-    :class:`lapservo.env.state.ScopeState` of the state keys)."""
+    :class:`lapservo.env.state.ScopeState` of the state keys; ``estimate``: (the
+    :class:`lapservo.env.estimate_obs.EstimateTap`, R) of the ``estimate`` key)."""
     frame, track = loop.sense()
     n = len(loop.episode.vertex_ids)
     out: dict = {}
@@ -85,4 +91,6 @@ def observe(loop: Any, keys: tuple[str, ...], N: int, scope: Any = None) -> dict
         out["tracked"] = tracked
     if scope is not None and any(k in keys for k in STATE_KEYS):
         out.update(scope.observe(loop, keys))
+    if "estimate" in keys:
+        out["estimate"] = observe_estimate(loop, *estimate)
     return out

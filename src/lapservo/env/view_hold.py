@@ -31,6 +31,7 @@ import numpy as np
 
 from lapservo.config import SceneConfig, config_from_dict, load_config, with_overrides
 from lapservo.env.actions import ACTION_MODES, ActionMap
+from lapservo.env.estimate_obs import EstimateTap
 from lapservo.env.fast import apply_fast_mode
 from lapservo.env.observations import (  # noqa: F401 - the names importable here as before
     DEFAULT_OBS,
@@ -209,6 +210,8 @@ class ViewHoldEnv(gymnasium.Env):
     def _build(self) -> None:
         cfg = dataclasses.replace(self.cfg, recording=dataclasses.replace(self.cfg.recording, enabled=False))
         self.loop = ClosedLoop(cfg, tracker=self.tracker_spec)
+        if "estimate" in self.obs_keys:
+            self.loop.estimator = EstimateTap(self.loop.estimator, self.loop)
         try:
             self.fast = apply_fast_mode(self.loop, self.fast_option, self.obs_keys, IMAGE_KEYS)
         except BaseException:
@@ -346,7 +349,10 @@ class ViewHoldEnv(gymnasium.Env):
     # ------------------------------------------------------------------ observations
 
     def _observe(self) -> dict:
-        return observe(self.loop, self.obs_keys, self.cfg.tracker.n_vertices, self.scope_state)
+        est = None
+        if "estimate" in self.obs_keys:
+            est = (self.loop.estimator, self.observation_space["estimate"].shape[0])
+        return observe(self.loop, self.obs_keys, self.cfg.tracker.n_vertices, self.scope_state, est)
 
     def _copy_obs(self) -> dict:
         return {k: v.copy() for k, v in self._obs.items()}
