@@ -145,6 +145,13 @@ class HealthSection:
         range=(0.0, 1e4),
         doc="the same for the angular components (1-4 deg/s on the packaged scenes)",
     )
+    max_following_ratio: float = param(
+        0.5,
+        range=(0.0, 1e4),
+        doc="a feedback twist above its bound is an oscillation only when the ROI error's RMS "
+        "is more than this share of the organ's own motion (roi_motion_px): below it the loop "
+        "follows the motion (lapservo.loop.health.oscillation_warnings)",
+    )
     settle_s: float = param(
         1.0,
         range=(0.0, 1e4),

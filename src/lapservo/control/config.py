@@ -46,6 +46,13 @@ class ControllerConfig:
         "every ROI vertex visible in the surface estimate ([estimator]) on the mesh's own ROI "
         "triangles",
     )
+    feedforward: str = param(
+        "none",
+        choices=("none", "prediction"),
+        doc="feed-forward beside the plan's: none, or the camera twist that cancels the ROI's "
+        "motion the surface estimate predicts over the next frame ([estimator]; "
+        "lapservo.loop.prediction)",
+    )
     thesis_floor_px2: float = param(
         2.0,
         range=(0.0, 1e6),

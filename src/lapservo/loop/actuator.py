@@ -20,6 +20,7 @@ import numpy as np
 from lapservo.errors import IKInfeasible, SimulationDiverged
 from lapservo.loop.plan import feedforward_twist
 from lapservo.loop.shaping import TwistShaper
+from lapservo.trocar import cap_scope_speed
 
 
 class Actuator:
@@ -41,12 +42,16 @@ class Actuator:
         self.shaper.reset()
 
     def twist(self, traj: Any, t: float, T_cam: np.ndarray, feedback: np.ndarray,
-              B_rcm: np.ndarray, gamma) -> np.ndarray:
+              B_rcm: np.ndarray, gamma, predicted: np.ndarray | None = None) -> np.ndarray:
         """(6,) the camera twist of the frame: the plan's feed-forward over [t, t + dt] plus the
-        shaped feedback (m/s, rad/s, camera frame)."""
-        return feedforward_twist(traj, t, self.dt_frame, T_cam, gamma) + self.shaper(
+        shaped feedback (m/s, rad/s, camera frame), plus ``predicted`` (the prediction's
+        feed-forward, within the scope speed caps, not rate limited; None: none)."""
+        v = feedforward_twist(traj, t, self.dt_frame, T_cam, gamma) + self.shaper(
             feedback, B_rcm
         )
+        if predicted is not None:
+            v = v + cap_scope_speed(predicted, B_rcm, self.shaper.caps)
+        return v
 
     def solve(self, twist: np.ndarray) -> tuple[np.ndarray, Any]:
         """(q (6,) the arm's joints now, the :class:`lapservo.ik.result.IKResult` of the twist

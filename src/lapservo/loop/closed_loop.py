@@ -117,7 +117,8 @@ class ClosedLoop:
         self.truth = GroundTruthView.of_scene(self.scene, self.camera, cfg.plan.roi_region,
                                               self.R_scope_cv)
         self.reference = Reference(traj, self.camera, self.truth.V_rest, self.R_scope_cv,
-                                   self.trocar_world, self.dt_frame, cfg.controller)
+                                   self.trocar_world, self.dt_frame, cfg.controller,
+                                   self.truth.roi_mask)
         self.reference.roi = roi_features_for(cfg.controller, self.truth, home_T, self.camera)
         shaper = TwistShaper(self.caps, cfg.controller.max_twist_change, self.dt_frame)
         self.actuator = Actuator(self.scene, self.ik, shaper, self.n_sub, self.dt_frame)
@@ -241,7 +242,8 @@ class ClosedLoop:
                 self._meas or self._estimate_and_measure(t, frame, track))
             self._sensed = self._meas = None
             out = self._control(meas, action_twist)  # 4. control
-            twist = act.twist(self.traj, t, T_cam, out.twist, B_rcm, self.reference.gamma)
+            twist = act.twist(self.traj, t, T_cam, out.twist, B_rcm, self.reference.gamma,
+                              self.reference.feedforward(est, T_cam, B_rcm))
         with timer("ik"):  # 5. act: the IK, then the physics
             q, ik = act.solve(twist)
         with timer("metrics"):  # what the metrics need of this frame's live state

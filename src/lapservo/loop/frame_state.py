@@ -71,7 +71,7 @@ def frame_metrics(s: FrameState, tf: TruthFrame, ep: Episode, q_lower: np.ndarra
     ids, track, out, twist, q = ep.vertex_ids, s.track, s.out, s.twist, s.q
     m = {"t_s": s.meas.t_s, "view_error_px": tf.view_error_px,
          "roi_view_error_px": tf.roi_view_error_px,
-         "roi_visible_fraction": tf.roi_visible_fraction}
+         "roi_visible_fraction": tf.roi_visible_fraction, "roi_motion_px": tf.roi_motion_px}
     m.update(tracked_metrics(track.uv_px, track.valid, tf.uv_px[ids], tf.visible[ids],
                              s.uv_ref_tracked, tf.both[ids], ep.roi_tracked))
     m.update(pose_metrics(s.T_cam, s.T_ref, tf.rcm_error_m))

@@ -65,18 +65,7 @@ def assess(series: dict, dt_frame: float, h: HealthSection) -> list[str]:
             f"ROI view error p95 {np.nanpercentile(roi, 95):.1f} px > "
             f"health.max_roi_view_error_px = {h.max_roi_view_error_px} px"
         )
-    for keys, bound, unit, name in (
-        (_FB[:3], h.max_feedback_rms_mm_s, "mm/s", "max_feedback_rms_mm_s"),
-        (_FB[3:], h.max_feedback_rms_deg_s, "deg/s", "max_feedback_rms_deg_s"),
-    ):
-        skip = int(round(h.settle_s / dt_frame))
-        rms = {k: _rms(_arr(series, k)[skip:]) for k in keys}
-        worst = max(rms, key=rms.get)
-        if rms[worst] > bound:
-            warn.append(
-                f"oscillation or a gain too high: the feedback twist's {worst[3:5]} has RMS "
-                f"{rms[worst]:.1f} {unit} > health.{name} = {bound} {unit}"
-            )
+    warn += oscillation_warnings(series, dt_frame, h)
     jl = int(np.nansum(_arr(series, "joint_limit_violation")))
     if jl > h.max_joint_limit_violations:
         warn.append(
@@ -88,6 +77,51 @@ def assess(series: dict, dt_frame: float, h: HealthSection) -> list[str]:
 
 #: Series of the feedback twist components (mm/s, deg/s), written by the closed loop.
 _FB = ("fb_vx_mm_s", "fb_vy_mm_s", "fb_vz_mm_s", "fb_wx_deg_s", "fb_wy_deg_s", "fb_wz_deg_s")
+
+
+def following_ratio(series: dict, dt_frame: float, settle_s: float) -> float:
+    """RMS of the ROI view error over RMS of the ROI's own motion (``roi_motion_px``, the error
+    the camera would have on gamma(t)) after ``settle_s``, over the frames where both are
+    finite: below 1 the feedback attenuates the organ's motion, above 1 it amplifies it.
+    NaN without the motion series (series written before it); inf for a still organ."""
+    skip = int(round(settle_s / dt_frame))
+    err, motion = _arr(series, "roi_view_error_px")[skip:], _arr(series, "roi_motion_px")[skip:]
+    if motion.size != err.size or motion.size == 0:
+        return float("nan")
+    both = np.isfinite(err) & np.isfinite(motion)
+    if not both.any():
+        return float("nan")
+    e, m = _rms(err[both]), _rms(motion[both])
+    return e / m if m > 0 else float("inf")
+
+
+def oscillation_warnings(series: dict, dt_frame: float, h: HealthSection) -> list[str]:
+    """The oscillation check: a feedback-twist component whose RMS after ``settle_s`` is above
+    its bound, while the loop does not follow the organ: the ROI error is more than
+    ``health.max_following_ratio`` of the organ's own motion (:func:`following_ratio`; NaN,
+    no motion series: flagged on the RMS alone). Following fast breathing needs a large twist
+    that removes most of the motion (ratio 0.2-0.4 on harsh); a limit cycle's twist leaves
+    0.7-1.6 of it (docs/reliability.md, "Oscillation or following")."""
+    skip = int(round(h.settle_s / dt_frame))
+    ratio = following_ratio(series, dt_frame, h.settle_s)
+    if ratio <= h.max_following_ratio:  # False for NaN: flagged on the RMS alone
+        return []
+    why = "" if np.isnan(ratio) else (
+        f", and the ROI error is {ratio:.2f} of the organ's own motion > "
+        f"health.max_following_ratio = {h.max_following_ratio} (not following it)")
+    warn = []
+    for keys, bound, unit, name in (
+        (_FB[:3], h.max_feedback_rms_mm_s, "mm/s", "max_feedback_rms_mm_s"),
+        (_FB[3:], h.max_feedback_rms_deg_s, "deg/s", "max_feedback_rms_deg_s"),
+    ):
+        rms = {k: _rms(_arr(series, k)[skip:]) for k in keys}
+        worst = max(rms, key=rms.get)
+        if rms[worst] > bound:
+            warn.append(
+                f"oscillation or a gain too high: the feedback twist's {worst[3:5]} has RMS "
+                f"{rms[worst]:.1f} {unit} > health.{name} = {bound} {unit}{why}"
+            )
+    return warn
 
 
 def _rms(x: np.ndarray) -> float:

@@ -18,6 +18,7 @@ import numpy as np
 from lapservo.camera import PinholeCamera, world_to_camera
 from lapservo.control.controllers import Measurement
 from lapservo.geometry import triangle_areas_2d
+from lapservo.loop.prediction import prediction_twist
 from lapservo.loop.shaping import depth_from_image
 from lapservo.trocar import rcm_twist_basis
 
@@ -31,7 +32,8 @@ class Reference:
         camera: intrinsics; V_rest (M, 3): rendered rest surface points (world, m);
         R_scope_cv (3, 3): scope axes in the camera frame; trocar_world (3,);
         dt_frame: the camera period (s); controller_cfg: ``[controller]`` (``depth``,
-            ``rcm_subspace``).
+            ``rcm_subspace``, ``feedforward``); roi_mask (M,): the ROI, for the prediction's
+            feed-forward.
     """
 
     #: gamma(t) values kept: the last frame's t and t + dt, and this one's.
@@ -39,8 +41,9 @@ class Reference:
 
     def __init__(self, traj: Any, camera: PinholeCamera, V_rest: np.ndarray,
                  R_scope_cv: np.ndarray, trocar_world: np.ndarray, dt_frame: float,
-                 controller_cfg: Any) -> None:
+                 controller_cfg: Any, roi_mask: np.ndarray | None = None) -> None:
         self.traj, self.camera, self.V_rest = traj, camera, V_rest
+        self.roi_mask = roi_mask
         self.R_scope_cv, self.trocar_world = R_scope_cv, trocar_world
         self.dt_frame, self.cc = dt_frame, controller_cfg
         self._gamma_of: Any = None
@@ -72,6 +75,17 @@ class Reference:
         """(6, 4) the trocar's feasible camera twists at the camera pose ``T_cam``."""
         shaft_axis = T_cam[:3, :3] @ self.R_scope_cv.T[:, 2]
         return rcm_twist_basis(T_cam, self.trocar_world, shaft_axis)
+
+    def feedforward(self, estimate: Any, T_cam: np.ndarray, B_rcm: np.ndarray
+                    ) -> np.ndarray | None:
+        """(6,) the prediction's feed-forward twist (``controller.feedforward = "prediction"``:
+        :func:`lapservo.loop.prediction.prediction_twist` over the ROI vertices the estimate
+        sees), or None (``"none"``)."""
+        if self.cc.feedforward != "prediction" or estimate is None:
+            return None
+        idx = np.flatnonzero(np.asarray(self.roi_mask, bool) & np.asarray(estimate.visible, bool))
+        return prediction_twist(estimate.V_world_m, estimate.V_next_world_m, idx, T_cam,
+                                B_rcm if self.cc.rcm_subspace else None, self.dt_frame)
 
     def measure(self, t: float, frame: Any, track: Any, T_cam: np.ndarray, T_ref: np.ndarray,
                 episode: Any, estimate: Any = None

@@ -67,10 +67,12 @@ def roi_features_for(controller_cfg, truth, T_world_cam_home: np.ndarray,
 
 
 def check_features(controller_cfg, has_estimator: bool) -> None:
-    """``controller.features = "estimated"`` and ``controller.depth = "estimate"`` need a
-    surface estimator: a ConfigError naming the keys otherwise."""
+    """``controller.features = "estimated"``, ``controller.depth = "estimate"`` and
+    ``controller.feedforward = "prediction"`` need a surface estimator: a ConfigError naming
+    the keys otherwise."""
     for key, value, needs in (("features", controller_cfg.features, "estimated"),
-                              ("depth", controller_cfg.depth, "estimate")):
+                              ("depth", controller_cfg.depth, "estimate"),
+                              ("feedforward", controller_cfg.feedforward, "prediction")):
         if value == needs and not has_estimator:
             raise ConfigError(
                 f"key 'controller.{key}' = {value!r} needs a surface estimator: set key "

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from lapservo.camera import PinholeCamera
-from lapservo.loop.frame_metrics import view_metrics
+from lapservo.camera import PinholeCamera, world_to_camera
+from lapservo.loop.frame_metrics import rms_px, view_metrics
 from lapservo.scene.ground_truth import VertexNormals, project_vertices, surface_points
 from lapservo.trocar import rcm_error_m
 
@@ -35,7 +35,10 @@ class TruthFrame:
     roi_view_error_px: RMS pixel distance now vs reference over all / ROI vertices seen in both
     (NaN when none); roi_visible_fraction: visible ROI vertices; roi_in_view_fraction: ROI
     vertices projecting into the image (occlusion and facing ignored); rcm_error_m: the
-    shaft's distance from the trocar (m); P_world (M, 3): the true rendered surface points.
+    shaft's distance from the trocar (m); P_world (M, 3): the true rendered surface points;
+    roi_motion_px: RMS pixel distance, seen from the reference pose, of the true ROI from the
+    rest ROI over the vertices of roi_view_error_px (the organ's own motion: the ROI error the
+    camera would have exactly on gamma(t); NaN when none).
     """
 
     uv_px: np.ndarray
@@ -49,6 +52,7 @@ class TruthFrame:
     roi_in_view_fraction: float
     rcm_error_m: float
     P_world: np.ndarray | None = None
+    roi_motion_px: float = float("nan")
 
 
 class GroundTruthView:
@@ -112,4 +116,15 @@ class GroundTruthView:
             uv, vis, uv_r, vis_r, view["_both"], view["view_error_px"],
             view["roi_view_error_px"], float(np.mean(vis[roi])), float(np.mean(in_img)),
             self.rcm_error_m(T_world_cam), P,
+            self._roi_motion_px(P, T_world_ref, uv_r, view["_both"]),
         )
+
+    def _roi_motion_px(self, P: np.ndarray, T_world_ref: np.ndarray, uv_ref: np.ndarray,
+                       both: np.ndarray) -> float:
+        """The ROI's own motion (px): its true surface points P[roi] against the rest surface,
+        both seen from the reference pose, over the ROI vertices of ``roi_view_error_px``
+        (seen now and from the reference)."""
+        roi = self.roi_mask & both
+        P_ref = world_to_camera(T_world_ref, P[roi])
+        front = P_ref[:, 2] > 1e-3
+        return rms_px(self.camera.project(P_ref[front]) - uv_ref[roi][front])

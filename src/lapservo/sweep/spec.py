@@ -148,7 +148,8 @@ class RunSpec:
 #: left out of a run's hash while they hold their defaults, so a folder written before them
 #: resumes (a run with these keys at their defaults is the same run, bit for bit).
 LATER_KEYS = (("run", "max_reset_attempts"), ("liver", "repair"), ("estimator",),
-              ("occluders",), ("controller", "features"))
+              ("occluders",), ("controller", "features"), ("health", "max_following_ratio"),
+              ("controller", "feedforward"))
 
 
 @functools.cache
