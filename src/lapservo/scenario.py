@@ -99,6 +99,18 @@ class RandomizeSection:
     plan_direction_deg: tuple[float, float] | None = _rng(
         "plan.direction_deg range", (-360.0, 360.0)
     )
+    # appended after the fields above (the draw takes one number per field in this order, so
+    # the earlier fields of a seed draw the same values as before these existed)
+    occluder_start_s: tuple[float, float] | None = _rng(
+        "onset of the first [[occluders]] item (s); every item keeps its duration and its "
+        "offset from the first", (0.0, 1e6)
+    )
+    occluder_path_du: tuple[float, float] | None = _rng(
+        "shift of every [[occluders]] waypoint's path_u (image widths / 2)", (-5.0, 5.0)
+    )
+    occluder_path_dv: tuple[float, float] | None = _rng(
+        "shift of every [[occluders]] waypoint's path_v (image heights / 2)", (-5.0, 5.0)
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -155,6 +167,9 @@ class Scenario:
     plan_kind: str | None = None
     plan_amplitude_m: float | None = None
     plan_direction_deg: float | None = None
+    occluder_start_s: float | None = None
+    occluder_path_du: float | None = None
+    occluder_path_dv: float | None = None
 
     def as_dict(self) -> dict:
         """The drawn values (plain Python, None left out): ``metrics.json``'s ``scenario``."""
@@ -188,6 +203,9 @@ def check_randomize(section: RandomizeSection, cfg: Any) -> None:
                 )
     if r.force_scale is not None and not cfg.forces:
         raise ConfigError("key 'randomize.force_scale' needs at least one [[forces]] item")
+    for key in ("occluder_start_s", "occluder_path_du", "occluder_path_dv"):
+        if getattr(r, key) is not None and not cfg.occluders:
+            raise ConfigError(f"key 'randomize.{key}' needs at least one [[occluders]] item")
     if r.start_insertion_mm is not None:
         lo, hi = cfg.ik.insertion_range_m
         d0 = cfg.arm.home_insertion_depth_m
@@ -254,7 +272,7 @@ def apply(scenario: Scenario, cfg: Any) -> Any:
     """``cfg`` (a :class:`lapservo.config.SceneConfig`) with the scenario's config-level values:
     breathing amplitude and rate, retraction on/off, onset, depth and region, the forces scaled,
     the liver's Young's modulus, the tracker's noise and dropout, the plan's kind, amplitude and
-    direction. The breathing phase and the start offset have no config key: the loop applies
+    direction, the occluders' onset and path (:func:`moved_occluders`). The breathing phase and the start offset have no config key: the loop applies
     them (:meth:`lapservo.loop.ClosedLoop.reset`)."""
     s, rep = scenario, dataclasses.replace
 
@@ -283,6 +301,7 @@ def apply(scenario: Scenario, cfg: Any) -> Any:
         breathing=breathing,
         retraction=retraction,
         forces=forces,
+        occluders=moved_occluders(cfg.occluders, s),
         liver=upd(cfg.liver, young_pa=s.liver_young_pa),
         tracker=upd(cfg.tracker, pixel_noise_px=s.tracker_pixel_noise_px, dropout=s.tracker_dropout),
         plan=upd(
@@ -290,6 +309,20 @@ def apply(scenario: Scenario, cfg: Any) -> Any:
             direction_deg=s.plan_direction_deg,
         ),
     )
+
+
+def moved_occluders(items: list, s: Scenario) -> list:
+    """``[[occluders]]`` ``items`` with the scenario's onset (the first item starts at
+    ``occluder_start_s``, every item shifted by as much, durations kept) and path shift (added
+    to every waypoint); the items themselves when neither is drawn."""
+    if not items or (s.occluder_start_s is None and s.occluder_path_du is None
+                     and s.occluder_path_dv is None):
+        return items
+    dt = 0.0 if s.occluder_start_s is None else s.occluder_start_s - items[0].start_s
+    du, dv = s.occluder_path_du or 0.0, s.occluder_path_dv or 0.0
+    return [dataclasses.replace(o, start_s=o.start_s + dt, end_s=o.end_s + dt,
+                                path_u=tuple(u + du for u in o.path_u),
+                                path_v=tuple(v + dv for v in o.path_v)) for o in items]
 
 
 def seed_note(cfg: Any) -> str | None:

@@ -220,9 +220,26 @@ class StartPoseInitializer:
         mujoco.mj_forward(self.scene.model, self.scene.data)
 
 
+class OccluderInitializer:
+    """The ``[[occluders]]`` drivers set to the episode's items: the drawn onset and path shift
+    (:func:`lapservo.scenario.moved_occluders`), or the file's when neither is drawn."""
+
+    reads = ("occluder_start_s", "occluder_path_du", "occluder_path_dv")
+    after_state_reset = False
+
+    def __init__(self, scene: Any) -> None:
+        from lapservo.scene.occluder import Occluder  # MuJoCo: the scene's layer
+
+        self.occluders = [d for d in scene.drivers if isinstance(d, Occluder)]
+
+    def initialize(self, draw: EpisodeDraw) -> None:
+        for occ, item in zip(self.occluders, draw.cfg.occluders, strict=True):
+            occ.configure_from(item)
+
+
 #: The loop's initializers, in the order they apply; together they read every drawn field.
 STANDARD = (DriverInitializer, StiffnessInitializer, TrackerNoiseInitializer, PlanInitializer,
-            StartPoseInitializer)
+            StartPoseInitializer, OccluderInitializer)
 
 
 def standard_initializers(cfg: Any, scene: Any, ik: Any, camera: Any, sensor: Any,
@@ -237,6 +254,7 @@ def standard_initializers(cfg: Any, scene: Any, ik: Any, camera: Any, sensor: An
         TrackerNoiseInitializer(sensor),
         PlanInitializer(reference, scene, camera, ik, cfg.plan),
         StartPoseInitializer(scene, ik, reference),
+        OccluderInitializer(scene),
     ]
 
 

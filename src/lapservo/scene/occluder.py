@@ -64,11 +64,17 @@ class Occluder:
 
     def __init__(self, item: OccluderItem, mocap_id: int, T_world_cam_home: np.ndarray,
                  tan_half_fov: tuple[float, float], working_distance_m: float) -> None:
-        self.item = item
         self.mocap_id = int(mocap_id)
         self.T_home = np.asarray(T_world_cam_home, float).copy()
         self.tan_half = (float(tan_half_fov[0]), float(tan_half_fov[1]))
-        self.depth_m = float(item.depth_fraction * working_distance_m)
+        self.working_distance_m = float(working_distance_m)
+        self.configure_from(item)
+
+    def configure_from(self, item: OccluderItem) -> None:
+        """Drive the body along ``item``'s schedule and path from now on (an episode's draw;
+        the shaft's radius and length are the compiled body's)."""
+        self.item = item
+        self.depth_m = float(item.depth_fraction * self.working_distance_m)
         axis_w = self.T_home[:3, :3] @ np.asarray(item.axis_cam, float)
         self.axis_world = axis_w / np.linalg.norm(axis_w)
         self.quat_world = _quat_z_to(self.axis_world)

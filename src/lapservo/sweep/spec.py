@@ -149,7 +149,8 @@ class RunSpec:
 #: resumes (a run with these keys at their defaults is the same run, bit for bit).
 LATER_KEYS = (("run", "max_reset_attempts"), ("liver", "repair"), ("estimator",),
               ("occluders",), ("controller", "features"), ("health", "max_following_ratio"),
-              ("controller", "feedforward"))
+              ("controller", "feedforward"), ("randomize", "occluder_start_s"),
+              ("randomize", "occluder_path_du"), ("randomize", "occluder_path_dv"))
 
 
 @functools.cache
