@@ -149,8 +149,7 @@ class RunSpec:
 #: resumes (a run with these keys at their defaults is the same run, bit for bit).
 LATER_KEYS = (("run", "max_reset_attempts"), ("liver", "repair"), ("estimator",),
               ("occluders",), ("controller", "features"), ("health", "max_following_ratio"),
-              ("controller", "feedforward"), ("randomize", "occluder_start_s"),
-              ("randomize", "occluder_path_du"), ("randomize", "occluder_path_dv"))
+              ("controller", "feedforward"))
 
 
 @functools.cache
