@@ -41,6 +41,7 @@ VARIANTS = {
     "interaction": lambda v: [f"controller.interaction={json.dumps(v)}"],
     "estimator": lambda v: [f"estimator.name={json.dumps(v)}"],
     "features": lambda v: [f"controller.features={json.dumps(v)}"],
+    "feedforward": lambda v: [f"controller.feedforward={json.dumps(v)}"],
 }
 
 
