@@ -1,7 +1,7 @@
 """The goals table of the estimate study (issue 20) from a sweep folder's results.csv.
 
     lapservo sweep studies/estimation_core.toml --out runs/estimation   # or studies/estimation.toml
-    python scripts/estimation_report.py runs/estimation [--json out.json] [--md out.md]
+    python scripts/estimation_report.py runs/estimation [more sweep folders] [--json out.json]
 
 Every comparison is paired on the seeds both sides have (the same drawn scenario), with a
 95 % Student-t interval over those seeds (lapservo.sweep.stats: none below 3 seeds or without
@@ -38,11 +38,21 @@ from lapservo.sweep.stats import Interval, mean_interval
 EST = "estimator:{}+features:estimated"
 ESTIMATORS = ("rest", "rigid", "deform", "deform_depth")
 BASE = ("retraction", "combined")
+#: (label, variant) of the runs servoing on the estimate.
+SERVO_VARIANTS = (("deform", EST.format("deform")), ("deform_depth", EST.format("deform_depth")),
+                  ("deform + prediction", EST.format("deform") + "+feedforward:prediction"))
 
 
-def load_rows(folder: Path) -> list[dict]:
-    with open(folder / "results.csv", newline="") as f:
-        return list(csv.DictReader(f))
+def load_rows(folders: list[Path]) -> list[dict]:
+    """The rows of every folder's results.csv (a run id found twice is kept once)."""
+    rows, seen = [], set()
+    for folder in folders:
+        with open(folder / "results.csv", newline="") as f:
+            for r in csv.DictReader(f):
+                if r["run_id"] not in seen:
+                    seen.add(r["run_id"])
+                    rows.append(r)
+    return rows
 
 
 def _num(v) -> float:
@@ -102,8 +112,7 @@ def accuracy_rows(idx) -> list[dict]:
 def whole_roi_rows(idx) -> list[dict]:
     out = []
     for scene in BASE + ("fine_grid", "occlusion"):
-        for est in ("deform", "deform_depth"):
-            v = EST.format(est)
+        for est, v in SERVO_VARIANTS:
             r = ratio(per_seed(idx, scene, "thesis", v, "roi_view_error_px_mean"),
                       per_seed(idx, scene, "stacked", "none", "roi_view_error_px_mean"))
             met = r.mean <= 0.85 and r.hi is not None and r.hi < 1.0
@@ -151,8 +160,8 @@ def harsh_rows(rows, idx) -> list[dict]:
         out.append({"what": f"harsh: status ok, {ctrl} {var}", "value": f"{ok} of {len(st)}",
                     "n": len(st), "goal": ">= 9 of 10 (with the estimate)" if var != "none" else
                     "reported", "verdict": "-", "note": "", "mean": ok, "lo": None, "hi": None})
-    for est in ("deform", "deform_depth"):
-        r = ratio(per_seed(idx, "harsh", "thesis", EST.format(est), "roi_view_error_px_mean"),
+    for est, v in SERVO_VARIANTS:
+        r = ratio(per_seed(idx, "harsh", "thesis", v, "roi_view_error_px_mean"),
                   per_seed(idx, "harsh", "stacked", "none", "roi_view_error_px_mean"))
         out.append(_row(f"harsh: ROI error, thesis on the {est} estimate / stacked tracked", r,
                         "<= 0.7", (r.mean <= 0.7) if r.n else None))
@@ -207,15 +216,16 @@ def markdown(sections: dict) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("folder", type=Path, help="a sweep folder (holds results.csv)")
+    ap.add_argument("folders", type=Path, nargs="+", help="sweep folders (each holds results.csv)")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows as JSON here")
     ap.add_argument("--md", type=Path, default=None, help="also write the tables as markdown here")
     args = ap.parse_args(argv)
-    if not (args.folder / "results.csv").is_file():
-        print(f"estimation_report: {args.folder}/results.csv not found: run the sweep first",
+    missing = [str(f) for f in args.folders if not (f / "results.csv").is_file()]
+    if missing:
+        print(f"estimation_report: no results.csv in {', '.join(missing)}: run the sweep first",
               file=sys.stderr)
         return 2
-    rows = load_rows(args.folder)
+    rows = load_rows(args.folders)
     idx = index(rows)
     sections = {
         "Accuracy on the untracked ROI vertices": accuracy_rows(idx),
