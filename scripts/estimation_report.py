@@ -39,8 +39,10 @@ EST = "estimator:{}+features:estimated"
 ESTIMATORS = ("rest", "rigid", "deform", "deform_depth")
 BASE = ("retraction", "combined")
 #: (label, variant) of the runs servoing on the estimate.
-SERVO_VARIANTS = (("deform", EST.format("deform")), ("deform_depth", EST.format("deform_depth")),
-                  ("deform + prediction", EST.format("deform") + "+feedforward:prediction"))
+SERVO_VARIANTS = (("tracked features (no estimate)", "none"),
+                  ("deform estimate", EST.format("deform")),
+                  ("deform_depth estimate", EST.format("deform_depth")),
+                  ("deform estimate + prediction", EST.format("deform") + "+feedforward:prediction"))
 
 
 def load_rows(folders: list[Path]) -> list[dict]:
@@ -115,13 +117,19 @@ def whole_roi_rows(idx) -> list[dict]:
         for est, v in SERVO_VARIANTS:
             r = ratio(per_seed(idx, scene, "thesis", v, "roi_view_error_px_mean"),
                       per_seed(idx, scene, "stacked", "none", "roi_view_error_px_mean"))
+            goal = scene in BASE and v != "none"  # the tracked-only row is the reference
             met = r.mean <= 0.85 and r.hi is not None and r.hi < 1.0
-            out.append(_row(f"{scene}: ROI error, thesis on the {est} estimate / stacked tracked",
-                            r, "<= 0.85, interval below 1", met if scene in BASE else None))
+            out.append(_row(f"{scene}: ROI error, thesis on the {est} / stacked tracked",
+                            r, "<= 0.85, interval below 1" if goal else "reported",
+                            met if goal else None))
             w = ratio(per_seed(idx, scene, "thesis", v, "view_error_px_mean"),
                       per_seed(idx, scene, "stacked", "none", "view_error_px_mean"))
-            out.append(_row(f"{scene}: whole view, thesis on the {est} estimate / stacked tracked",
-                            w, "<= 1.05", (w.mean <= 1.05) if scene in BASE else None))
+            out.append(_row(f"{scene}: whole view, thesis on the {est} / stacked tracked",
+                            w, "<= 1.05" if goal else "reported", (w.mean <= 1.05) if goal else None))
+        r = ratio(per_seed(idx, scene, "stacked", EST.format("deform"), "roi_view_error_px_mean"),
+                  per_seed(idx, scene, "stacked", "none", "roi_view_error_px_mean"))
+        out.append(_row(f"{scene}: ROI error, stacked on the deform estimate / stacked tracked", r,
+                        "reported", None))
     return out
 
 
@@ -163,8 +171,9 @@ def harsh_rows(rows, idx) -> list[dict]:
     for est, v in SERVO_VARIANTS:
         r = ratio(per_seed(idx, "harsh", "thesis", v, "roi_view_error_px_mean"),
                   per_seed(idx, "harsh", "stacked", "none", "roi_view_error_px_mean"))
-        out.append(_row(f"harsh: ROI error, thesis on the {est} estimate / stacked tracked", r,
-                        "<= 0.7", (r.mean <= 0.7) if r.n else None))
+        out.append(_row(f"harsh: ROI error, thesis on the {est} / stacked tracked", r,
+                        "<= 0.7" if v != "none" else "reported",
+                        (r.mean <= 0.7) if r.n and v != "none" else None))
     return out
 
 
