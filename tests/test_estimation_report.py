@@ -1,0 +1,72 @@
+"""scripts/estimation_report.py: paired ratios on shared seeds, verdicts that need an interval,
+and rows for what is missing (synthetic results.csv rows, known answers)."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EF = "estimator:deform+features:estimated"
+
+
+@pytest.fixture(scope="module")
+def report():
+    spec = importlib.util.spec_from_file_location("estimation_report", ROOT / "scripts/estimation_report.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _write(folder: Path, rows: list[dict]) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    cols = sorted({k for r in rows for k in r})
+    with open(folder / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def _run(scene, ctrl, var, seed, roi, view, status="ok", **extra):
+    return {"scene": scene, "controller": ctrl, "variant": var, "seed": seed, "status": status,
+            "run_id": f"{scene}-{ctrl}-{var}-{seed}", "roi_view_error_px_mean": roi,
+            "view_error_px_mean": view, **extra}
+
+
+def test_the_whole_roi_ratio_is_paired_and_met_only_with_an_interval_below_one(report, tmp_path):
+    rows = []
+    for seed, base in enumerate((10.0, 20.0, 40.0, 30.0)):  # wide spread between scenarios
+        rows.append(_run("combined", "stacked", "none", seed, base, base))
+        rows.append(_run("combined", "thesis", EF, seed, base * (0.8 + 0.01 * seed), base * 1.0))
+    rows.append(_run("combined", "thesis", EF, 9, 1.0, 1.0))  # no stacked partner: not paired
+    _write(tmp_path / "a", rows)
+    idx = report.index(report.load_rows([tmp_path / "a"]))
+    got = {r["what"]: r for r in report.whole_roi_rows(idx)}
+    roi = got["combined: ROI error, thesis on the deform estimate / stacked tracked"]
+    assert roi["n"] == 4 and roi["mean"] == pytest.approx(0.815)
+    assert roi["hi"] < 0.85 and roi["verdict"] == "met"
+    view = got["combined: whole view, thesis on the deform estimate / stacked tracked"]
+    assert view["mean"] == pytest.approx(1.0) and view["verdict"] == "met"
+    # two seeds only: a mean but no interval, so the goal that needs one is not met
+    _write(tmp_path / "b", [r for r in rows if r["seed"] in (0, 1)])
+    idx2 = report.index(report.load_rows([tmp_path / "b"]))
+    roi2 = {r["what"]: r for r in report.whole_roi_rows(idx2)}[roi["what"]]
+    assert roi2["n"] == 2 and roi2["lo"] is None and roi2["verdict"] == "missed"
+    assert "no interval below 3" in roi2["value"]
+    assert {r["verdict"] for r in report.whole_roi_rows({})} == {"no data"}
+
+
+def test_folders_merge_once_per_run_and_failed_runs_are_left_out(report, tmp_path):
+    a = [_run("harsh", "thesis", "none", s, 5.0, 5.0) for s in range(3)]
+    b = [*a[:1], _run("harsh", "thesis", "none", 3, 5.0, 5.0, status="failed")]
+    _write(tmp_path / "a", a)
+    _write(tmp_path / "b", b)
+    rows = report.load_rows([tmp_path / "a", tmp_path / "b"])
+    assert len(rows) == 4  # the run found in both folders once
+    harsh = {r["what"]: r for r in report.harsh_rows(rows, report.index(rows))}
+    assert harsh["harsh: status ok, thesis none"]["value"] == "3 of 4"
+    assert sorted(report.index(rows)[("harsh", "thesis", "none")]) == [0, 1, 2]
+    assert report.main([str(tmp_path / "missing")]) == 2
