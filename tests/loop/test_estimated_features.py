@@ -77,6 +77,10 @@ def test_estimated_depths_for_the_tracked_features_and_a_clear_error_without_an_
     for key in ("controller.features='estimated'", "controller.depth='estimate'"):
         with pytest.raises(ConfigError, match=r"controller\.(features|depth).*estimator\.name"):
             ClosedLoop(make_cfg(0.5, key))
+    # with estimated features the depths are the estimate's: the image's would be ignored
+    with pytest.raises(ConfigError, match=r"controller\.depth' = 'image' is not used"):
+        ClosedLoop(make_cfg(0.5, "estimator.name='deform'", "controller.features='estimated'",
+                            "controller.depth='image'"))
 
 
 def test_without_an_estimator_the_record_keeps_the_tracked_reference():

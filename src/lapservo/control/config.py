@@ -37,7 +37,8 @@ class ControllerConfig:
         "model",
         choices=("model", "image", "estimate"),
         doc="depth of the tracked vertices: the rest mesh in the current camera, the depth "
-        "image, or the surface estimate ([estimator])",
+        "image, or the surface estimate ([estimator]); with features = 'estimated' the depths "
+        "are the estimate's ('image' is refused there)",
     )
     features: str = param(
         "tracked",

@@ -69,7 +69,8 @@ def roi_features_for(controller_cfg, truth, T_world_cam_home: np.ndarray,
 def check_features(controller_cfg, has_estimator: bool) -> None:
     """``controller.features = "estimated"``, ``controller.depth = "estimate"`` and
     ``controller.feedforward = "prediction"`` need a surface estimator: a ConfigError naming
-    the keys otherwise."""
+    the keys otherwise. With estimated features the depths are the estimate's, so
+    ``controller.depth = "image"`` (which would be ignored) is refused too."""
     for key, value, needs in (("features", controller_cfg.features, "estimated"),
                               ("depth", controller_cfg.depth, "estimate"),
                               ("feedforward", controller_cfg.feedforward, "prediction")):
@@ -79,6 +80,13 @@ def check_features(controller_cfg, has_estimator: bool) -> None:
                 f"'estimator.name' (rest, rigid, deform, deform_depth or 'module:Class'), "
                 f"it is 'none'"
             )
+    if controller_cfg.features == "estimated" and controller_cfg.depth == "image":
+        raise ConfigError(
+            "key 'controller.depth' = 'image' is not used with controller.features = "
+            "'estimated': the ROI's depths are then the estimate's (an estimator that reads the "
+            "depth image: estimator.name = 'deform_depth'); leave controller.depth at 'model' "
+            "or set 'estimate'"
+        )
 
 
 def controller_triangles_px(rec, faces_tracked: np.ndarray, roi: RoiFeatures | None) -> np.ndarray:
