@@ -16,7 +16,7 @@ from lapservo.metrics import RESERVE_NAME, atomic_write_text, read_metrics, rele
 
 #: Files a run writes into its folder (removed first by --overwrite).
 RUN_FILES = ("metrics.json", "summary.png", "recording.rrd", "traceback.txt",
-             "comparison.json", "comparison.md", RESERVE_NAME)
+             "comparison.json", "comparison.md", "comparison.rrd", RESERVE_NAME)
 
 #: The summarised metrics printed and compared.
 SUMMARY_KEYS = (

@@ -238,4 +238,25 @@ def cmd_compare(ns) -> int:
             break
     write_comparison(out, table)
     print(f"wrote {out / 'comparison.md'} and {out / 'comparison.json'}")
+    if base.recording.enabled:
+        merged = compare_recording(out, [n.replace(":", "_") for n in cfgs], base)
+        if merged is not None:
+            print(f"wrote {merged} (every controller's series overlaid, its scope image in a tab)")
     return worst
+
+
+def compare_recording(out: Path, subs: list[str], cfg) -> Path | None:
+    """``comparison.rrd``: the controllers' recordings in one (None: none was written, or it
+    could not be written: said on stderr, the comparison's other files stand)."""
+    from lapservo.recording_compare import merge_recordings  # Rerun: only with recordings
+
+    runs = {s: out / s / "recording.rrd" for s in subs if (out / s / "recording.rrd").exists()}
+    if not runs:
+        return None
+    path = out / "comparison.rrd"
+    try:
+        merge_recordings(runs, path, f"{cfg.name}-compare", (cfg.render.width, cfg.render.height))
+    except (OSError, ValueError) as e:
+        print(f"lapservo: comparison.rrd could not be written ({e})", file=sys.stderr)
+        return None
+    return path

@@ -1,25 +1,14 @@
 """Rerun recording of a closed-loop run: static data once, per-frame data on two timelines.
 
-Entity layout (all 3-D data in world coordinates, metres):
-    world/liver              Mesh3D, the deforming liver surface: topology, texture coordinates and
-                             texture static; vertex positions and normals every ``mesh_every``-th
-                             frame (``[recording] mesh_every``)
-    world/arm/<body>         Transform3D per frame: each body of the arm (links, scope) that
-                             carries geometry, with its meshes as static children
-                             ``world/arm/<body>/<geom>`` (MuJoCo mesh geoms, primitives tessellated)
-    world/trocar             Points3D, the remote centre of motion
-    world/reference_path     LineStrips3D, planned camera positions gamma(t) (static)
-    world/camera_path        LineStrips3D, actual camera positions so far
-    world/scope              LineStrips3D, the laparoscope shaft (10 mm thick)
-    world/reference_camera   Points3D, the reference camera position gamma(t)
-    world/camera             Transform3D (OpenCV axes) + Pinhole: the scope camera and its frustum
-    world/camera/image       the rendered image (JPEG), with child point sets:
-        .../tracked          tracked vertices (green valid, red invalid)
-        .../reference        reference projections IM0(t)
-        .../truth            ground-truth projections of the tracked vertices
-        .../triangles        triangle outlines coloured by controller weight (blue low, yellow high)
-    plots/...                Scalars: view error, pose deviation, twist, RCM error, joints, timings
-Timelines: ``frame`` (sequence) and ``sim_time`` (seconds).
+Entity layout (3-D data in world coordinates, metres; the whole table in docs/recording.md):
+``world/liver`` (mesh every ``mesh_every``-th frame, rigid motion between; children ``roi`` and
+``tracked``: vertices in 3-D), ``world/arm/<body>``, ``world/instruments/<body>`` (paddle,
+occluders; shrunk when parked), ``world/trocar`` (ring), ``world/abdominal_wall`` (patch),
+``world/camera`` (pose + pinhole) and ``world/camera/image`` with its marks (``tracked``,
+``reference``, ``truth``, ``triangles``, ``roi``, ``roi_error``, ``estimate_roi``; classes in
+:mod:`lapservo.recording_style`), ``world/estimate`` (with an estimator), ``events`` (text log),
+``run/summary|config|provenance|scenario`` (documents), ``plots/<name>_<unit>`` (scalars, one
+unit each, :data:`lapservo.recording_blueprint.PANELS`). Timelines: ``frame`` and ``sim_time``.
 
 Size and durability: the images (JPEG, encoded with OpenCV) and the liver meshes are logged as
 they come through a ``ChunkBatcherConfig.LOW_LATENCY()`` stream, so that every finished frame's
@@ -37,15 +26,15 @@ the liver's topology and texture, the arm's meshes) is made in :mod:`lapservo.re
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
-from rerun.chunk import RrdReader
 
 # the static scene (blueprint, arm geometry, liver texture) lives in lapservo.recording_static;
 # its names are importable here as before
+from lapservo.recording_columns import Rows, columns, finite_rows
+from lapservo.recording_read import read_entities, read_rows  # noqa: F401 - as before
 from lapservo.recording_static import (  # noqa: F401
     ArmPart,
     _vertex_normals,
@@ -55,15 +44,12 @@ from lapservo.recording_static import (  # noqa: F401
     log_arm_meshes,
     log_static_scene,
 )
+from lapservo.recording_style import TRACKED_INVALID, TRACKED_VALID, weight_colors
 
-
-def _weight_colors(w: np.ndarray) -> np.ndarray:
-    """(T,) weights -> (T, 3) uint8 colours, blue (low) to yellow (high), by rank-free scaling."""
-    w = np.asarray(w, dtype=float)
-    k = int(0.95 * (w.size - 1))
-    top = float(np.partition(w, k)[k]) if w.size and w.max() > 0 else 1.0  # ~95th percentile
-    u = np.clip(w / max(top, 1e-12), 0.0, 1.0)
-    return np.stack([255 * u, 200 * u + 40, 255 * (1 - u)], axis=1).astype(np.uint8)
+#: The camera path (a strip of every camera position so far) is logged every this many frames
+#: and at the end: each row holds the whole path, so that one per frame grew as n^2 (530 kB of
+#: the demo's 4.8 MB).
+PATH_EVERY = 10
 
 
 def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
@@ -86,51 +72,6 @@ def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=np.float64).ravel())
     return q[[1, 2, 3, 0]]
-
-
-# ----------------------------------------------------------------------------- buffering
-
-_GREEN, _RED = np.array([[40, 220, 40]], np.uint8), np.array([[230, 40, 40]], np.uint8)
-
-
-@dataclass
-class _Rows:
-    """Rows of one entity waiting for :meth:`RunRecorder.flush`: (frame, sim time, payload)."""
-
-    frames: list[int] = field(default_factory=list)
-    times: list[float] = field(default_factory=list)
-    rows: list = field(default_factory=list)
-
-    def add(self, index: int, t_s: float, row) -> None:
-        self.frames.append(index)
-        self.times.append(t_s)
-        self.rows.append(row)
-
-
-def _columns(kind: str, rows: list):
-    """The archetype columns of a buffered entity's rows."""
-    if kind == "scalar":
-        return rr.Scalars.columns(scalars=np.asarray(rows, dtype=float))
-    if kind == "pose":  # (position, quaternion xyzw)
-        return rr.Transform3D.columns(translation=np.array([r[0] for r in rows], np.float32),
-                                      quaternion=np.array([r[1] for r in rows], np.float32))
-    if kind == "points2d":  # (uv, colors or None)
-        lens = [len(r[0]) for r in rows]
-        pos = np.concatenate([r[0] for r in rows]).astype(np.float32)
-        if rows[0][1] is None:
-            return rr.Points2D.columns(positions=pos).partition(lens)
-        cols = np.concatenate([r[1] for r in rows])
-        return rr.Points2D.columns(positions=pos, colors=cols).partition(lens)
-    if kind == "strips2d":  # (strips (S, k, 2), colors (S, 3)); one array: rerun's fast path
-        lens = [len(r[0]) for r in rows]
-        strips = np.concatenate([r[0] for r in rows]).astype(np.float32)
-        cols = np.concatenate([r[1] for r in rows])
-        return rr.LineStrips2D.columns(strips=strips, colors=cols).partition(lens)
-    if kind == "strip3d":  # one strip per row
-        return rr.LineStrips3D.columns(strips=[np.asarray(r, np.float32) for r in rows])
-    if kind == "point3d":  # one point per row
-        return rr.Points3D.columns(positions=np.array(rows, np.float32))
-    raise ValueError(kind)
 
 
 class RunRecorder:
@@ -170,10 +111,12 @@ class RunRecorder:
         self._mesh_index, self._fit_step = 0, 1
         self._cam_path = np.empty((0, 3), np.float32)
         self._n_path = 0
-        self._buf: dict[str, tuple[str, _Rows]] = {}
+        self._buf: dict[str, tuple[str, Rows]] = {}
         self._next_flush: float | None = None
         self._liver_faces: np.ndarray | None = None
         self._arm: list[ArmPart] = []
+        self._last, self._path_logged = (0, 0.0), 0
+        self._mesh_logged = False  # this frame's log_frame logged the liver mesh
 
     # ------------------------------------------------------------------ static
 
@@ -188,13 +131,16 @@ class RunRecorder:
         liver_texcoords: np.ndarray | None = None,
         liver_texture: np.ndarray | None = None,  # noqa: F811 - its name as before
         liver_center: np.ndarray | None = None,
+        with_estimate: bool = False,
+        image_plane_m: float = 0.02,
     ) -> None:
         """Topology (with texture coordinates and an (h, w, 3) uint8 texture when given), the
         trocar, the planned camera path and the intrinsics (once). ``liver_center``: the 3-D
-        view then opens on the trocar and the liver, from the side, the arm in view."""
+        views then open on the scope's tip and the liver; ``with_estimate``: a panel for the
+        estimate's errors; ``image_plane_m``: the frustum's depth (m)."""
         self._liver_faces = log_static_scene(
             self.rec, liver_faces, trocar_world, reference_positions, width, height, f_px,
-            liver_texcoords, liver_texture, liver_center)
+            liver_texcoords, liver_texture, liver_center, with_estimate, image_plane_m)
 
     def log_arm(
         self, parts: list[ArmPart], body_poses: tuple[np.ndarray, np.ndarray] | None = None
@@ -211,7 +157,7 @@ class RunRecorder:
     def _add(self, entity: str, kind: str, index: int, t_s: float, row) -> None:
         entry = self._buf.get(entity)
         if entry is None:
-            entry = self._buf[entity] = (kind, _Rows())
+            entry = self._buf[entity] = (kind, Rows())
         entry[1].add(index, t_s, row)
 
     def _log_liver(self, index: int, t_s: float, V: np.ndarray) -> None:
@@ -221,7 +167,8 @@ class RunRecorder:
         as close as on all), buffered: the breathing moves the organ at every frame, its shape
         updates at the mesh rate (demo: 0.6 mm rms between meshes 30 frames apart, 2.7 mm
         with the mesh held still)."""
-        if self._mesh is None or index - self._mesh_index >= self.mesh_every:
+        self._mesh_logged = self._mesh is None or index - self._mesh_index >= self.mesh_every
+        if self._mesh_logged:
             V32 = np.asarray(V, dtype=np.float32)
             N = _vertex_normals(V32, self._liver_faces) if self._liver_faces is not None else None
             self.rec.log(
@@ -283,9 +230,11 @@ class RunRecorder:
             self._cam_path = np.resize(self._cam_path, (max(64, 2 * self._n_path), 3))
         self._cam_path[self._n_path] = T[:3, 3]
         self._n_path += 1
-        if self._n_path > 1:
+        self._last = (index, t_s)
+        if self._n_path > 1 and index % PATH_EVERY == 0:  # each row the whole path so far
             self._add("world/camera_path", "strip3d", index, t_s,
                       self._cam_path[: self._n_path].copy())
+            self._path_logged = self._n_path
         if shaft_world is not None:
             self._add("world/scope", "strip3d", index, t_s, np.asarray(shaft_world))
         if T_world_ref is not None:
@@ -298,19 +247,19 @@ class RunRecorder:
                           (xpos[p.body_id].copy(), (q[1], q[2], q[3], q[0])))
         if uv_tracked is not None:
             valid = np.asarray(valid, dtype=bool)
-            colors = np.where(valid[:, None], _GREEN, _RED).astype(np.uint8)
+            ids = np.where(valid, TRACKED_VALID, TRACKED_INVALID).astype(np.uint16)
             self._add("world/camera/image/tracked", "points2d", index, t_s,
-                      (np.asarray(uv_tracked, np.float32), colors))
+                      (np.asarray(uv_tracked, np.float32), None, ids))
         if uv_reference is not None:
             self._add("world/camera/image/reference", "points2d", index, t_s,
-                      (np.asarray(uv_reference, np.float32), None))
+                      (finite_rows(uv_reference), None))
         if uv_truth is not None:
             self._add("world/camera/image/truth", "points2d", index, t_s,
-                      (np.asarray(uv_truth, np.float32), None))
+                      (finite_rows(uv_truth), None))
         if tri_uv is not None and len(tri_uv):
             strips = np.concatenate([tri_uv, tri_uv[:, :1]], axis=1).astype(np.float32)
             self._add("world/camera/image/triangles", "strips2d", index, t_s,
-                      (strips, _weight_colors(tri_weights)))
+                      (strips, weight_colors(tri_weights)))
         for name, value in scalars.items():
             if np.ndim(value):  # a group of series on one entity (names set by log_series_names)
                 self._add(f"plots/{name}", "scalar", index, t_s, np.asarray(value, dtype=float))
@@ -320,6 +269,85 @@ class RunRecorder:
             self._next_flush = t_s + self.flush_every_s
         if t_s >= self._next_flush - 1e-9:
             self.flush()
+
+    # ------------------------------------------------------------------ extras of a frame
+
+    @property
+    def mesh_logged(self) -> bool:
+        """True when the last :meth:`log_frame` logged the liver's mesh (not its rigid motion):
+        the frame at which :meth:`log_liver_points` places points on it."""
+        return self._mesh_logged
+
+    def log_liver_points(self, index: int, t_s: float, roi_world: np.ndarray | None,
+                         tracked_world: np.ndarray | None, tracked_valid: np.ndarray | None
+                         ) -> None:
+        """The ROI's vertices (K, 3) and the tracked vertices (N, 3) in 3-D (world, m), as
+        children of the liver: logged with its mesh, they follow its rigid motion between."""
+        if roi_world is not None:
+            self._add("world/liver/roi", "points3d", index, t_s,
+                      (np.asarray(roi_world, np.float32), None))
+        if tracked_world is not None:
+            ids = np.where(np.asarray(tracked_valid, bool), TRACKED_VALID, TRACKED_INVALID)
+            self._add("world/liver/tracked", "points3d", index, t_s,
+                      (np.asarray(tracked_world, np.float32), ids))
+
+    def log_overlays(self, index: int, t_s: float, roi_strips: list | None,
+                     roi_classes: list | None, arrows: tuple | None,
+                     estimate_uv: np.ndarray | None = None) -> None:
+        """More marks on the scope image: ROI outlines (strips (k, 2) px, one class id each:
+        the true outline now, the reference's), error arrows (origins (K, 2), vectors (K, 2)
+        px: tracked -> reference), the estimated ROI's projection (K, 2) px."""
+        if roi_strips:
+            self._add("world/camera/image/roi", "strips2d_class", index, t_s,
+                      (roi_strips, np.asarray(roi_classes, np.uint16)))
+        if arrows is not None:
+            self._add("world/camera/image/roi_error", "arrows2d", index, t_s, arrows)
+        if estimate_uv is not None:
+            self._add("world/camera/image/estimate_roi", "points2d", index, t_s,
+                      (finite_rows(estimate_uv), None))
+
+    def log_instruments(self, index: int, t_s: float, poses: list) -> None:
+        """The instruments' poses (name, position (3,), quaternion xyzw, scale: tiny when
+        parked)."""
+        for name, p, q, scale in poses:
+            self._add(f"world/instruments/{name}", "pose_scaled", index, t_s, (p, q, scale))
+
+    def log_estimate(self, V_world: np.ndarray, err_mm: np.ndarray, max_mm: float = 10.0
+                     ) -> None:
+        """The estimated surface (M, 3) (world, m) coloured by its per-vertex error (mm; green
+        0, yellow ``max_mm`` / 2, red ``max_mm`` and above), at this frame's time, one chunk."""
+        u = np.clip(np.nan_to_num(np.asarray(err_mm, float), nan=max_mm) / max_mm, 0.0, 1.0)
+        rgb = np.stack([np.minimum(2 * u, 1), np.minimum(2 * (1 - u), 1), 0.2 * (1 - u)], 1)
+        self.rec.log("world/estimate", rr.Mesh3D.from_fields(
+            vertex_positions=np.asarray(V_world, np.float32),
+            vertex_colors=(255 * rgb).astype(np.uint8)))
+
+    def log_events(self, events: list[tuple[str, str]], at: tuple[int, float] | None = None
+                   ) -> None:
+        """(level, text) events (``events``, a text log) at the last frame's time, or at
+        ``at`` (frame, sim time s): Rerun's time is per thread, and the end runs on another."""
+        if at is not None:
+            self.rec.set_time("frame", sequence=int(at[0]))
+            self.rec.set_time("sim_time", duration=float(at[1]))
+        for level, text in events:
+            self.rec.log("events", rr.TextLog(text, level=level))
+
+    @property
+    def last_frame(self) -> tuple[int, float]:
+        """(frame, sim time s) of the last :meth:`log_frame`."""
+        return self._last
+
+    def log_constants(self, entity: str, value: float, n_frames: int, dt_frame: float,
+                      name: str) -> None:
+        """A constant line ``value`` over the whole run (e.g. a health bound) at ``entity``."""
+        self.rec.log(entity, rr.SeriesLines(names=[name], colors=[[200, 30, 30]], widths=[1.0]),
+                     static=True)
+        last = max(int(n_frames) - 1, 0)
+        self.rec.send_columns(
+            entity,
+            indexes=[rr.TimeColumn("frame", sequence=[0, last]),
+                     rr.TimeColumn("sim_time", duration=[0.0, last * float(dt_frame)])],
+            columns=rr.Scalars.columns(scalars=[float(value)] * 2))
 
     def flush(self) -> None:
         """Write the buffered rows: one chunk per entity (``rr.send_columns``)."""
@@ -332,7 +360,7 @@ class RunRecorder:
                     rr.TimeColumn("frame", sequence=np.array(rows.frames, np.int64)),
                     rr.TimeColumn("sim_time", duration=np.array(rows.times, np.float64)),
                 ]
-            self.rec.send_columns(entity, indexes=indexes[key], columns=_columns(kind, rows.rows))
+            self.rec.send_columns(entity, indexes=indexes[key], columns=columns(kind, rows.rows))
         if self._next_flush is not None:
             self._next_flush += self.flush_every_s
 
@@ -341,33 +369,20 @@ class RunRecorder:
         media = rr.MediaType.MARKDOWN if markdown else rr.MediaType.TEXT
         self.rec.log(entity, rr.TextDocument(text, media_type=media), static=True)
 
-    def log_series_names(self, groups: dict[str, list[str]]) -> None:
-        """Static legend names of grouped scalar series (``scalars`` entries that are lists)."""
+    def log_series_names(self, groups: dict[str, list[str] | str]) -> None:
+        """Static legend names of scalar series under plots/ (a list: a grouped entity's)."""
         for name, labels in groups.items():
-            self.rec.log(f"plots/{name}", rr.SeriesLines(names=list(labels)), static=True)
+            labels = [labels] if isinstance(labels, str) else list(labels)
+            self.rec.log(f"plots/{name}", rr.SeriesLines(names=labels), static=True)
 
     def close(self) -> None:
-        """Write the buffered rows, flush and finish the file (writes the footer)."""
+        """Write the buffered rows (the whole camera path at the last frame), flush and finish
+        the file (writes the footer)."""
         try:
+            if self._n_path > max(1, self._path_logged):
+                self._add("world/camera_path", "strip3d", *self._last,
+                          self._cam_path[: self._n_path].copy())
             self.flush()
         finally:
             self.rec.flush()
             self.rec.disconnect()
-
-
-def read_entities(path: Path) -> dict[str, int]:
-    """Entity path -> number of chunks in a recording (a reader for tests and checks)."""
-    counts: dict[str, int] = {}
-    for ch in RrdReader(Path(path)).stream():
-        counts[ch.entity_path] = counts.get(ch.entity_path, 0) + 1
-    return counts
-
-
-def read_rows(path: Path) -> dict[str, int]:
-    """Entity path -> number of temporal rows in a recording (frames logged, whatever the
-    chunking)."""
-    rows: dict[str, int] = {}
-    for ch in RrdReader(Path(path)).stream():
-        if not ch.is_static:
-            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
-    return rows

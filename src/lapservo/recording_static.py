@@ -8,46 +8,39 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
+from lapservo.recording_blueprint import blueprint
+from lapservo.recording_instruments import log_trocar
+from lapservo.recording_style import (
+    ERROR_ARROW,
+    ESTIMATE_ROI,
+    REFERENCE,
+    ROI_VERTEX,
+    TRUTH,
+    annotation_context,
+)
 from lapservo.scene.liver import vertex_normals
-
-
-def blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None) -> rrb.Blueprint:
-    """Default layout: 3-D scene | camera image | time series. ``eye``: (position, look
-    target) of the 3-D view's camera (world, metres); None: the viewer's default."""
-    controls = None
-    if eye is not None:
-        controls = rrb.EyeControls3D(position=np.asarray(eye[0], float),
-                                     look_target=np.asarray(eye[1], float), eye_up=[0, 0, 1])
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial3DView(name="scene", origin="world", eye_controls=controls),
-            rrb.Vertical(
-                rrb.Spatial2DView(name="scope image", origin="world/camera/image"),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="view error [px]", origin="plots/view_error_px"),
-                    rrb.TimeSeriesView(name="pose deviation", origin="plots/pose_deviation"),
-                ),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="RCM error [mm]", origin="plots/rcm_error_mm"),
-                    rrb.TimeSeriesView(name="twist", origin="plots/twist"),
-                ),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="joints [rad]", origin="plots/joints"),
-                    rrb.TimeSeriesView(name="stage time [ms]", origin="plots/timing_ms"),
-                ),
-                row_shares=[3, 1, 1, 1],
-            ),
-            column_shares=[1, 1],
-        ),
-        collapse_panels=True,
-    )
 
 
 def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """(N, 3) float32 unit area-weighted vertex normals (:func:`lapservo.scene.liver.vertex_normals`)."""
     return vertex_normals(np.asarray(V, np.float64), F).astype(np.float32)
+
+
+def view_eyes(trocar: np.ndarray, tip: np.ndarray | None, liver_center: np.ndarray | None
+              ) -> tuple[tuple | None, tuple | None]:
+    """(position, look target) of the overview (about 0.45 m from the midpoint of the scope's
+    tip and the liver, from the side and above) and of the close view (behind the trocar, along
+    the shaft, looking at the liver); None where the tip or the liver is not known (world, m)."""
+    if tip is None or liver_center is None:
+        return None, None
+    liver = np.asarray(liver_center, float)
+    target = (tip + liver) / 2
+    side = np.array([0.62, -0.70, 0.36])
+    eye = (target + 0.45 * side / np.linalg.norm(side), target)
+    back = (trocar - tip) / max(float(np.linalg.norm(trocar - tip)), 1e-9)
+    close = (trocar + 0.06 * back + np.array([0.0, 0.0, 0.03]), (tip + 2 * liver) / 3)
+    return eye, close
 
 
 def log_static_scene(
@@ -61,15 +54,17 @@ def log_static_scene(
     liver_texcoords: np.ndarray | None = None,
     liver_texture: np.ndarray | None = None,
     liver_center: np.ndarray | None = None,
+    with_estimate: bool = False,
+    image_plane_m: float = 0.02,
 ) -> np.ndarray:
     """The static entities of :meth:`lapservo.recording.RunRecorder.log_static` on ``rec``;
     returns the liver's faces (uint32) for the per-frame normals."""
     r = rec
-    eye = None
-    if liver_center is not None:
-        target = (np.asarray(trocar_world, float) + np.asarray(liver_center, float)) / 2
-        eye = (target + [0.8, -0.95, 0.45], target + [-0.1, 0.0, 0.18])
-    r.send_blueprint(blueprint(eye))
+    trocar = np.asarray(trocar_world, float)
+    tip = np.asarray(reference_positions[0], float) if len(reference_positions) else None
+    r.send_blueprint(blueprint(*view_eyes(trocar, tip, liver_center), image_size=(width, height),
+                               with_estimate=with_estimate))
+    r.log("world", annotation_context(), static=True)
     faces = np.asarray(liver_faces, dtype=np.uint32)
     textured = liver_texcoords is not None and liver_texture is not None
     r.log(
@@ -96,11 +91,7 @@ def log_static_scene(
         )
     r.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     r.log("world/camera/image", rr.EncodedImage.from_fields(media_type="image/jpeg"), static=True)
-    r.log(
-        "world/trocar",
-        rr.Points3D([trocar_world], radii=0.003, colors=[[255, 120, 0]], labels=["trocar"]),
-        static=True,
-    )
+    log_trocar(r, trocar, None if tip is None else trocar - tip)
     r.log(
         "world/reference_path",
         rr.LineStrips3D(
@@ -115,7 +106,7 @@ def log_static_scene(
             width=int(width),
             height=int(height),
             camera_xyz=rr.ViewCoordinates.RDF,  # OpenCV axes
-            image_plane_distance=0.02,
+            image_plane_distance=float(image_plane_m),
         ),
         static=True,
     )
@@ -126,12 +117,25 @@ def log_static_scene(
           rr.Points3D.from_fields(colors=[[0, 200, 255]], radii=0.002), static=True)
     r.log("world/camera_path",
           rr.LineStrips3D.from_fields(colors=[[255, 60, 60]], radii=0.0008), static=True)
-    r.log("world/camera/image/tracked", rr.Points2D.from_fields(radii=1.5), static=True)
-    r.log("world/camera/image/reference",
-          rr.Points2D.from_fields(colors=[[0, 200, 255]], radii=1.0), static=True)
-    r.log("world/camera/image/truth",
-          rr.Points2D.from_fields(colors=[[255, 255, 255]], radii=0.7), static=True)
-    r.log("world/camera/image/triangles", rr.LineStrips2D.from_fields(radii=0.5), static=True)
+    # the scope image's marks: their classes (the legend), sizes and drawing order; the truth
+    # under the tracked points and larger, so that both show
+    img = "world/camera/image"
+    r.log(f"{img}/tracked", rr.Points2D.from_fields(radii=1.5, draw_order=40.0), static=True)
+    r.log(f"{img}/reference", rr.Points2D.from_fields(class_ids=[REFERENCE], radii=1.2,
+                                                      draw_order=35.0), static=True)
+    r.log(f"{img}/truth", rr.Points2D.from_fields(class_ids=[TRUTH], radii=2.6, draw_order=30.0),
+          static=True)
+    r.log(f"{img}/triangles", rr.LineStrips2D.from_fields(radii=0.5, draw_order=20.0), static=True)
+    r.log(f"{img}/roi", rr.LineStrips2D.from_fields(radii=1.0, draw_order=25.0, show_labels=False),
+          static=True)
+    r.log(f"{img}/roi_error", rr.Arrows2D.from_fields(class_ids=[ERROR_ARROW], radii=0.6,
+                                                      draw_order=45.0), static=True)
+    if with_estimate:
+        r.log(f"{img}/estimate_roi", rr.Points2D.from_fields(class_ids=[ESTIMATE_ROI], radii=1.0,
+                                                             draw_order=38.0), static=True)
+    r.log("world/liver/roi", rr.Points3D.from_fields(class_ids=[ROI_VERTEX], radii=0.0012),
+          static=True)
+    r.log("world/liver/tracked", rr.Points3D.from_fields(radii=0.0016), static=True)
     return faces
 
 
@@ -170,45 +174,89 @@ def _box(half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def arm_parts(model, prefix: str) -> list[ArmPart]:
     """Geometry of the bodies whose name starts with ``prefix`` (the arm's attach prefix, its
-    laparoscope included), from the compiled model: mesh geoms (``mesh_vert``, ``mesh_face``
-    through ``geom_dataid``), cylinders, capsules (as cylinders) and boxes, each baked into its
-    body's frame with the geom's pose; colours from the geom's material (else its rgba)."""
+    laparoscope included), from the compiled model (:func:`body_parts`)."""
+
+    def name_of(bname: str) -> str | None:
+        if not bname.startswith(prefix):
+            return None
+        return bname[len(prefix):].strip("/").replace("/", "_") or "mount"
+
+    return body_parts(model, name_of, len(prefix))
+
+
+def _sphere(n: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """A unit UV sphere: (V, F)."""
+    th, ph = np.meshgrid(np.linspace(0, np.pi, n + 1), np.linspace(0, 2 * np.pi, 2 * n,
+                                                                    endpoint=False), indexing="ij")
+    V = np.c_[(np.sin(th) * np.cos(ph)).ravel(), (np.sin(th) * np.sin(ph)).ravel(),
+              np.cos(th).ravel()]
+    m = 2 * n
+    i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+    a, b = i * m + j, i * m + (j + 1) % m
+    c, d = a + m, b + m
+    F = np.r_[np.c_[a.ravel(), c.ravel(), b.ravel()], np.c_[b.ravel(), c.ravel(), d.ravel()]]
+    return V, F
+
+
+def _geom_mesh(model, g: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """(V, F) of geom ``g`` in its own frame: mesh geoms (``mesh_vert``, ``mesh_face`` through
+    ``geom_dataid``), cylinders, capsules (as cylinders), boxes and ellipsoids; None: other."""
     import mujoco  # MuJoCo: only when the static scene is logged
 
     T = mujoco.mjtGeom
+    typ, size = int(model.geom_type[g]), model.geom_size[g]
+    if typ == T.mjGEOM_MESH:
+        mid = int(model.geom_dataid[g])
+        va, nv = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+        fa, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+        return model.mesh_vert[va : va + nv].astype(float), model.mesh_face[fa : fa + nf]
+    if typ in (T.mjGEOM_CYLINDER, T.mjGEOM_CAPSULE):
+        return _cylinder(size[0], size[1] + (size[0] if typ == T.mjGEOM_CAPSULE else 0.0))
+    if typ == T.mjGEOM_BOX:
+        return _box(size[:3])
+    if typ == T.mjGEOM_ELLIPSOID:
+        V, F = _sphere()
+        return V * size[:3], F
+    return None
+
+
+def body_parts(model, name_of, geom_prefix_len: int = 0) -> list[ArmPart]:
+    """Geometry of the bodies ``name_of(body name)`` names (None: skipped), each geom baked
+    into its body's frame with the geom's pose; colours from the geom's material (else its
+    rgba); invisible geoms (alpha 0) left out. ``geom_prefix_len``: characters cut from the
+    geoms' names (an attach prefix)."""
+    import mujoco  # MuJoCo: only when the static scene is logged
+
     parts: dict[int, ArmPart] = {}
     for g in range(model.ngeom):
         b = int(model.geom_bodyid[g])
-        bname = model.body(b).name
-        if not bname.startswith(prefix):
+        name = name_of(model.body(b).name)
+        mesh = None if name is None else _geom_mesh(model, g)
+        if mesh is None:
             continue
-        typ = int(model.geom_type[g])
-        size = model.geom_size[g]
-        if typ == T.mjGEOM_MESH:
-            mid = int(model.geom_dataid[g])
-            va, nv = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
-            fa, nf = model.mesh_faceadr[mid], model.mesh_facenum[mid]
-            V, F = model.mesh_vert[va : va + nv].astype(float), model.mesh_face[fa : fa + nf]
-        elif typ in (T.mjGEOM_CYLINDER, T.mjGEOM_CAPSULE):
-            half = size[1] + (size[0] if typ == T.mjGEOM_CAPSULE else 0.0)
-            V, F = _cylinder(size[0], half)
-        elif typ == T.mjGEOM_BOX:
-            V, F = _box(size[:3])
-        else:
-            continue
+        V, F = mesh
         rgba = model.mat_rgba[model.geom_matid[g]] if model.geom_matid[g] >= 0 else model.geom_rgba[g]
         if rgba[3] <= 0:
             continue
         R = np.zeros(9)
         mujoco.mju_quat2Mat(R, model.geom_quat[g])
         Vb = (V @ R.reshape(3, 3).T + model.geom_pos[g]).astype(np.float32)
-        name = bname[len(prefix):].strip("/").replace("/", "_") or "mount"
         part = parts.setdefault(b, ArmPart(name, b, [], fixed=int(model.body_weldid[b]) == 0))
-        gname = model.geom(g).name[len(prefix):].replace("/", "_") or f"geom{g}"
+        gname = model.geom(g).name[geom_prefix_len:].replace("/", "_") or f"geom{g}"
         part.meshes.append((gname, Vb, np.asarray(F, np.uint32),
                             np.round(np.asarray(rgba) * 255).astype(np.uint8)))
         part.geom_ids.append(g)
     return list(parts.values())
+
+
+def instrument_parts(model) -> list:
+    """The instruments' :class:`lapservo.recording_static.ArmPart` list (the paddle ``probe``,
+    the ``occluder_<i>`` shafts), named by their body."""
+
+    def name_of(bname: str) -> str | None:
+        return bname if bname == "probe" or bname.startswith("occluder_") else None
+
+    return body_parts(model, name_of)
 
 
 def _pose(body_poses: tuple[np.ndarray, np.ndarray], b: int) -> rr.Transform3D:
@@ -219,15 +267,16 @@ def _pose(body_poses: tuple[np.ndarray, np.ndarray], b: int) -> rr.Transform3D:
 
 
 def log_arm_meshes(rec: rr.RecordingStream, parts: list[ArmPart],
-                   body_poses: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                   body_poses: tuple[np.ndarray, np.ndarray] | None = None,
+                   root: str = "world/arm") -> None:
     """The arm's link meshes (static, body frame) and the poses of the bodies welded to the
     world (once, from ``body_poses``) on ``rec`` (:meth:`lapservo.recording.RunRecorder.log_arm`)."""
     for p in parts:
         if p.fixed and body_poses is not None:
-            rec.log(f"world/arm/{p.name}", _pose(body_poses, p.body_id), static=True)
+            rec.log(f"{root}/{p.name}", _pose(body_poses, p.body_id), static=True)
         for gname, V, F, rgba in p.meshes:
             rec.log(
-                f"world/arm/{p.name}/{gname}",
+                f"{root}/{p.name}/{gname}",
                 rr.Mesh3D(vertex_positions=V, triangle_indices=F,
                           vertex_normals=_vertex_normals(V, F), albedo_factor=rgba),
                 static=True,

@@ -73,13 +73,17 @@ def test_batched_entities_one_chunk_per_flush_and_verify_clean(tmp_path):
     for k in range(n):
         rec.log_frame(**_frame_args(k, V, rng))
     rec.close()
-    rows, chunks = read_rows(path), read_entities(path)
+    rows, chunks, path_ = read_rows(path), read_entities(path), path
     assert rows["/world/camera/image"] == n
     # 40 frames at 1/30 s, flushed every 0.5 s (15 frames) and at close: 3 chunks each
     for e in ("/plots/a/x", "/plots/g", "/world/camera", "/world/camera/image/tracked",
-              "/world/camera/image/triangles", "/world/scope", "/world/camera_path"):
+              "/world/camera/image/triangles", "/world/scope"):
         assert chunks[e] <= 4, (e, chunks[e])
-        assert rows[e] >= n - 1, (e, rows[e])  # the path starts at the second frame
+        assert rows[e] == n, (e, rows[e])
+    # the camera path (each row the whole path so far) every 10th frame and at the end
+    assert rows["/world/camera_path"] == len(range(10, n, 10)) + 1
+    strips = _column(_batches(path_)["/world/camera_path"], "LineStrips3D:strips")
+    assert len(strips[-1][0]) == n  # the last row: every camera position
     assert "/plots/b" not in rows  # a non-finite value is not logged
     assert rows["/world/liver"] == n  # 4 meshes (with an identity pose) + 36 rigid poses
     b = _batches(path)["/world/liver"]
@@ -218,7 +222,8 @@ def test_a_runs_recording_has_the_arm_the_textured_shaded_liver_and_every_entity
     rows, chunks, b = read_rows(path), read_entities(path), _batches(path)
     for e in ("/world/camera", "/world/scope", "/world/reference_camera",
               "/world/arm/b_1", "/world/arm/laparoscope_scope", "/plots/rcm_error_mm",
-              "/plots/twist", "/plots/timing_ms", "/world/camera/image"):
+              "/plots/twist_mm_s", "/plots/timing_ms", "/world/camera/image",
+              "/plots/scenario_mm"):
         assert rows[e] == n, (e, rows.get(e))
     for e in ("/world/camera/image/tracked", "/world/camera/image/reference",
               "/world/camera/image/truth", "/world/camera/image/triangles"):

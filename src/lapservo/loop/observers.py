@@ -6,7 +6,6 @@ them changes what the loop computes."""
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -18,9 +17,9 @@ import numpy as np
 from lapservo.errors import OutputError  # noqa: F401 - re-exported here
 from lapservo.loop.health import assess, status_of
 from lapservo.loop.record import STAGES, FrameRecord
-from lapservo.loop.roi_features import controller_triangles_px
 from lapservo.loop.view import LoopView
 from lapservo.metrics import MetricsLog, input_notes
+from lapservo.recording_observer import RecordingObserver  # noqa: F401 - re-exported here
 
 
 class Observer:
@@ -212,147 +211,6 @@ class MetricsWriter(Observer):
         return RunResult(
             self.doc, self.out_dir, self.frames, self.completed, self.error, self.log.series
         )
-
-
-class RecordingObserver(Observer):
-    """The Rerun recording ``path`` of the run: static scene data (the liver's topology and
-    texture, the arm's link meshes), then every frame (the liver mesh every
-    ``recording.mesh_every``-th frame and its rigid motion in between, the image every
-    ``recording.image_every``-th and its 2-D overlays every ``recording.overlay_every``-th
-    frame)."""
-
-    def __init__(
-        self, path: Path, config_toml: str = "", provenance: dict | None = None, on_error=None
-    ) -> None:
-        self.path = Path(path)
-        self.config_toml = config_toml
-        self.provenance = provenance or {}
-        self.rec = None
-        self.on_error = on_error  # called with a message when the recording fails
-        self.failed = False
-
-    def _fail(self, what: str, e: BaseException) -> None:
-        """The recording failed: stop recording, report it; the run and its metrics go on."""
-        self.failed = True
-        msg = f"recording.rrd: {what} failed ({type(e).__name__}: {e}); the recording stops there"
-        if self.on_error is not None:
-            self.on_error(msg)
-        else:
-            sys.stderr.write(msg + "\n")
-
-    def on_start(self, loop: LoopView) -> None:
-        try:
-            self._start(loop)
-        except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
-            self._fail("starting the recording", e)
-
-    def _start(self, loop: LoopView) -> None:
-        import mujoco  # MuJoCo: the arm's kinematics, only when a recording is made
-
-        # Rerun: only when a recording is made
-        from lapservo.recording import RunRecorder, arm_parts, liver_texture
-
-        cfg, ep, scene = loop.cfg, loop.episode, loop.scene
-        rc = cfg.recording
-        self.rec = RunRecorder(
-            self.path,
-            f"{cfg.name}-{ep.info['controller']}-seed{ep.seed}",
-            jpeg_quality=rc.jpeg_quality,
-            flush_every_s=rc.flush_every_s,
-            mesh_every=rc.mesh_every,
-        )
-        traj = loop.traj
-        ref_path = np.array([traj.T_world_cam(t)[:3, 3] for t in np.arange(0, traj.duration_s, 0.05)])
-        cam = loop.camera
-        texcoords, texture = liver_texture(
-            scene.model, scene.vert_offset, scene.liver.n_vertices, rc.texture_px,
-            skin_name=None if scene.surface is None else scene.surface_object[1],
-        )
-        self.rec.log_static(scene.liver.faces, loop.trocar_world, ref_path, cam.width,
-                            cam.height, cam.fx, liver_texcoords=texcoords, liver_texture=texture,
-                            liver_center=scene.liver_surface_vertices_world().mean(axis=0))
-        self.arm = scene.arm
-        # the arm's bodies at the frame time (the record's joints; the live data is one frame on)
-        self.kin_data = mujoco.MjData(scene.model)
-        poses = self._body_poses(loop, scene.arm.q(scene.data))
-        self.rec.log_arm(arm_parts(scene.model, scene.arm.prefix), poses)
-        self.rec.log_series_names(
-            {
-                "twist": ["vx mm/s", "vy mm/s", "vz mm/s", "wx deg/s", "wy deg/s", "wz deg/s"],
-                "joints": [f"q{i + 1} rad" for i in range(6)],
-                "timing_ms": list(STAGES[:-1]),
-            }
-        )
-        if self.config_toml:
-            self.rec.log_text("run/config", self.config_toml)
-        if self.provenance:
-            self.rec.log_text("run/provenance", json.dumps(self.provenance, indent=1))
-        if "scenario" in ep.info:  # the drawn [randomize] values of this episode
-            self.rec.log_text("run/scenario", json.dumps(ep.info["scenario"], indent=1))
-        self.scope_len = cfg.arm.scope_length_m
-        self.image_every = rc.image_every
-        self.overlay_every = rc.overlay_every
-
-    def on_frame(self, loop: LoopView, rec: FrameRecord) -> None:
-        if self.failed or self.rec is None:
-            return
-        try:
-            self._log(loop, rec)
-        except Exception as e:  # noqa: BLE001 - the metrics must not be lost with it
-            self._fail(f"logging frame {rec.index}", e)
-
-    def _body_poses(self, loop: LoopView, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        import mujoco  # MuJoCo: the arm's kinematics, only when a recording is made
-
-        d = self.kin_data
-        d.qpos[self.arm.qpos_adr] = q
-        mujoco.mj_kinematics(loop.scene.model, d)
-        return d.xpos, d.xquat
-
-    def _log(self, loop: LoopView, rec: FrameRecord) -> None:
-        out, m, T_cam = rec.control, rec.metrics, rec.T_world_cam
-        shaft_axis = T_cam[:3, :3] @ loop.R_scope_cv.T[:, 2]
-        used = out.used.any() if len(out.used) else False
-        ov = rec.index % self.overlay_every == 0  # the 2-D overlays of the image this frame
-        used = used and ov
-        self.rec.log_frame(
-            rec.index,
-            rec.t_s,
-            rec.liver_vertices_world,  # the mesh every recording.mesh_every-th frame
-            T_cam,
-            rec.frame.rgb if rec.index % self.image_every == 0 else None,
-            rec.uv_tracked_px if ov else None,
-            rec.valid if ov else None,
-            rec.uv_ref_px if ov else None,
-            rec.uv_true_px if ov else None,
-            controller_triangles_px(rec, loop.episode.faces, loop.roi_features) if used else None,
-            out.weights[out.used] if used else None,
-            {
-                "view_error_px/roi": m["roi_view_error_px"],
-                "view_error_px/all": m["view_error_px"],
-                "pose_deviation/mm": m["pose_deviation_mm"],
-                "pose_deviation/deg": m["pose_deviation_deg"],
-                "rcm_error_mm": m["rcm_error_mm"],
-                "controller/triangles_used": float(out.n_triangles),
-                "controller/fallback": float(out.case == "fallback"),
-                "tracker/valid_fraction": m["tracker_valid_fraction"],
-                "twist": [*(rec.twist_cam[:3] * 1e3), *np.degrees(rec.twist_cam[3:])],
-                "joints": list(rec.ik.q_start),
-                "timing_ms": [rec.timings_ms.get(s, 0.0) for s in STAGES[:-1]],
-            },
-            shaft_world=np.array([T_cam[:3, 3], T_cam[:3, 3] - self.scope_len * shaft_axis]),
-            T_world_ref=rec.T_world_ref,
-            body_poses=self._body_poses(loop, rec.ik.q_start),
-        )
-
-    def on_end(self, loop: LoopView, error: BaseException | None) -> None:
-        if self.rec is not None:
-            try:
-                # the buffered rows, then flush and the footer (rerun rrd verify); also after a
-                # failed frame, Ctrl-C or SIGTERM
-                self.rec.close()
-            except Exception as e:  # noqa: BLE001
-                self._fail("closing the recording", e)
 
 
 class Progress(Observer):

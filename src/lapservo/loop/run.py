@@ -39,7 +39,8 @@ def run_closed_loop(
         metrics = MetricsWriter(out, {"config": config_to_dict(cfg), **prov})
         obs: list = [metrics]
         if out is not None and cfg.recording.enabled:
-            obs.append(RecordingObserver(out / "recording.rrd", to_toml(cfg), prov, metrics.warn))
+            obs.append(RecordingObserver(out / "recording.rrd", to_toml(cfg), prov, metrics.warn,
+                                         metrics=metrics))  # its summary: the metrics' end
         if progress:
             obs.append(Progress())
         obs += list(observers)

@@ -1,0 +1,50 @@
+"""The recording's colour legend: one class id per kind of mark, with its name and colour.
+
+Logged once as an ``rr.AnnotationContext`` at ``world`` (and at the root of a comparison), so
+that the viewer names every point, outline and arrow of the scope image and of the 3-D view
+(hover a mark, or select the entity, to read its class). The per-frame rows then carry 2-byte
+class ids instead of 4-byte colours.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+#: class id -> (name, RGB)
+CLASSES = {
+    1: ("tracked, valid", (40, 220, 40)),
+    2: ("tracked, invalid", (230, 40, 40)),
+    3: ("reference IM0(t)", (0, 200, 255)),
+    4: ("truth (ground-truth projection)", (255, 255, 255)),
+    5: ("ROI now (true outline)", (255, 200, 0)),
+    6: ("ROI reference outline", (0, 200, 255)),
+    7: ("error: tracked -> reference (ROI)", (255, 120, 200)),
+    8: ("estimated ROI (projection)", (190, 90, 255)),
+    9: ("ROI vertex (3-D)", (255, 200, 0)),
+}
+TRACKED_VALID, TRACKED_INVALID, REFERENCE, TRUTH = 1, 2, 3, 4
+ROI_NOW, ROI_REFERENCE, ERROR_ARROW, ESTIMATE_ROI, ROI_VERTEX = 5, 6, 7, 8, 9
+
+
+def annotation_context() -> rr.AnnotationContext:
+    """The legend as an annotation context (class ids, names, colours)."""
+    return rr.AnnotationContext(
+        [rr.AnnotationInfo(id=i, label=name, color=rgb) for i, (name, rgb) in CLASSES.items()]
+    )
+
+
+def legend_markdown() -> str:
+    """The legend as a markdown table (the scope image's colours), for the summary panel."""
+    rows = [f"| {name} | rgb{rgb} |" for name, rgb in CLASSES.values()]
+    return "| mark | colour |\n|---|---|\n" + "\n".join(rows) + (
+        "\n\nTriangles: the controller's weight, blue (low) to yellow (high).")
+
+
+def weight_colors(w: np.ndarray) -> np.ndarray:
+    """(T,) weights -> (T, 3) uint8 colours, blue (low) to yellow (high), by rank-free scaling."""
+    w = np.asarray(w, dtype=float)
+    k = int(0.95 * (w.size - 1))
+    top = float(np.partition(w, k)[k]) if w.size and w.max() > 0 else 1.0  # ~95th percentile
+    u = np.clip(w / max(top, 1e-12), 0.0, 1.0)
+    return np.stack([255 * u, 200 * u + 40, 255 * (1 - u)], axis=1).astype(np.uint8)
