@@ -44,22 +44,23 @@ from lapservo.recording_static import (  # noqa: F401
     log_arm_meshes,
     log_static_scene,
 )
-from lapservo.recording_style import TRACKED_INVALID, TRACKED_VALID, weight_colors
+from lapservo.recording_style import ROI_VERTEX, TRACKED_INVALID, TRACKED_VALID, weight_colors
 
 #: The camera path (a strip of every camera position so far) is logged every this many frames
 #: and at the end: each row holds the whole path, so that one per frame grew as n^2 (530 kB of
-#: the demo's 4.8 MB).
-PATH_EVERY = 10
+#: arrays in the demo, though only 50 kB once the file compresses them).
+PATH_EVERY = 30
 
 
 def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
     """(H, W, 3) uint8 RGB -> JPEG bytes (OpenCV's libjpeg-turbo, about 10x faster than
-    ``rr.Image(...).compress``; optimised Huffman tables would save 9 % of the bytes at twice
-    the encoding time)."""
+    ``rr.Image(...).compress``), with optimised Huffman tables: 10 % fewer bytes (the demo's
+    frames: 6.3 kB instead of 7.0 kB at quality 50) for 0.5 ms more a frame (1.0 ms instead of
+    0.5 ms at 320x240 on a loaded core)."""
     import cv2  # OpenCV: the JPEG encoder, only for compressed images
 
     ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
-                           [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+                           [cv2.IMWRITE_JPEG_QUALITY, int(quality), cv2.IMWRITE_JPEG_OPTIMIZE, 1])
     if not ok:
         raise ValueError("JPEG encoding failed")
     return buf.tobytes()
@@ -260,11 +261,7 @@ class RunRecorder:
             strips = np.concatenate([tri_uv, tri_uv[:, :1]], axis=1).astype(np.float32)
             self._add("world/camera/image/triangles", "strips2d", index, t_s,
                       (strips, weight_colors(tri_weights)))
-        for name, value in scalars.items():
-            if np.ndim(value):  # a group of series on one entity (names set by log_series_names)
-                self._add(f"plots/{name}", "scalar", index, t_s, np.asarray(value, dtype=float))
-            elif value is not None and np.isfinite(value):
-                self._add(f"plots/{name}", "scalar", index, t_s, float(value))
+        self.log_scalars(index, t_s, scalars)
         if self._next_flush is None:
             self._next_flush = t_s + self.flush_every_s
         if t_s >= self._next_flush - 1e-9:
@@ -278,18 +275,15 @@ class RunRecorder:
         the frame at which :meth:`log_liver_points` places points on it."""
         return self._mesh_logged
 
-    def log_liver_points(self, index: int, t_s: float, roi_world: np.ndarray | None,
-                         tracked_world: np.ndarray | None, tracked_valid: np.ndarray | None
-                         ) -> None:
-        """The ROI's vertices (K, 3) and the tracked vertices (N, 3) in 3-D (world, m), as
-        children of the liver: logged with its mesh, they follow its rigid motion between."""
-        if roi_world is not None:
-            self._add("world/liver/roi", "points3d", index, t_s,
-                      (np.asarray(roi_world, np.float32), None))
-        if tracked_world is not None:
-            ids = np.where(np.asarray(tracked_valid, bool), TRACKED_VALID, TRACKED_INVALID)
-            self._add("world/liver/tracked", "points3d", index, t_s,
-                      (np.asarray(tracked_world, np.float32), ids))
+    def log_liver_points(self, index: int, t_s: float, roi_world: np.ndarray,
+                         tracked_world: np.ndarray, tracked_valid: np.ndarray) -> None:
+        """The ROI's vertices (K, 3) and the tracked vertices (N, 3, valid (N,)) in 3-D (world,
+        m), one entity ``world/liver/points`` (by class), a child of the liver: logged with its
+        mesh, they follow its rigid motion between."""
+        ids = np.r_[np.full(len(roi_world), ROI_VERTEX),
+                    np.where(np.asarray(tracked_valid, bool), TRACKED_VALID, TRACKED_INVALID)]
+        self._add("world/liver/points", "points3d", index, t_s,
+                  (np.r_[roi_world, tracked_world].astype(np.float32), ids))
 
     def log_overlays(self, index: int, t_s: float, roi_strips: list | None,
                      roi_classes: list | None, arrows: tuple | None,
@@ -324,18 +318,27 @@ class RunRecorder:
 
     def log_events(self, events: list[tuple[str, str]], at: tuple[int, float] | None = None
                    ) -> None:
-        """(level, text) events (``events``, a text log) at the last frame's time, or at
-        ``at`` (frame, sim time s): Rerun's time is per thread, and the end runs on another."""
-        if at is not None:
-            self.rec.set_time("frame", sequence=int(at[0]))
-            self.rec.set_time("sim_time", duration=float(at[1]))
+        """(level, text) events (``events``, a text log, buffered as the series are) at the
+        last frame's time, or at ``at`` (frame, sim time s)."""
+        index, t_s = self._last if at is None else at
         for level, text in events:
-            self.rec.log("events", rr.TextLog(text, level=level))
+            self._add("events", "textlog", int(index), float(t_s), (text, level))
 
-    @property
-    def last_frame(self) -> tuple[int, float]:
-        """(frame, sim time s) of the last :meth:`log_frame`."""
-        return self._last
+    def log_scalars(self, index: int, t_s: float, scalars: dict) -> None:
+        """Scalars under plots/ at a frame: 'group/name' -> value (non-finite: not logged), or
+        a name -> list of values (one entity, several series; names by log_series_names)."""
+        for name, value in scalars.items():
+            if np.ndim(value):
+                self._add(f"plots/{name}", "scalar", int(index), float(t_s),
+                          np.asarray(value, dtype=float))
+            elif value is not None and np.isfinite(value):
+                self._add(f"plots/{name}", "scalar", int(index), float(t_s), float(value))
+
+    def log_steps(self, names: list[str]) -> None:
+        """These plots/ series are drawn as steps (logged where they change, held between)."""
+        for name in names:
+            self.rec.log(f"plots/{name}", rr.SeriesLines(interpolation_mode="StepAfter"),
+                         static=True)
 
     def log_constants(self, entity: str, value: float, n_frames: int, dt_frame: float,
                       name: str) -> None:

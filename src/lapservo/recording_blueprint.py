@@ -34,12 +34,11 @@ PANELS = (
     ("diagnostics", "plots/timing_ms", "stage time [ms]", "ms"),
 )
 
-#: Panels with several series: where their legend goes (inside the plot, a corner the data
-#: seldom reaches); the others show none (the title names the series).
+#: Where each panel's legend goes (inside the plot, a corner its data seldom reaches).
 _LEGEND = {
     "plots/view_error_px": rrb.Corner2D.LeftTop,
-    "plots/twist_mm_s": rrb.Corner2D.LeftBottom,
-    "plots/twist_deg_s": rrb.Corner2D.LeftBottom,
+    "plots/twist_mm_s": rrb.Corner2D.LeftTop,
+    "plots/twist_deg_s": rrb.Corner2D.LeftTop,
     "plots/scenario_mm": rrb.Corner2D.RightTop,
     "plots/estimate_error_mm": rrb.Corner2D.RightTop,
     "plots/joints_rad": rrb.Corner2D.RightBottom,
@@ -58,30 +57,31 @@ def _eye(eye: tuple[np.ndarray, np.ndarray] | None) -> rrb.EyeControls3D | None:
 
 
 def _plot(origin: str, title: str) -> rrb.TimeSeriesView:
-    corner = _LEGEND.get(origin)
-    legend = (rrb.PlotLegend(corner=corner, visible=True) if corner is not None
-              else rrb.PlotLegend(visible=False))
-    return rrb.TimeSeriesView(name=title, origin=origin, plot_legend=legend)
+    corner = _LEGEND.get(origin, rrb.Corner2D.RightBottom)  # a bound's label: bottom right
+    return rrb.TimeSeriesView(name=title, origin=origin, plot_legend=corner)
 
 
-def plot_tabs(with_estimate: bool) -> rrb.Tabs:
-    """The plot panels in their tabs (the estimate's panel only with an estimator)."""
+def plot_tabs(with_estimate: bool, active: int = 0) -> rrb.Tabs:
+    """The plot panels in their tabs (the estimate's panel only with an estimator), tab
+    ``active`` shown."""
     tabs: dict[str, list] = {}
     for tab, origin, title, _unit in PANELS:
         if origin == "plots/estimate_error_mm" and not with_estimate:
             continue
         tabs.setdefault(tab, []).append(_plot(origin, title))
     return rrb.Tabs(*[rrb.Grid(*views, name=tab, grid_columns=2) for tab, views in tabs.items()],
-                    active_tab=0)
+                    active_tab=int(active))
 
 
 def blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None,
               eye_close: tuple[np.ndarray, np.ndarray] | None = None,
               image_size: tuple[int, int] | None = None,
-              with_estimate: bool = False) -> rrb.Blueprint:
+              with_estimate: bool = False, active: tuple[int, int, int] = (0, 0, 0)
+              ) -> rrb.Blueprint:
     """The default layout. ``eye`` / ``eye_close``: (position, look target) of the overview's
     and the close view's camera (world, m; None: the viewer's default); ``image_size`` (W, H):
-    the scope image pinned to its bounds (px); ``with_estimate``: the estimate's panel."""
+    the scope image pinned to its bounds (px); ``with_estimate``: the estimate's panel;
+    ``active``: the tab shown of the 3-D views, of the texts and of the plots."""
     bounds = None
     if image_size is not None:
         bounds = rrb.VisualBounds2D(x_range=[0, image_size[0]], y_range=[0, image_size[1]])
@@ -90,14 +90,14 @@ def blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None,
                           background=BACKGROUND),
         rrb.Spatial3DView(name="behind the scope", origin="world",
                           eye_controls=_eye(eye_close), background=BACKGROUND),
-        active_tab=0,
+        active_tab=int(active[0]),
     )
     text = rrb.Tabs(
         rrb.TextLogView(name="events", origin="events"),
         rrb.TextDocumentView(name="summary", origin="run/summary"),
         rrb.TextDocumentView(name="configuration", origin="run/config"),
         rrb.TextDocumentView(name="provenance", origin="run/provenance"),
-        active_tab=0,
+        active_tab=int(active[1]),
     )
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -105,7 +105,7 @@ def blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None,
             rrb.Vertical(
                 rrb.Spatial2DView(name="scope image", origin="world/camera/image",
                                   visual_bounds=bounds),
-                plot_tabs(with_estimate),
+                plot_tabs(with_estimate, active[2]),
                 row_shares=[1, 1],
             ),
             column_shares=[1, 1],
@@ -114,3 +114,15 @@ def blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None,
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline="sim_time"),
     )
+
+
+def blueprint_of_layout(layout: dict, active: tuple[int, int, int] = (0, 0, 0)) -> rrb.Blueprint:
+    """The layout of a recording from its ``run/layout`` document (eyes, image size, estimate
+    panel), with other tabs shown (``active``, as :func:`blueprint`)."""
+    def eye(v):
+        return None if v is None else (np.asarray(v[0], float), np.asarray(v[1], float))
+
+    size = layout.get("image_size")
+    return blueprint(eye(layout.get("eye")), eye(layout.get("eye_close")),
+                     None if size is None else (int(size[0]), int(size[1])),
+                     bool(layout.get("with_estimate")), active)

@@ -56,7 +56,8 @@ def columns(kind: str, rows: list):
     ``points2d`` (uv (K, 2), colors (K, 3) uint8 or None[, class ids (K,)]); ``strips2d``
     (strips (S, k, 2), colors (S, 3)); ``strips2d_class`` (strips (S, k, 2), class ids (S,));
     ``arrows2d`` (origins (K, 2), vectors (K, 2)); ``strip3d`` one (k, 3) strip;
-    ``point3d`` one (3,) point; ``points3d`` ((K, 3) positions, class ids (K,) or None).
+    ``point3d`` one (3,) point; ``points3d`` ((K, 3) positions, class ids (K,) or None);
+    ``textlog`` (text, level).
     """
     if kind == "scalar":
         return rr.Scalars.columns(scalars=np.asarray(rows, dtype=float))
@@ -93,4 +94,6 @@ def columns(kind: str, rows: list):
         if rows[0][1] is not None:
             kw["class_ids"] = np.concatenate([r[1] for r in rows]).astype(np.uint16)
         return rr.Points3D.columns(positions=pos, **kw).partition(_lens(rows))
+    if kind == "textlog":
+        return rr.TextLog.columns(text=[r[0] for r in rows], level=[r[1] for r in rows])
     raise ValueError(f"unknown buffered row kind {kind!r}")

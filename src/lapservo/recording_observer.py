@@ -28,10 +28,16 @@ SERIES_NAMES = {
     "scenario_mm": ["retraction depth", "breathing displacement"],
     "joints_rad": [f"q{i + 1}" for i in range(6)],
     "timing_ms": list(STAGES[:-1]),
-    "view_error_px/roi": "ROI", "view_error_px/all": "all vertices",
+    "view_error_px": ["ROI", "all vertices"],
     "estimate_error_mm/all": "all", "estimate_error_mm/roi": "ROI",
     "estimate_error_mm/roi_untracked": "ROI, untracked",
 }
+
+
+#: Developer diagnostics (joints, stage times) are logged every this many frames.
+DIAG_EVERY = 3
+#: The ROI's outline is drawn through about this many of its boundary vertices a loop.
+OUTLINE_POINTS = 24
 
 
 def _scenario(cfg: Any, info: dict) -> dict:
@@ -110,7 +116,12 @@ class RecordingObserver:
         # the arm's bodies at the frame time (the record's joints; the live data is one frame on)
         self.kin_data = mujoco.MjData(scene.model)
         poses = self._body_poses(loop, scene.arm.q(scene.data))
-        self.rec.log_arm(arm_parts(scene.model, scene.arm.prefix), poses)
+        parts = arm_parts(scene.model, scene.arm.prefix)
+        self.rec.log_arm(parts, poses)
+        # the shaft as a line only where no mesh of the scope draws it (the free camera)
+        self.shaft_line = not any(g.endswith("shaft") for p in parts for g, *_ in p.meshes)
+        self._t_max, self._steps, self._last = None, {}, None
+        self.rec.log_steps(["controller_triangles_count", "controller_fallback_flag"])
         tools = instrument_parts(scene.model)
         self.tools = InstrumentPoses(scene.model, scene.drivers, tools)
         moved = {name for name, _d, _m in self.tools.items}  # a body without driver stays out
@@ -121,7 +132,11 @@ class RecordingObserver:
                                    if self.estimating or not k.startswith("estimate")})
         self._log_documents(loop)
         self._log_bounds(loop)
-        self.roi_loops = boundary_loops(loop.faces, loop.truth.roi_mask)
+        # the ROI's outline, about OUTLINE_POINTS vertices a loop: enough for the eye, fewer bytes
+        k = OUTLINE_POINTS
+        self.roi_loops = [ids if len(ids) <= k + 1 else np.r_[ids[:-1:(len(ids) - 1) // k + 1],
+                                                              ids[:1]]
+                          for ids in boundary_loops(loop.faces, loop.truth.roi_mask)]
         self.scope_len = cfg.arm.scope_length_m
         self.image_every = rc.image_every
         self.overlay_every = rc.overlay_every
@@ -136,9 +151,6 @@ class RecordingObserver:
             self.rec.log_text("run/scenario", json.dumps(ep.info["scenario"], indent=1))
         self.scenario = _scenario(loop.cfg, ep.info)
         self.health = dataclasses.asdict(loop.cfg.health)
-        doc = {**ep.info, "status": "running", "frames": 0}
-        self.rec.log_text("run/summary", summary_markdown(doc, self.scenario, self.health,
-                                                          legend_markdown()), markdown=True)
 
     def _log_bounds(self, loop: Any) -> None:
         """The health bounds as constant lines on their plots."""
@@ -179,22 +191,30 @@ class RecordingObserver:
         used = used and ov
         tw = rec.twist_cam
         scalars = {
-            "view_error_px/roi": m["roi_view_error_px"],
-            "view_error_px/all": m["view_error_px"],
+            "view_error_px": [m["roi_view_error_px"], m["view_error_px"]],
             "roi_visible_fraction": m["roi_visible_fraction"],
             "pose_deviation_mm": m["pose_deviation_mm"],
             "pose_deviation_deg": m["pose_deviation_deg"],
             "rcm_error_mm": m["rcm_error_mm"],
             "tracker_error_px": m["tracker_error_px"],
             "tracker_valid_fraction": m["tracker_valid_fraction"],
-            "controller_triangles_count": float(out.n_triangles),
-            "controller_fallback_flag": float(out.case == "fallback"),
             "twist_mm_s": list(tw[:3] * 1e3),
             "twist_deg_s": list(np.degrees(tw[3:])),
             "scenario_mm": self.tools.scenario_mm(rec.t_s),
-            "joints_rad": list(rec.ik.q_start),
-            "timing_ms": [rec.timings_ms.get(s, 0.0) for s in STAGES[:-1]],
         }
+        # developer diagnostics every DIAG_EVERY-th frame: the joints then, the stage times'
+        # worst over the frames since (a spike is kept)
+        t_ms = np.array([rec.timings_ms.get(s, 0.0) for s in STAGES[:-1]])
+        self._t_max = t_ms if self._t_max is None else np.maximum(self._t_max, t_ms)
+        if rec.index % DIAG_EVERY == 0:
+            scalars["joints_rad"] = list(rec.ik.q_start)
+            scalars["timing_ms"], self._t_max = list(self._t_max), None
+        steps = {"controller_triangles_count": float(out.n_triangles),
+                 "controller_fallback_flag": float(out.case == "fallback")}
+        for k, v in steps.items():  # held series: logged where they change (and at the end)
+            if self._steps.get(k) != v:
+                scalars[k] = self._steps[k] = v
+        self._last = (rec.index, rec.t_s, steps)
         for key in ("all", "roi", "roi_untracked"):
             name = "estimate_error_mm" if key == "all" else f"estimate_{key}_error_mm"
             if name in m:
@@ -211,7 +231,8 @@ class RecordingObserver:
             controller_triangles_px(rec, loop.episode.faces, loop.roi_features) if used else None,
             out.weights[out.used] if used else None,
             scalars,
-            shaft_world=np.array([T_cam[:3, 3], T_cam[:3, 3] - self.scope_len * shaft_axis]),
+            shaft_world=(np.array([T_cam[:3, 3], T_cam[:3, 3] - self.scope_len * shaft_axis])
+                         if self.shaft_line else None),
             T_world_ref=rec.T_world_ref,
             body_poses=self._body_poses(loop, rec.ik.q_start),
         )
@@ -224,7 +245,7 @@ class RecordingObserver:
         r.log_instruments(i, t, poses)
         r.log_events(self.events.frame(
             t, rec.metrics, rec.control.case, rec.control.info.get("reason"),
-            {name: scale > 0 for name, _p, _q, scale in poses}))
+            {name: scale == 1.0 for name, _p, _q, scale in poses}))
         mesh = r.mesh_logged and rec.liver_vertices_world is not None
         ov = i % self.overlay_every == 0
         if not (mesh or ov):
@@ -270,6 +291,8 @@ class RecordingObserver:
 
     def _log_end(self, loop: Any) -> None:
         """The end's events (status, the final warnings) and the summary document."""
+        if self._last is not None:  # the held series reach the last frame
+            self.rec.log_scalars(*self._last)
         doc = dict(getattr(self.metrics, "doc", None) or {})
         if not doc:
             return
@@ -277,6 +300,6 @@ class RecordingObserver:
         events = [("INFO" if status == "ok" else "WARN",
                    f"run ended: status {status}, {len(warnings)} warning(s)")]
         events += [("WARN", f"health: {w}") for w in warnings]
-        self.rec.log_events(events, at=self.rec.last_frame)
+        self.rec.log_events(events)
         self.rec.log_text("run/summary", summary_markdown(doc, self.scenario, self.health,
                                                           legend_markdown()), markdown=True)

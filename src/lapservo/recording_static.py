@@ -4,6 +4,7 @@ the arm's link meshes, the trocar, the planned path and the intrinsics, logged o
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,7 +16,6 @@ from lapservo.recording_style import (
     ERROR_ARROW,
     ESTIMATE_ROI,
     REFERENCE,
-    ROI_VERTEX,
     TRUTH,
     annotation_context,
 )
@@ -30,8 +30,9 @@ def _vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def view_eyes(trocar: np.ndarray, tip: np.ndarray | None, liver_center: np.ndarray | None
               ) -> tuple[tuple | None, tuple | None]:
     """(position, look target) of the overview (about 0.45 m from the midpoint of the scope's
-    tip and the liver, from the side and above) and of the close view (behind the trocar, along
-    the shaft, looking at the liver); None where the tip or the liver is not known (world, m)."""
+    tip and the liver, from the side and above) and of the close view (just inside the wall,
+    5 cm beside the shaft, looking past the tip at the liver); None where the tip or the liver
+    is not known (world, m)."""
     if tip is None or liver_center is None:
         return None, None
     liver = np.asarray(liver_center, float)
@@ -39,7 +40,11 @@ def view_eyes(trocar: np.ndarray, tip: np.ndarray | None, liver_center: np.ndarr
     side = np.array([0.62, -0.70, 0.36])
     eye = (target + 0.45 * side / np.linalg.norm(side), target)
     back = (trocar - tip) / max(float(np.linalg.norm(trocar - tip)), 1e-9)
-    close = (trocar + 0.06 * back + np.array([0.0, 0.0, 0.03]), (tip + 2 * liver) / 3)
+    side = np.cross(back, [0.0, 0.0, 1.0])
+    side = side / max(float(np.linalg.norm(side)), 1e-9)
+    # inside the wall, beside the shaft: the scope's tip, its frustum and the ROI ahead
+    close = (trocar - 0.3 * (trocar - tip) + 0.05 * side + np.array([0.0, 0.0, 0.01]),
+             (tip + liver) / 2)
     return eye, close
 
 
@@ -62,8 +67,13 @@ def log_static_scene(
     r = rec
     trocar = np.asarray(trocar_world, float)
     tip = np.asarray(reference_positions[0], float) if len(reference_positions) else None
-    r.send_blueprint(blueprint(*view_eyes(trocar, tip, liver_center), image_size=(width, height),
-                               with_estimate=with_estimate))
+    eyes = view_eyes(trocar, tip, liver_center)
+    r.send_blueprint(blueprint(*eyes, image_size=(width, height), with_estimate=with_estimate))
+    # the layout's inputs, so that a script can show other tabs (scripts/screenshot_recording.py)
+    layout = {"eye": eyes[0], "eye_close": eyes[1], "image_size": [int(width), int(height)],
+              "with_estimate": bool(with_estimate)}
+    r.log("run/layout", rr.TextDocument(json.dumps(layout, default=np.ndarray.tolist)),
+          static=True)
     r.log("world", annotation_context(), static=True)
     faces = np.asarray(liver_faces, dtype=np.uint32)
     textured = liver_texcoords is not None and liver_texture is not None
@@ -133,9 +143,7 @@ def log_static_scene(
     if with_estimate:
         r.log(f"{img}/estimate_roi", rr.Points2D.from_fields(class_ids=[ESTIMATE_ROI], radii=1.0,
                                                              draw_order=38.0), static=True)
-    r.log("world/liver/roi", rr.Points3D.from_fields(class_ids=[ROI_VERTEX], radii=0.0012),
-          static=True)
-    r.log("world/liver/tracked", rr.Points3D.from_fields(radii=0.0016), static=True)
+    r.log("world/liver/points", rr.Points3D.from_fields(radii=0.0013), static=True)
     return faces
 
 

@@ -16,7 +16,7 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from lapservo.recording import RunRecorder, read_entities, read_rows  # noqa: E402
+from lapservo.recording import PATH_EVERY, RunRecorder, read_entities, read_rows  # noqa: E402
 
 RERUN = Path(sys.executable).with_name("rerun")
 DT = 1 / 30
@@ -80,8 +80,8 @@ def test_batched_entities_one_chunk_per_flush_and_verify_clean(tmp_path):
               "/world/camera/image/triangles", "/world/scope"):
         assert chunks[e] <= 4, (e, chunks[e])
         assert rows[e] == n, (e, rows[e])
-    # the camera path (each row the whole path so far) every 10th frame and at the end
-    assert rows["/world/camera_path"] == len(range(10, n, 10)) + 1
+    # the camera path (each row the whole path so far) every PATH_EVERY-th frame and at the end
+    assert rows["/world/camera_path"] == len(range(PATH_EVERY, n, PATH_EVERY)) + 1
     strips = _column(_batches(path_)["/world/camera_path"], "LineStrips3D:strips")
     assert len(strips[-1][0]) == n  # the last row: every camera position
     assert "/plots/b" not in rows  # a non-finite value is not logged
@@ -222,9 +222,9 @@ def test_a_runs_recording_has_the_arm_the_textured_shaded_liver_and_every_entity
     rows, chunks, b = read_rows(path), read_entities(path), _batches(path)
     for e in ("/world/camera", "/world/scope", "/world/reference_camera",
               "/world/arm/b_1", "/world/arm/laparoscope_scope", "/plots/rcm_error_mm",
-              "/plots/twist_mm_s", "/plots/timing_ms", "/world/camera/image",
-              "/plots/scenario_mm"):
+              "/plots/twist_mm_s", "/world/camera/image", "/plots/scenario_mm"):
         assert rows[e] == n, (e, rows.get(e))
+    assert rows["/plots/timing_ms"] == rows["/plots/joints_rad"] == (n + 2) // 3  # diagnostics
     for e in ("/world/camera/image/tracked", "/world/camera/image/reference",
               "/world/camera/image/truth", "/world/camera/image/triangles"):
         assert rows[e] == (n + 1) // 2, (e, rows.get(e))

@@ -1,0 +1,171 @@
+"""A run's recording read back as a reviewer's viewer gets it (``rerun.chunk.RrdReader``): the
+demo's instrument, events at the scenario's times, the scenario's and the tracker's series, the
+summary document, one unit per plot entity; the estimate beside the truth with its error
+colours and projected ROI; ``lapservo compare`` writing every controller's series into one
+recording."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lapservo.recording_blueprint import PANELS
+from lapservo.recording_read import read_component, read_entities, read_rows, read_static
+
+ENV = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+def cli(*args, cwd):
+    p = subprocess.run([sys.executable, "-m", "lapservo.cli", *args, "--quiet"], cwd=cwd,
+                       env=ENV, capture_output=True, text=True, timeout=900)
+    assert p.returncode in (0, 3), p.stdout[-2000:] + p.stderr[-3000:]
+    return p
+
+
+def _verify(path: Path) -> None:
+    v = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True,
+                       timeout=300)
+    assert v.returncode == 0, v.stdout + v.stderr
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    """The demo (retraction onset at 2.0 s, the paddle in from then) for 2.6 s."""
+    tmp = tmp_path_factory.mktemp("demo")
+    cli("demo", "--seconds", "2.6", "--out", "r", cwd=tmp)
+    out = tmp / "r"
+    return out / "recording.rrd", json.loads((out / "metrics.json").read_text())
+
+
+def _texts(path):
+    return [(f, t[0] if isinstance(t, list) else t)
+            for f, t in read_component(path, "/events", "TextLog:text")]
+
+
+@pytest.mark.slow
+def test_the_demo_recording_has_the_paddle_the_events_and_the_scenario(demo):
+    path, m = demo
+    _verify(path)
+    n = m["frames"]
+    # the paddle's pose every frame: parked (shrunk) before the onset at 2.0 s, shown after
+    scale = [np.ravel(v)[0] for _f, v in
+             read_component(path, "/world/instruments/probe", "Transform3D:scale")]
+    assert len(scale) == n
+    t = np.asarray(m["series"]["t_s"])
+    onset = int(np.argmax(t >= 2.0 - 1e-9))  # the first frame at the onset (2.0 s)
+    assert max(scale[:onset]) < 1e-3 and min(scale[onset:]) == 1.0
+    assert "/world/instruments/probe/probe_tip" in read_entities(path)  # its geometry
+    # the event log: the retraction's onset at the scenario's time, the run's end
+    ev = _texts(path)
+    first = {text.split(":")[0]: f for f, text in reversed(ev)}
+    assert first["retraction onset"] == first["instrument probe enters"] == onset
+    assert abs(t[onset] - 2.0) < t[1] - t[0]
+    assert any(t.startswith(f"run ended: status {m['status']}") for _f, t in ev)
+    # the scenario's series (mm): no push before the onset, then up to the 22 mm
+    sc = np.array([np.ravel(v) for _f, v in read_component(path, "/plots/scenario_mm",
+                                                          "Scalars:scalars")])
+    assert sc.shape == (n, 2)
+    assert np.all(sc[:onset, 0] == 0) and 0 < sc[-1, 0] <= 22.0
+    assert sc[:, 1].max() > 0.5  # breathing moves the liver's base (mm)
+    # the tracker's error series is metrics.json's
+    te = [np.ravel(v)[0] for _f, v in read_component(path, "/plots/tracker_error_px",
+                                                     "Scalars:scalars")]
+    want = [x for x in m["series"]["tracker_error_px"] if x is not None and np.isfinite(x)]
+    np.testing.assert_allclose(te, want)
+
+
+@pytest.mark.slow
+def test_the_demo_recording_has_its_summary_and_one_unit_per_plot(demo):
+    path, m = demo
+    text = read_static(path, "/run/summary", "TextDocument:text")
+    assert text, "no summary document"
+    doc = text[-1][0] if isinstance(text[-1], list) else text[-1]
+    assert f"**status: {m['status']}**" in doc and "## Scenario" in doc
+    assert f"| roi_view_error_px [px] | {m['roi_view_error_px']['mean']:.3g} |" in doc
+    for key in ("/run/config", "/run/provenance", "/world/liver/points",
+                "/world/camera/image/roi", "/world/camera/image/roi_error", "/world/trocar",
+                "/world/abdominal_wall"):
+        assert key in read_entities(path), key
+    # every plot entity sits under one panel whose origin names its unit
+    origins = {"/" + o: unit for _tab, o, _t, unit in PANELS}
+    plots = [e for e in read_rows(path) if e.startswith("/plots/")]
+    assert len(plots) >= 14
+    for e in plots:
+        under = [o for o in origins if e == o or e.startswith(o + "/")]
+        assert len(under) == 1, (e, under)
+    shown = {o for e in plots for o in origins if e == o or e.startswith(o + "/")}
+    assert shown == set(origins) - {"/plots/estimate_error_mm"}  # no estimator in the demo
+    # the health bounds as constant lines, at their configured values
+    rcm = [np.ravel(v)[0] for _f, v in read_component(path, "/plots/rcm_error_mm/health_bound",
+                                                      "Scalars:scalars")]
+    assert rcm == [m["config"]["health"]["max_rcm_error_mm"]] * 2
+
+
+@pytest.mark.slow
+def test_the_estimate_is_drawn_beside_the_truth_with_its_error(tmp_path):
+    """occlusion with --estimator deform: the estimated surface with per-vertex error colours,
+    its projected ROI in the scope image, its error series; the occluder's pose."""
+    cli("run", "occlusion", "--estimator", "deform", "--seconds", "2.2", "--set",
+        "recording.mesh_every=10", "--out", "r", cwd=tmp_path)
+    path = tmp_path / "r" / "recording.rrd"
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    _verify(path)
+    pos = read_component(path, "/world/estimate", "Mesh3D:vertex_positions")
+    col = read_component(path, "/world/estimate", "Mesh3D:vertex_colors")
+    n = m["frames"]
+    assert [f for f, _ in pos] == list(range(0, n, 10)) == [f for f, _ in col]  # mesh_every
+    V = np.array(pos[-1][1], float).reshape(-1, 3)
+    assert np.isfinite(V).all() and len(V) == len(col[-1][1])
+    # the colours grade the error: red rises with it (green 0 mm .. red 10 mm and above)
+    rgba = np.array(col[-1][1], np.uint64)
+    red = (rgba >> 24) & 0xFF
+    assert red.min() < red.max()
+    est_uv = read_component(path, "/world/camera/image/estimate_roi", "Points2D:positions")
+    assert len(est_uv) == len(range(0, n, 3)) and max(len(v) for _f, v in est_uv) > 20
+    err = [np.ravel(v)[0] for _f, v in read_component(path, "/plots/estimate_error_mm/all",
+                                                      "Scalars:scalars")]
+    np.testing.assert_allclose(err, m["series"]["estimate_error_mm"])
+    assert 0 < np.median(err) < 20  # mm: an estimate, not noise
+    # the occluder enters the view at 2.0 s: its pose is there, shown from then on
+    scale = [np.ravel(v)[0] for _f, v in
+             read_component(path, "/world/instruments/occluder_0", "Transform3D:scale")]
+    t = np.asarray(m["series"]["t_s"])
+    assert len(scale) == n and scale[int(np.argmax(t >= 2.0))] == 1.0 and scale[0] < 1e-3
+
+
+@pytest.mark.slow
+def test_compare_writes_every_controllers_series_into_one_recording(tmp_path):
+    p = cli("compare", "breathing", "--controllers", "open_loop,thesis", "--seconds", "1",
+            "--out", "c", cwd=tmp_path)
+    out = tmp_path / "c"
+    assert "comparison.rrd" in p.stdout
+    path = out / "comparison.rrd"
+    _verify(path)
+    rows = read_rows(path)
+    for name in ("open_loop", "thesis"):
+        n = json.loads((out / name / "metrics.json").read_text())["frames"]
+        # every metric's panel holds this controller's series under its name
+        for e in ("/plots/view_error_px", "/plots/rcm_error_mm", "/plots/tracker_error_px",
+                  "/plots/twist_mm_s", "/plots/pose_deviation_deg"):
+            assert rows.get(f"{e}/{name}") == n, (e, name, rows.get(f"{e}/{name}"))
+        assert rows.get(f"/scope/{name}") == n  # its scope image, a tab of its own
+        assert rows.get(f"/scope/{name}/tracked")
+        # the values are the run's own recording's, copied
+        own = read_component(out / name / "recording.rrd", "/plots/rcm_error_mm",
+                             "Scalars:scalars")
+        assert read_component(path, f"/plots/rcm_error_mm/{name}", "Scalars:scalars") == own
+        names = read_static(path, f"/plots/twist_mm_s/{name}", "SeriesLines:names")
+        assert names and names[-1] == [f"{name} vx", f"{name} vy", f"{name} vz"]
+    # the controllers' lines differ (open loop does not servo)
+    a, b = (np.array([v for _f, v in read_component(path, f"/plots/view_error_px/{c}",
+                                                    "Scalars:scalars")], float)[:, 0]
+            for c in ("open_loop", "thesis"))
+    assert not np.allclose(a, b)
+    assert rows.get("/plots/rcm_error_mm/health_bound") == 2  # the bound once

@@ -1,0 +1,140 @@
+"""The recording's pure parts: the event log's timing and transitions, the ROI's outline on a
+mesh, the projection of the outline, the error arrows, the summary document, the layout's
+one unit per plot."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lapservo.camera import PinholeCamera
+from lapservo.recording_blueprint import PANELS
+from lapservo.recording_events import EventLog, summary_markdown
+from lapservo.recording_overlays import boundary_loops, error_arrows, project_px, strips_of
+from lapservo.run_config import HealthSection
+
+DT = 1 / 30
+
+
+def _metrics(vis=0.9, rcm=0.1, pose=1.0):
+    return {"roi_visible_fraction": vis, "rcm_error_mm": rcm, "pose_deviation_mm": pose}
+
+
+def _run(log, frames):
+    """frame index -> events, for frames of (metrics, case)."""
+    return {k: log.frame(k * DT, m, case, "no triangles") for k, (m, case) in enumerate(frames)}
+
+
+def test_scheduled_events_fire_at_the_first_frame_at_their_time():
+    log = EventLog([(2.0, "onset"), (3.5, "hold")], HealthSection(), DT)
+    ev = _run(log, [(_metrics(), "ok")] * 120)
+    at = {text: k for k, e in ev.items() for _lvl, text in e}
+    assert at == {"onset": 60, "hold": 105}  # 2.0 s and 3.5 s at 30 fps
+
+
+def test_view_lost_and_regained_and_the_health_bound_once():
+    h = HealthSection(min_roi_visible_fraction=0.3, max_view_lost_s=0.5)
+    log = EventLog([], h, DT)
+    frames = [(_metrics(0.9), "ok")] * 10 + [(_metrics(0.1), "ok")] * 20 + [(_metrics(0.8), "ok")]
+    ev = _run(log, frames)
+    texts = [(k, lvl, t) for k, e in ev.items() for lvl, t in e]
+    assert texts[0][:2] == (10, "WARN") and "view of the ROI lost" in texts[0][2]
+    # lost for more than 0.5 s after 16 frames: once
+    bound = [k for k, _lvl, t in texts if "health.max_view_lost_s" in t]
+    assert bound == [25]
+    assert texts[-1][0] == 30 and "regained" in texts[-1][2]
+    # NaN visibility (no ROI in view) counts as lost
+    log2 = EventLog([], h, DT)
+    assert "lost" in log2.frame(0.0, _metrics(float("nan")), "ok", None)[0][1]
+
+
+def test_fallbacks_and_bound_excursions_are_logged_per_excursion():
+    h = HealthSection(max_rcm_error_mm=1.0)
+    log = EventLog([], h, DT)
+    frames = [(_metrics(rcm=0.2), "ok"), (_metrics(rcm=1.5), "fallback"),
+              (_metrics(rcm=1.6), "fallback"), (_metrics(rcm=0.5), "ok"), (_metrics(rcm=2.0), "ok")]
+    ev = _run(log, frames)
+    assert ev[0] == []
+    assert ("WARN", "controller fallback (no feedback): no triangles") in ev[1]
+    assert any("rcm_error_mm 1.50 mm > health.max_rcm_error_mm = 1.0 mm" in t for _l, t in ev[1])
+    assert ev[2] == []  # the same excursion: nothing new
+    assert ("INFO", "controller feedback resumed") in ev[3]
+    assert any("back under" in t for _l, t in ev[3])
+    assert any("rcm_error_mm 2.00" in t for _l, t in ev[4])  # a second excursion
+
+
+def test_instruments_entering_and_leaving():
+    log = EventLog([], HealthSection(), DT)
+    seq = [False, True, True, False]
+    ev = [log.frame(k * DT, _metrics(), "ok", None, {"probe": s}) for k, s in enumerate(seq)]
+    assert ev[0] == [] and ev[1] == [("INFO", "instrument probe enters")]
+    assert ev[2] == [] and ev[3] == [("INFO", "instrument probe leaves")]
+
+
+def _grid(n=6):
+    """An n x n vertex grid in the z = 0 plane (1 cm spacing), two triangles a cell."""
+    x, y = np.meshgrid(np.arange(n) * 0.01, np.arange(n) * 0.01)
+    V = np.c_[x.ravel(), y.ravel(), np.zeros(n * n)]
+    F = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a, b, c, d = i * n + j, i * n + j + 1, (i + 1) * n + j, (i + 1) * n + j + 1
+            F += [[a, b, d], [a, d, c]]
+    return V, np.array(F)
+
+
+def test_the_roi_outline_is_the_closed_boundary_of_its_triangles():
+    V, F = _grid(6)
+    ij = np.c_[np.arange(36) // 6, np.arange(36) % 6]
+    roi = ((ij >= 1) & (ij <= 4)).all(axis=1)  # a 4 x 4 block of vertices: 3 x 3 cells
+    loops = boundary_loops(F, roi)
+    assert len(loops) == 1
+    loop = loops[0]
+    assert loop[0] == loop[-1] and len(loop) == 12 + 1  # the 12 vertices round a 4 x 4 block
+    ring = set(loop[:-1].tolist())
+    inner = {i * 6 + j for i in (2, 3) for j in (2, 3)}
+    assert ring == set(np.flatnonzero(roi).tolist()) - inner
+    steps = np.linalg.norm(np.diff(V[loop], axis=0), axis=1)
+    assert np.allclose(steps, 0.01)  # neighbours along the outline, no jump across
+    assert boundary_loops(F, np.zeros(36, bool)) == []
+
+
+def test_projection_matches_the_camera_and_cuts_behind_it():
+    cam = PinholeCamera.from_focal(320, 240, 300.0)
+    T = np.eye(4)
+    T[:3, 3] = [0.01, -0.02, -0.1]
+    rng = np.random.default_rng(0)
+    P = rng.uniform(-0.03, 0.03, (20, 3))  # 7-13 cm in front of the camera
+    uv = project_px(P, T, cam.fx, cam.fy, cam.cx, cam.cy)
+    np.testing.assert_allclose(uv, cam.project(P - T[:3, 3]), atol=1e-9)
+    P[5, 2] = -0.2  # behind the camera: the strip breaks there
+    uv = project_px(P, T, cam.fx, cam.fy, cam.cx, cam.cy)
+    assert np.isnan(uv[5]).all()
+    strips = strips_of(uv)
+    assert [len(s) for s in strips] == [5, 14]
+
+
+def test_error_arrows_go_from_tracked_to_reference_of_the_kept_vertices():
+    a = np.array([[10.0, 10.0], [20.0, 20.0], [np.nan, 1.0], [5.0, 5.0]])
+    b = np.array([[12.0, 9.0], [20.0, 25.0], [3.0, 3.0], [6.0, 6.0]])
+    o, v = error_arrows(a, b, np.array([True, True, True, False]))
+    np.testing.assert_allclose(o, [[10, 10], [20, 20]])
+    np.testing.assert_allclose(v, [[2, -1], [0, 5]])
+
+
+def test_summary_names_the_status_warnings_metrics_and_scenario():
+    doc = {"scene": "demo", "controller": "thesis", "tracker": "klt", "status": "degraded",
+           "warnings": ["RCM (trocar) error reached 1.2 mm"], "frames": 300, "seed": 0,
+           "roi_view_error_px": {"mean": 3.25, "p95": 7.5, "max": 9.0, "n": 300}}
+    md = summary_markdown(doc, {"retraction": "22 mm at 2.0 s"}, {"max_rcm_error_mm": 1.0})
+    assert "**status: degraded**" in md and "- RCM (trocar) error reached 1.2 mm" in md
+    assert "| roi_view_error_px [px] | 3.25 | 7.5 | 9 | 300 |" in md
+    assert "- retraction: 22 mm at 2.0 s" in md and "- max_rcm_error_mm = 1" in md
+
+
+def test_every_plot_panel_names_its_one_unit():
+    origins = [o for _tab, o, _title, _unit in PANELS]
+    assert len(set(origins)) == len(origins)
+    for _tab, origin, title, unit in PANELS:
+        assert origin.endswith("_" + unit), (origin, unit)
+        shown = {"mm_s": "mm/s", "deg_s": "deg/s", "fraction": "1", "flag": "0/1"}.get(unit, unit)
+        assert title.endswith(f"[{shown}]"), (title, unit)
