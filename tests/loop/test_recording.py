@@ -220,7 +220,8 @@ def test_a_runs_recording_has_the_arm_the_textured_shaded_liver_and_every_entity
                        timeout=120)
     assert v.returncode == 0, v.stdout + v.stderr
     rows, chunks, b = read_rows(path), read_entities(path), _batches(path)
-    for e in ("/world/camera", "/world/scope", "/world/reference_camera",
+    assert "/world/scope" not in rows  # the arm's laparoscope mesh draws the shaft
+    for e in ("/world/camera", "/world/reference_camera",
               "/world/arm/b_1", "/world/arm/laparoscope_scope", "/plots/rcm_error_mm",
               "/plots/twist_mm_s", "/world/camera/image", "/plots/scenario_mm"):
         assert rows[e] == n, (e, rows.get(e))
