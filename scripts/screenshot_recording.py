@@ -73,6 +73,18 @@ def read_layout(path: Path) -> dict:
     return {}
 
 
+def _palette(png: Path, colours: int = 256) -> None:
+    """Re-save a screenshot with a palette of ``colours`` (a third of the bytes; the viewer's
+    flat colours survive it), when Pillow is there."""
+    try:
+        from PIL import Image  # Pillow (matplotlib's): optional
+    except ImportError:
+        return
+    with Image.open(png) as im:
+        small = im.convert("RGB").quantize(colours, method=Image.Quantize.MEDIANCUT)
+    small.save(png, optimize=True)
+
+
 def with_layout(rrd: Path, layout: dict, active: tuple[int, int, int], out: Path) -> Path:
     """A copy ``out`` of the recording ``rrd`` whose layout shows the tabs ``active`` (its
     chunks as they are, the blueprint rebuilt from its ``run/layout``)."""
@@ -112,6 +124,7 @@ def shoot(rrd: Path, out: Path, t_s: float, size: str, settle_s: float) -> list[
                                 recording=store)
                 time.sleep(settle_s)
                 viewer.save_screenshot(str(out / name))
+                _palette(out / name)
                 written.append(out / name)
     finally:
         viewer.quit()

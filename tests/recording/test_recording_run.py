@@ -169,3 +169,41 @@ def test_compare_writes_every_controllers_series_into_one_recording(tmp_path):
             for c in ("open_loop", "thesis"))
     assert not np.allclose(a, b)
     assert rows.get("/plots/rcm_error_mm/health_bound") == 2  # the bound once
+
+
+@pytest.mark.slow
+def test_the_demo_recording_would_stay_under_5_mb_for_the_10_s_demo(demo):
+    """The file scaled to the demo's 10 s: the temporal part grows with time, the static part
+    (meshes, texture, layout) not; the estimate is conservative (the layout counts as growing)."""
+    from rerun.chunk import RrdReader
+
+    path, m = demo
+    static = temporal = 0
+    for ch in RrdReader(path).stream():
+        n = ch.to_record_batch().nbytes
+        static, temporal = (static + n, temporal) if ch.is_static else (static, temporal + n)
+    scale = (static + temporal * 10.0 / m["sim_time_s"]) / (static + temporal)
+    assert path.stat().st_size * scale <= 5.0e6, path.stat().st_size * scale
+
+
+@pytest.mark.slow
+def test_the_screenshot_script_draws_the_recording_in_the_real_viewer(demo, tmp_path):
+    import shutil
+
+    if shutil.which("Xvfb") is None and not os.environ.get("DISPLAY"):
+        pytest.skip("no display server: apt-get install -y xvfb mesa-vulkan-drivers")
+    path, _m = demo
+    script = Path(__file__).resolve().parents[2] / "scripts" / "screenshot_recording.py"
+    p = subprocess.run([sys.executable, str(script), str(path), "--out", str(tmp_path),
+                        "--time", "2.3", "--settle", "3"], env=ENV, capture_output=True,
+                       text=True, timeout=600)
+    assert p.returncode == 0, p.stdout + p.stderr[-3000:]
+    from PIL import Image
+
+    shots = sorted(tmp_path.glob("recording_*.png"))
+    assert [s.name for s in shots] == ["recording_close.png", "recording_overview.png",
+                                       "recording_scenario.png"]
+    pixels = [np.asarray(Image.open(s).convert("RGB"), float) for s in shots]
+    for px in pixels:
+        assert px.shape[1] >= 1200 and px.std() > 20  # a drawn layout, not a blank window
+    assert np.abs(pixels[0] - pixels[1]).mean() > 1.0  # other tabs shown: other pictures

@@ -138,3 +138,21 @@ def test_every_plot_panel_names_its_one_unit():
         assert origin.endswith("_" + unit), (origin, unit)
         shown = {"mm_s": "mm/s", "deg_s": "deg/s", "fraction": "1", "flag": "0/1"}.get(unit, unit)
         assert title.endswith(f"[{shown}]"), (title, unit)
+
+
+def test_the_screenshot_script_skips_where_no_display_can_start(tmp_path):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "scripts" / "screenshot_recording.py"
+    rrd = tmp_path / "r.rrd"
+    rrd.write_bytes(b"")
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["PATH"] = str(tmp_path)  # no Xvfb on it
+    p = subprocess.run([sys.executable, str(script), str(rrd), "--out", str(tmp_path / "img")],
+                       env=env, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("screenshot_recording: skipped: no $DISPLAY and no Xvfb")
+    assert not (tmp_path / "img").exists()
