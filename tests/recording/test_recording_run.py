@@ -37,9 +37,9 @@ def _verify(path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    """The demo (retraction onset at 2.0 s, the paddle in from then) for 2.6 s."""
+    """The demo as it is: 10 s, the retraction's onset at 2.0 s, its end at 7.0 s."""
     tmp = tmp_path_factory.mktemp("demo")
-    cli("demo", "--seconds", "2.6", "--out", "r", cwd=tmp)
+    cli("demo", "--out", "r", cwd=tmp)
     out = tmp / "r"
     return out / "recording.rrd", json.loads((out / "metrics.json").read_text())
 
@@ -60,19 +60,23 @@ def test_the_demo_recording_has_the_paddle_the_events_and_the_scenario(demo):
     assert len(scale) == n
     t = np.asarray(m["series"]["t_s"])
     onset = int(np.argmax(t >= 2.0 - 1e-9))  # the first frame at the onset (2.0 s)
-    assert max(scale[:onset]) < 1e-3 and min(scale[onset:]) == 1.0
+    end = int(np.argmax(t > 7.0 + 1e-9))  # the first frame after the release ends (7.0 s)
+    assert max(scale[:onset]) < 1e-3 and min(scale[onset:end]) == 1.0
+    assert max(scale[end:]) < 1e-3
     assert "/world/instruments/probe/probe_tip" in read_entities(path)  # its geometry
     # the event log: the retraction's onset at the scenario's time, the run's end
     ev = _texts(path)
     first = {text.split(":")[0]: f for f, text in reversed(ev)}
     assert first["retraction onset"] == first["instrument probe enters"] == onset
+    assert first["instrument probe leaves"] == end
     assert abs(t[onset] - 2.0) < t[1] - t[0]
     assert any(t.startswith(f"run ended: status {m['status']}") for _f, t in ev)
     # the scenario's series (mm): no push before the onset, then up to the 22 mm
     sc = np.array([np.ravel(v) for _f, v in read_component(path, "/plots/scenario_mm",
                                                           "Scalars:scalars")])
     assert sc.shape == (n, 2)
-    assert np.all(sc[:onset, 0] == 0) and 0 < sc[-1, 0] <= 22.0
+    assert np.all(sc[:onset, 0] == 0) and abs(sc[:, 0].max() - 22.0) < 1e-6  # the hold
+    assert sc[-1, 0] == 0  # released
     assert sc[:, 1].max() > 0.5  # breathing moves the liver's base (mm)
     # the tracker's error series is metrics.json's
     te = [np.ravel(v)[0] for _f, v in read_component(path, "/plots/tracker_error_px",
@@ -172,18 +176,10 @@ def test_compare_writes_every_controllers_series_into_one_recording(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_demo_recording_would_stay_under_5_mb_for_the_10_s_demo(demo):
-    """The file scaled to the demo's 10 s: the temporal part grows with time, the static part
-    (meshes, texture, layout) not; the estimate is conservative (the layout counts as growing)."""
-    from rerun.chunk import RrdReader
-
+def test_the_demo_recording_stays_under_5_mb(demo):
     path, m = demo
-    static = temporal = 0
-    for ch in RrdReader(path).stream():
-        n = ch.to_record_batch().nbytes
-        static, temporal = (static + n, temporal) if ch.is_static else (static, temporal + n)
-    scale = (static + temporal * 10.0 / m["sim_time_s"]) / (static + temporal)
-    assert path.stat().st_size * scale <= 5.0e6, path.stat().st_size * scale
+    assert m["sim_time_s"] > 9.9  # the demo as it is, 10 s
+    assert path.stat().st_size <= 5.0e6, path.stat().st_size  # 4.98 MB (docs/recording.md)
 
 
 @pytest.mark.slow
@@ -195,7 +191,7 @@ def test_the_screenshot_script_draws_the_recording_in_the_real_viewer(demo, tmp_
     path, _m = demo
     script = Path(__file__).resolve().parents[2] / "scripts" / "screenshot_recording.py"
     p = subprocess.run([sys.executable, str(script), str(path), "--out", str(tmp_path),
-                        "--time", "2.3", "--settle", "3"], env=ENV, capture_output=True,
+                        "--time", "4.5", "--settle", "3"], env=ENV, capture_output=True,
                        text=True, timeout=600)
     assert p.returncode == 0, p.stdout + p.stderr[-3000:]
     from PIL import Image
