@@ -10,11 +10,13 @@ The runs' own recordings are read back (``rerun.chunk.RrdReader``) and their chu
     events/<run>              the run's event log
     summary/<run>             the run's summary document
 
-A sweep can write the same for one seed: ``merge_recordings({name: run_dir / "recording.rrd"})``.
+A sweep run with ``--record`` can write the same for one seed:
+``merge_recordings(sweep_recordings("runs/study", seed=3), "runs/study/seed3.rrd")``.
 """
 
 from __future__ import annotations
 
+import csv
 import os
 from pathlib import Path
 
@@ -121,6 +123,29 @@ def merge_recordings(runs: dict[str, Path], out_path: Path, recording_id: str = 
         rec.disconnect()
     os.replace(tmp, out_path)
     return copied
+
+
+def sweep_recordings(sweep_dir: Path, seed: int, scene: str | None = None,
+                     variant: str | None = None) -> dict[str, Path]:
+    """{name: recording.rrd} of a sweep's runs of one ``seed`` (``lapservo sweep --record``;
+    its ``results.csv``), for :func:`merge_recordings`; named by controller, with the scene and
+    the variant when the chosen runs have several. ``scene`` / ``variant``: only those."""
+    sweep_dir = Path(sweep_dir)
+    with open(sweep_dir / "results.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r.get("seed") == str(seed)
+                and (scene is None or r.get("scene") == scene)
+                and (variant is None or r.get("variant") == variant)]
+    several = {k: len({r.get(k) for r in rows}) > 1 for k in ("scene", "variant")}
+    out = {}
+    for r in rows:
+        name = "_".join([r[k] for k in ("scene",) if several[k]] + [r["controller"]]
+                        + [r[k] for k in ("variant",) if several[k]])
+        # the sweep's layout (<sweep>/runs/<run id>), else the folder the row names
+        for path in (sweep_dir / "runs" / r.get("run_id", ""), Path(r.get("run_dir", ""))):
+            if (path / "recording.rrd").exists():
+                out[name] = path / "recording.rrd"
+                break
+    return out
 
 
 #: The panels' origins, for tests: every metric's panel of a comparison.

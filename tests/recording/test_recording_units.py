@@ -156,3 +156,57 @@ def test_the_screenshot_script_skips_where_no_display_can_start(tmp_path):
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("screenshot_recording: skipped: no $DISPLAY and no Xvfb")
     assert not (tmp_path / "img").exists()
+
+
+def _tiny_recording(path, k_offset: float) -> None:
+    """A small recording as RunRecorder writes one: a series, an image's marks, events."""
+    from lapservo.recording import RunRecorder
+
+    rec = RunRecorder(path, path.stem, flush_every_s=0.5)
+    F = np.array([[0, 1, 2]], np.uint32)
+    rec.log_static(F, np.zeros(3), np.zeros((3, 3)), 64, 48, 50.0)
+    rec.log_series_names({"twist_mm_s": ["vx", "vy", "vz"]})
+    rec.log_constants("plots/rcm_error_mm/health_bound", 1.0, 20, DT, "bound")
+    uv = np.arange(10.0).reshape(5, 2)
+    for k in range(20):
+        rec.log_frame(k, k * DT, None, np.eye(4), None, uv, np.ones(5, bool), uv + 1, uv, None,
+                      None, {"rcm_error_mm": k + k_offset, "twist_mm_s": [k, 0.0, -k]})
+        rec.log_events([("INFO", f"frame {k}")] if k == 7 else [])
+    rec.close()
+
+
+def test_merge_recordings_overlays_every_run_under_its_name(tmp_path):
+    import csv
+
+    from lapservo.recording_compare import merge_recordings, sweep_recordings
+    from lapservo.recording_read import read_component, read_rows, read_static
+
+    for i, name in enumerate(("r0", "r1")):
+        (tmp_path / "runs" / name).mkdir(parents=True)
+        _tiny_recording(tmp_path / "runs" / name / "recording.rrd", 100.0 * i)
+    with open(tmp_path / "results.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, ["scene", "controller", "seed", "variant", "run_id", "run_dir"])
+        w.writeheader()
+        w.writerow(dict(scene="s", controller="thesis", seed=3, variant="none", run_id="r0",
+                        run_dir="elsewhere/r0"))
+        w.writerow(dict(scene="s", controller="stacked", seed=3, variant="none", run_id="r1",
+                        run_dir="elsewhere/r1"))
+        w.writerow(dict(scene="s", controller="thesis", seed=4, variant="none", run_id="rX",
+                        run_dir="x"))
+    runs = sweep_recordings(tmp_path, seed=3)
+    assert runs == {"thesis": tmp_path / "runs/r0/recording.rrd",
+                    "stacked": tmp_path / "runs/r1/recording.rrd"}
+    out = tmp_path / "cmp.rrd"
+    copied = merge_recordings(runs, out, image_size=(64, 48))
+    assert set(copied) == {"thesis", "stacked"} and not list(tmp_path.glob(".cmp.rrd.tmp-*"))
+    rows = read_rows(out)
+    for name, off in (("thesis", 0.0), ("stacked", 100.0)):
+        vals = [np.ravel(v)[0] for _f, v in read_component(out, f"/plots/rcm_error_mm/{name}",
+                                                            "Scalars:scalars")]
+        assert vals == [k + off for k in range(20)]
+        assert read_static(out, f"/plots/rcm_error_mm/{name}", "SeriesLines:names")[-1] == [name]
+        assert read_static(out, f"/plots/twist_mm_s/{name}", "SeriesLines:names")[-1] == [
+            f"{name} vx", f"{name} vy", f"{name} vz"]
+        assert rows[f"/scope/{name}/tracked"] == 20 and rows[f"/events/{name}"] == 1
+    assert rows["/plots/rcm_error_mm/health_bound"] == 2  # once, from the first run
+    assert "/plots/rcm_error_mm/health_bound/stacked" not in rows
