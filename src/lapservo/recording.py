@@ -44,7 +44,13 @@ from lapservo.recording_static import (  # noqa: F401
     log_arm_meshes,
     log_static_scene,
 )
-from lapservo.recording_style import ROI_VERTEX, TRACKED_INVALID, TRACKED_VALID, weight_colors
+from lapservo.recording_style import (
+    ROI_VERTEX,
+    TRACKED_INVALID,
+    TRACKED_VALID,
+    error_colors,
+    weight_colors,
+)
 
 #: The camera path (a strip of every camera position so far) is logged every this many frames
 #: and at the end: each row holds the whole path, so that one per frame grew as n^2 (530 kB of
@@ -308,13 +314,13 @@ class RunRecorder:
 
     def log_estimate(self, V_world: np.ndarray, err_mm: np.ndarray, max_mm: float = 10.0
                      ) -> None:
-        """The estimated surface (M, 3) (world, m) coloured by its per-vertex error (mm; green
-        0, yellow ``max_mm`` / 2, red ``max_mm`` and above), at this frame's time, one chunk."""
-        u = np.clip(np.nan_to_num(np.asarray(err_mm, float), nan=max_mm) / max_mm, 0.0, 1.0)
-        rgb = np.stack([np.minimum(2 * u, 1), np.minimum(2 * (1 - u), 1), 0.2 * (1 - u)], 1)
-        self.rec.log("world/estimate", rr.Mesh3D.from_fields(
-            vertex_positions=np.asarray(V_world, np.float32),
-            vertex_colors=(255 * rgb).astype(np.uint8)))
+        """The estimated surface's vertices (M, 3) (world, m) as points coloured by their error
+        (mm, :func:`lapservo.recording_style.error_colors`: white 0, blue ``max_mm`` / 2, red
+        ``max_mm`` and above), at this frame's time, one chunk. Points, not a mesh: on the true
+        liver a mesh of the estimate z-fights with it where the estimate is good; the dots stay
+        readable, and float off where it is not."""
+        self.rec.log("world/estimate", rr.Points3D.from_fields(
+            positions=np.asarray(V_world, np.float32), colors=error_colors(err_mm, max_mm)))
 
     def log_events(self, events: list[tuple[str, str]], at: tuple[int, float] | None = None
                    ) -> None:

@@ -141,6 +141,7 @@ def log_static_scene(
     r.log(f"{img}/roi_error", rr.Arrows2D.from_fields(class_ids=[ERROR_ARROW], radii=0.6,
                                                       draw_order=45.0), static=True)
     if with_estimate:
+        r.log("world/estimate", rr.Points3D.from_fields(radii=0.0011), static=True)
         r.log(f"{img}/estimate_roi", rr.Points2D.from_fields(class_ids=[ESTIMATE_ROI], radii=1.0,
                                                              draw_order=38.0), static=True)
     r.log("world/liver/points", rr.Points3D.from_fields(radii=0.0013), static=True)

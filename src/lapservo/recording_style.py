@@ -48,3 +48,21 @@ def weight_colors(w: np.ndarray) -> np.ndarray:
     top = float(np.partition(w, k)[k]) if w.size and w.max() > 0 else 1.0  # ~95th percentile
     u = np.clip(w / max(top, 1e-12), 0.0, 1.0)
     return np.stack([255 * u, 200 * u + 40, 255 * (1 - u)], axis=1).astype(np.uint8)
+
+
+#: The error colour map's stops: 0, ``max_mm`` / 2, ``max_mm``: white, blue, red (no green or
+#: orange: the tracked and the ROI vertices are); its green channel falls all the way.
+ERROR_STOPS = np.array([[235, 235, 245], [40, 90, 255], [230, 30, 30]], float)
+
+
+def error_colors(err_mm: np.ndarray, max_mm: float = 10.0) -> np.ndarray:
+    """(M,) errors (mm; NaN: as large as ``max_mm``) -> (M, 3) uint8 colours: white at 0, blue
+    at ``max_mm`` / 2, red at ``max_mm`` and above, linear between."""
+    u = np.clip(np.nan_to_num(np.asarray(err_mm, float), nan=max_mm) / max_mm, 0.0, 1.0)
+    u = u.reshape(-1, 1)
+    lo = u < 0.5
+    a = np.where(lo, 2 * u, 2 * u - 1)
+    rgb = np.where(lo, (1 - a) * ERROR_STOPS[0] + a * ERROR_STOPS[1],
+                   (1 - a) * ERROR_STOPS[1] + a * ERROR_STOPS[2])
+    return np.round(rgb).astype(np.uint8)
+

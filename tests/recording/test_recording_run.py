@@ -121,16 +121,26 @@ def test_the_estimate_is_drawn_beside_the_truth_with_its_error(tmp_path):
     path = tmp_path / "r" / "recording.rrd"
     m = json.loads((tmp_path / "r" / "metrics.json").read_text())
     _verify(path)
-    pos = read_component(path, "/world/estimate", "Mesh3D:vertex_positions")
-    col = read_component(path, "/world/estimate", "Mesh3D:vertex_colors")
+    pos = read_component(path, "/world/estimate", "Points3D:positions")
+    col = read_component(path, "/world/estimate", "Points3D:colors")
     n = m["frames"]
     assert [f for f, _ in pos] == list(range(0, n, 10)) == [f for f, _ in col]  # mesh_every
     V = np.array(pos[-1][1], float).reshape(-1, 3)
-    assert np.isfinite(V).all() and len(V) == len(col[-1][1])
-    # the colours grade the error: red rises with it (green 0 mm .. red 10 mm and above)
-    rgba = np.array(col[-1][1], np.uint64)
-    red = (rgba >> 24) & 0xFF
-    assert red.min() < red.max()
+    assert np.isfinite(V).all() and len(V) == len(col[-1][1]) > 1000  # every surface vertex
+    # the colours grade each vertex's error (white 0 mm, blue 5 mm, red 10 mm): the green
+    # channel falls from 235 to 90 to 30; read back, they give metrics.json's RMS error
+    err_rms = np.asarray(m["series"]["estimate_error_mm"])
+    for f, c in col:
+        green = ((np.array(c, np.uint64) >> 16) & 0xFF).astype(float)
+        below = green > 30  # not saturated (10 mm and more)
+        g = green[below]
+        err = np.where(g >= 90, 5.0 * (235 - g) / 145, 5.0 + 5.0 * (90 - g) / 60)
+        if below.all():
+            np.testing.assert_allclose(np.sqrt(np.mean(err**2)), err_rms[f], rtol=0.03,
+                                       atol=0.02)
+        else:  # the saturated ones are larger
+            assert np.sqrt(np.mean(err**2)) <= err_rms[f] + 0.02
+    assert green.min() < green.max()  # the last: errors differ over the surface
     est_uv = read_component(path, "/world/camera/image/estimate_roi", "Points2D:positions")
     assert len(est_uv) == len(range(0, n, 3)) and max(len(v) for _f, v in est_uv) > 20
     err = [np.ravel(v)[0] for _f, v in read_component(path, "/plots/estimate_error_mm/all",

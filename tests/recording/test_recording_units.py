@@ -210,3 +210,13 @@ def test_merge_recordings_overlays_every_run_under_its_name(tmp_path):
         assert rows[f"/scope/{name}/tracked"] == 20 and rows[f"/events/{name}"] == 1
     assert rows["/plots/rcm_error_mm/health_bound"] == 2  # once, from the first run
     assert "/plots/rcm_error_mm/health_bound/stacked" not in rows
+
+
+def test_error_colours_run_white_blue_red():
+    from lapservo.recording_style import error_colors
+
+    c = error_colors(np.array([0.0, 2.5, 5.0, 7.5, 10.0, 30.0, np.nan]))
+    assert c[0].tolist() == [235, 235, 245] and c[2].tolist() == [40, 90, 255]
+    assert c[4].tolist() == c[5].tolist() == c[6].tolist() == [230, 30, 30]
+    assert c[1, 1] == round((235 + 90) / 2) and c[3, 1] == round((90 + 30) / 2)
+    assert np.all(np.diff(error_colors(np.linspace(0, 10, 50))[:, 1].astype(int)) <= 0)
