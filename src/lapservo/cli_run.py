@@ -256,7 +256,7 @@ def compare_recording(out: Path, subs: list[str], cfg) -> Path | None:
     path = out / "comparison.rrd"
     try:
         merge_recordings(runs, path, f"{cfg.name}-compare", (cfg.render.width, cfg.render.height))
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, RuntimeError) as e:  # a full disk, a recording Rerun refuses
         print(f"lapservo: comparison.rrd could not be written ({e})", file=sys.stderr)
         return None
     return path

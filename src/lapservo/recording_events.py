@@ -16,7 +16,11 @@ INFO, WARN = "INFO", "WARN"
 
 
 def _finite(x: Any) -> bool:
-    return x is not None and isinstance(x, (int, float)) and math.isfinite(x)
+    """A finite number (Python's or numpy's, any width)."""
+    try:
+        return x is not None and math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False
 
 
 class EventLog:
