@@ -141,6 +141,11 @@ def test_the_cli_refuses_identical_seeds_with_one_line(tmp_path, capsys):
         assert main(["sweep", "randomized", *bad, "--out", str(out)]) == 2
         err = capsys.readouterr().err
         assert err.startswith("lapservo: error: sweep: ") and says in err and err.count("\n") == 1
+    for bad, says in ((["--compare-seed", "1"], "--compare-seed needs --record"),
+                      (["--record", "--compare-seed", "7"], "--compare-seed 7: not one of")):
+        assert main(["sweep", "randomized", "--seeds", "0-2", *bad, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert says in err and err.count("\n") == 1 and not out.exists()
 
 
 def test_specs_seeds_variants_and_hashes():
@@ -359,17 +364,27 @@ def _workers_of(ray_instance) -> int:
 def test_an_allowed_degenerate_sweep_runs_on_its_own_ray_and_claims_nothing(other_ray, tmp_path):
     """--allow-identical-seeds: the degenerate sweep of the issue runs (without --address, on a
     private Ray while another instance is announced) and its report shows no interval and no
-    significance for the identical seeds."""
+    significance for the identical seeds. With --record --compare-seed, the seed's runs are
+    merged into one recording holding each controller's series under its name."""
+    from lapservo.recording_read import read_rows
+
     before = _workers_of(other_ray)
     p = _cli("sweep", "breathing", "--controllers", "thesis,stacked", "--seeds", "0-2",
              "--seconds", "0.3", "--set", "tracker.kind='truth'", "--workers", "1",
-             "--allow-identical-seeds", "--out", "s", cwd=tmp_path)
+             "--allow-identical-seeds", "--record", "--compare-seed", "1", "--out", "s",
+             cwd=tmp_path)
     out, err = p.communicate(timeout=600)
     assert p.returncode == 0, err[-3000:]
     md = (tmp_path / "s" / "summary.md").read_text().split("## breathing")[1]  # the tables
     assert "all equal: no spread" in md and "**" not in md
     assert not INTERVAL.search(md)  # no interval anywhere: every seed is the same run
     assert _workers_of(other_ray) == before  # it never joined the running instance
+    merged = tmp_path / "s" / "comparison_seed_1.rrd"
+    assert merged.name in out
+    rows = read_rows(merged)
+    for name in ("thesis", "stacked"):  # each run's series and scope image under its name
+        assert rows.get(f"/plots/view_error_px/{name}", 0) >= 9, sorted(rows)[:30]
+        assert rows.get(f"/scope/{name}", 0) >= 9
 
 
 @pytest.mark.slow

@@ -161,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray)")
     p.add_argument("--workers", type=int, default=None,
                    help="parallel runs on the local Ray (default: the machine's cores)")
+    p.add_argument("--compare-seed", type=int, default=None, metavar="SEED",
+                   help="with --record: also write OUT/comparison_seed_SEED.rrd, that seed's "
+                   "runs in one recording (as lapservo compare)")
     p.add_argument("--allow-identical-seeds", action="store_true",
                    help="run seeds that all draw the same scenario (refused by default: a "
                    "scene without [randomize] repeats one run, and intervals over it mean nothing)")
@@ -215,6 +218,7 @@ def cmd_sweep(ns) -> int:
         except ConfigError as e:  # a lapservo family (InputError)
             raise BadInput(f"sweep: {e}") from None
     runs = expand(spec)
+    _check_compare_seed(ns.compare_seed, spec, runs)
     if not (ns.allow_identical_seeds or spec.allow_identical_seeds):
         check_seeds_differ(runs)  # ConfigError: exit 2, one line
     rows = []
@@ -229,7 +233,37 @@ def cmd_sweep(ns) -> int:
     write_reports(rows, spec.controllers, ns.out)
     failed = sum(r.get("status") == "failed" for r in rows)
     print(f"wrote {ns.out}/results.csv, summary.md, summary.png ({len(rows)} runs, {failed} failed)")
+    if ns.compare_seed is not None:
+        _sweep_comparison(ns.out, ns.compare_seed, runs[0].config)
     return 1 if failed else 0
+
+
+def _check_compare_seed(seed: int | None, spec: SweepSpec, runs) -> None:
+    if seed is None:
+        return
+    if not spec.record:
+        raise BadInput("--compare-seed needs --record (record = true in a spec): it merges the "
+                       "runs' recordings")
+    if seed not in {r.seed for r in runs}:
+        raise BadInput(f"--compare-seed {seed}: not one of the sweep's seeds ({spec.seeds})")
+
+
+def _sweep_comparison(out: Path, seed: int, cfg: dict) -> None:
+    """OUT/comparison_seed_SEED.rrd: the seed's runs in one recording (said when none exist)."""
+    from lapservo.recording_compare import merge_recordings, sweep_recordings  # Rerun
+
+    runs = sweep_recordings(out, seed)
+    if not runs:
+        print(f"lapservo: no recording of seed {seed} to merge", file=sys.stderr)
+        return
+    path = out / f"comparison_seed_{seed}.rrd"
+    size = (cfg["render"]["width"], cfg["render"]["height"])
+    try:
+        merge_recordings(runs, path, f"sweep-seed-{seed}", size)
+    except (OSError, ValueError, RuntimeError) as e:  # a full disk, a recording Rerun refuses
+        print(f"lapservo: {path.name} could not be written ({e})", file=sys.stderr)
+        return
+    print(f"wrote {path} ({len(runs)} runs of seed {seed} overlaid, each scope image in a tab)")
 
 
 def _is_spec(path: str) -> bool:
