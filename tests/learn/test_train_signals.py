@@ -35,8 +35,10 @@ def _check_kept(out: Path, at: int) -> None:
     from stable_baselines3 import PPO
 
     model = PPO.load(str(ckpt), device="cpu")
-    N = 120
-    action, _ = model.predict(np.zeros(6 * N, np.float32), deterministic=True)
+    # the flattened default state: 120 tracked vertices x (uv, uv_ref, valid, tracked) and the
+    # scope's 9 (trocar 4, trocar_rate 4, plan_time 1)
+    assert model.observation_space.shape == (6 * 120 + 9,)
+    action, _ = model.predict(np.zeros(6 * 120 + 9, np.float32), deterministic=True)
     assert action.shape == (4,) and np.all(np.isfinite(action))
     rows = list(csv.DictReader((out / "train_log.csv").open()))
     assert int(rows[-1]["env_steps"]) == at  # the partial rollout's episodes are logged
