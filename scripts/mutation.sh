@@ -4,6 +4,10 @@
 #   scripts/mutation.sh                      # every module below, smallest first
 #   scripts/mutation.sh sweep/stats.py features/points.py    # some of them
 #   scripts/mutation.sh --report             # only print the scores of what was run so far
+#   scripts/mutation.sh --all features/points.py   # re-test every mutant, killed ones too
+#
+# Without --all a run tests only the mutants not killed yet (unchecked ones and survivors), so
+# after adding a test, running the script again re-tests just the survivors.
 #
 # mutmut copies src/lapservo into mutants/ (git-ignored), mutates the files of
 # [tool.mutmut] only_mutate (pyproject.toml), runs the selected fast-tier tests (-m "not slow")
@@ -41,7 +45,11 @@ ALL=(control/config.py loop/frame_metrics.py features/points.py features/_checks
      features/moments.py control/weighted_ls.py)
 
 report_only=0
-if [ "${1:-}" = "--report" ]; then report_only=1; shift; fi
+retest=0
+case "${1:-}" in
+  --report) report_only=1; shift ;;
+  --all) retest=1; shift ;;
+esac
 mods=("$@")
 [ ${#mods[@]} -gt 0 ] || mods=("${ALL[@]}")
 
@@ -59,10 +67,20 @@ done
 
 if [ $report_only = 0 ]; then
   mkdir -p mutants
-  # The spinner redraws with \r: keep only the final lines in the log.
-  "$MUTMUT" run --max-children "${MUTMUT_CHILDREN:-1}" "${globs[@]}" 2>&1 \
-    | tr '\r' '\n' | grep -v -E '^[⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏]' > mutants/mutation.log || {
-      tail -40 mutants/mutation.log; exit 1; }
+  names=("${globs[@]}")
+  if [ "$retest" = 0 ] && [ -f mutants/mutmut-stats.json ]; then
+    # Only what is not killed yet: the unchecked mutants and the survivors (new tests may kill
+    # them now). A run that was stopped goes on where it stopped.
+    mapfile -t names < <("$MUTMUT" results --all true 2>/dev/null \
+      | "$PY" scripts/mutation_report.py --pending "${globs[@]}")
+    [ ${#names[@]} -gt 0 ] || { echo "nothing left to test in: ${mods[*]} (--all re-tests)"; }
+  fi
+  if [ ${#names[@]} -gt 0 ]; then
+    # The spinner redraws with \r: keep only the final lines in the log.
+    "$MUTMUT" run --max-children "${MUTMUT_CHILDREN:-1}" "${names[@]}" 2>&1 \
+      | tr '\r' '\n' | grep -v -E '^[⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏]' > mutants/mutation.log || {
+        tail -40 mutants/mutation.log; exit 1; }
+  fi
 fi
 
 "$MUTMUT" results --all true 2>/dev/null | "$PY" scripts/mutation_report.py "${globs[@]}"

@@ -1,8 +1,9 @@
 """Scores of a mutmut run per module and in total, and the surviving mutants.
 
 Reads ``mutmut results --all true`` on stdin (lines ``    NAME: STATUS``); the arguments are
-the mutant-name globs of the modules to report (``lapservo.features.points.*``). Used by
-scripts/mutation.sh. Score = (killed + timeout) / checked; "not checked" mutants are left out
+the mutant-name globs of the modules to report (``lapservo.features.points.*``); with
+``--pending`` first, it prints instead the names of those not killed yet (unchecked or surviving),
+one a line. Used by scripts/mutation.sh. Score = (killed + timeout) / checked; "not checked" mutants are left out
 and counted.
 """
 
@@ -25,16 +26,23 @@ def module_of(name: str) -> str:
 
 
 def main(argv: list[str]) -> int:
-    globs = argv or ["*"]
+    pending = bool(argv) and argv[0] == "--pending"
+    globs = (argv[1:] if pending else argv) or ["*"]
     counts: dict[str, Counter] = defaultdict(Counter)
     survivors: list[str] = []
     for line in sys.stdin:
         name, _, status = line.strip().rpartition(": ")
         if not name or not any(fnmatch.fnmatch(name, g) for g in globs):
             continue
+        if pending:
+            if status not in DETECTED:
+                print(name)
+            continue
         counts[module_of(name)][status] += 1
         if status not in DETECTED and status != "not checked":
             survivors.append(f"{name}: {status}")
+    if pending:
+        return 0
     total = Counter()
     print(f"{'module':34s} {'checked':>7s} {'killed':>6s} {'timeout':>7s} {'survived':>8s} "
           f"{'no tests':>8s} {'unchecked':>9s} {'score':>6s}")

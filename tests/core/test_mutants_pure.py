@@ -188,3 +188,45 @@ def test_a_plane_through_a_vertex_ray_is_refused_and_the_message_lists_the_first
     many = np.column_stack([np.arange(1.0, 13.0), np.zeros(12)])
     with pytest.raises(ValueError, match=re.escape("at vertex [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]")):
         check_plane_in_front(np.array([-1.0, 0.0, 0.0]), many)
+
+
+def test_the_fusions_refuse_bad_shapes_and_values_with_a_message_naming_them():
+    L = np.zeros((2, 2, 6))
+    e = np.zeros((2, 2))
+    cases = [
+        ((np.zeros(2), L), "need errors (P, k) and Ls (P, k, 6); got (2,) and (2, 2, 6)"),
+        ((e, np.zeros((2, 2))), "need errors (P, k) and Ls (P, k, 6); got (2, 2) and (2, 2)"),
+        ((e, np.zeros((2, 3, 6))), "got (2, 2) and (2, 3, 6)"),
+        ((e, np.zeros((2, 2, 5))), "got (2, 2) and (2, 2, 5)"),
+        ((np.full((2, 2), np.nan), L), "errors must be finite (no NaN or inf)"),
+        ((e, np.full((2, 2, 6), np.inf)), "Ls (interaction matrices) must be finite (no NaN or inf)"),
+    ]
+    for args, msg in cases:
+        with pytest.raises(ValueError, match=re.escape(msg)):
+            fuse_stacked(*args, 1.0)
+    with pytest.raises(ValueError, match=re.escape("weights must have shape (2,), got (3,)")):
+        fuse_stacked(np.zeros((2, 3)), np.zeros((2, 3, 6)), 1.0, weights=[1.0, 1.0, 1.0])
+    for w in ([1.0, -1.0], [1.0, np.nan]):
+        with pytest.raises(ValueError, match=re.escape("weights must be finite and >= 0")):
+            fuse_stacked(e, L, 1.0, weights=w)
+    r = fuse_stacked(e, L, 1.0, weights=[[1.0], [2.0]])  # a column of weights is flattened
+    assert r.weights.tolist() == [1.0, 2.0]
+
+
+def test_intervals_of_0_1_2_and_3_values():
+    none = mean_interval([])
+    assert math.isnan(none.mean) and math.isnan(none.std) and none.n == 0 and none.reason == "n=0"
+    assert none.fmt() == "nan (n=0)"
+    one = mean_interval([4.0])
+    assert one.n == 1 and one.mean == 4.0 and math.isnan(one.std) and one.lo is None
+    assert one.fmt() == "4.00 (n=1, no interval below 3)"
+    two = mean_interval([1.0, 3.0])
+    assert two.std == pytest.approx(math.sqrt(2.0)) and two.lo is None
+    three = mean_interval([1.0, 2.0, 6.0])
+    s = float(np.std([1.0, 2.0, 6.0], ddof=1))
+    h = 4.303 * s / math.sqrt(3)
+    assert three.std == pytest.approx(s) and three.n == 3 and three.reason == ""
+    assert (three.lo, three.hi) == pytest.approx((3.0 - h, 3.0 + h))
+    assert three.fmt(1) == f"3.0 [{3.0 - h:.1f}, {3.0 + h:.1f}]"
+    same = mean_interval([2.0, 2.0, 2.0, float("inf")])
+    assert same.n == 3 and same.std == 0.0 and same.lo is None
