@@ -230,3 +230,24 @@ def test_intervals_of_0_1_2_and_3_values():
     assert three.fmt(1) == f"3.0 [{3.0 - h:.1f}, {3.0 + h:.1f}]"
     same = mean_interval([2.0, 2.0, 2.0, float("inf")])
     assert same.n == 3 and same.std == 0.0 and same.lo is None
+
+
+def test_depths_are_flattened_and_bad_ones_listed():
+    from lapservo.features._checks import as_depths
+
+    assert as_depths(np.array([[0.1], [0.2]]), 2).tolist() == [0.1, 0.2]  # a column is flattened
+    with pytest.raises(ValueError, match=re.escape("Z must have shape (3,), got (2, 1)")):
+        as_depths(np.array([[0.1], [0.2]]), 3)
+    Z = -np.arange(1.0, 13.0)
+    with pytest.raises(ValueError, match=re.escape(
+            "bad at indices [0, 1, 2, 3, 4, 5, 6, 7, 8, 9], values [-1.0, -2.0, -3.0]")):
+        as_depths(Z, 12)
+
+
+def test_combined_weights_flatten_a_column_and_refuse_non_finite_ones():
+    from lapservo.control.weights import combine_weights
+
+    w = combine_weights(np.array([[1.0], [2.0]]), 0.5, roi=[[2.0], [1.0]], visible=[[True], [False]])
+    assert w.tolist() == [3.0, 0.0]
+    with pytest.raises(ValueError, match=re.escape("w_deform must be finite (no NaN or inf)")):
+        combine_weights([np.nan], 0.1)
