@@ -175,3 +175,27 @@ def test_status_and_exit_code_of_every_outcome():
     assert exit_code("ok") == 0 and exit_code("degraded") == 3 and exit_code("failed") == 1
     assert exit_code("interrupted", 15) == 143 and exit_code("interrupted") == 130
     assert exit_code("interrupted", None) == 130 and exit_code("anything else") == 1
+
+
+def test_bounds_below_one_and_missing_series():
+    """Bounds set below 1 (mm, s) judge the values themselves, not a floor of 1; a missing series
+    counts as nothing broken even at a zero bound."""
+    tight = HealthSection(max_rcm_error_mm=0.5, max_pose_deviation_mm=0.5, max_view_lost_s=0.0,
+                          max_feedback_rms_mm_s=0.5, max_feedback_rms_deg_s=0.5)
+    s = _healthy(rcm_error_mm=[0.2] * 20, pose_deviation_mm=[0.3] * 20)
+    assert assess(s, DT, tight) == []
+    assert assess({"t_s": [0.0, 0.1]}, DT, tight) == []
+
+
+def test_the_roi_error_bound_is_the_95th_percentile_exactly():
+    roi = [10.0] * 95 + [100.0] * 5  # p95 = 14.5, p96 = 100
+    assert assess(_healthy(100, roi_view_error_px=roi), DT, H) == []
+    assert assess(_healthy(roi_view_error_px=[40.0] * 20), DT, H) == []  # at the bound
+    w = _one(_healthy(100, roi_view_error_px=[2.0 * k for k in range(100)]))
+    assert w == "ROI view error p95 188.1 px > health.max_roi_view_error_px = 40.0 px"
+
+
+def test_an_angular_component_is_judged_only_against_the_angular_bound():
+    w = assess(_healthy(fb_wx_deg_s=[15.0] * 20), DT, H)
+    assert w == ["oscillation or a gain too high: the feedback twist's wx has RMS 15.0 deg/s > "
+                 "health.max_feedback_rms_deg_s = 6.0 deg/s"]

@@ -1,0 +1,42 @@
+"""IBVS diagnostics and rank rules (lapservo.control.ibvs) that the mutants surviving
+scripts/mutation.sh showed no test pinned (docs/reliability.md, "Mutation testing")."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from lapservo.control.ibvs import ibvs_step, matrix_rank
+
+
+def _diag(*s: float) -> np.ndarray:
+    L = np.zeros((len(s), 6))
+    L[np.arange(len(s)), np.arange(len(s))] = s
+    return L
+
+
+def test_the_condition_number_is_s_max_over_the_smallest_kept_singular_value():
+    r = ibvs_step(np.ones(3), _diag(4.0, 2.0, 1.0), 1.0)
+    assert r.rank == 3 and r.cond == pytest.approx(4.0)
+    r = ibvs_step(np.ones(3), _diag(4.0, 2.0, 1e-9), 1.0)  # the last one dropped
+    assert r.rank == 2 and r.cond == pytest.approx(2.0)
+
+
+def test_a_zero_matrix_has_rank_0_an_infinite_condition_and_no_twist():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = ibvs_step(np.ones(2), np.zeros((2, 6)), 1.0)
+    assert r.rank == 0 and math.isinf(r.cond) and not r.twist.any()
+
+
+def test_the_rank_tolerance_is_passed_on_to_the_rank_the_solve_and_the_diagnostics():
+    L = _diag(1.0, 1e-4)
+    e = np.array([0.0, 1e-4])
+    assert matrix_rank(L) == 2 and matrix_rank(L, rtol=1e-3) == 1
+    loose = ibvs_step(e, L, 1.0)
+    assert loose.rank == 2 and loose.twist[1] == pytest.approx(-1.0)
+    strict = ibvs_step(e, L, 1.0, rtol=1e-3)
+    assert strict.rank == 1 and strict.twist[1] == 0.0 and strict.cond == pytest.approx(1.0)

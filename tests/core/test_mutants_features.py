@@ -1,0 +1,61 @@
+"""Line features and their checks (lapservo.features.lines) that the mutants surviving
+scripts/mutation.sh showed no test pinned (docs/reliability.md, "Mutation testing")."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from lapservo.features.lines import line_error, line_interaction_matrix, plane_through_points
+
+
+def test_planes_with_one_or_two_zero_normal_components_are_planes():
+    for plane in ((0.0, 1.0, 0.0, 1.0), (1.0, 0.0, 0.0, 1.0), (0.0, 0.0, 1.0, -0.2)):
+        assert np.isfinite(line_interaction_matrix(0.1, 0.3, plane)).all()
+    with pytest.raises(ValueError, match=re.escape(
+            "plane (A, B, C, D) has a zero normal (A, B, C) = 0: not a plane")):
+        line_interaction_matrix(0.1, 0.3, (0.0, 0.0, 0.0, 1.0))
+
+
+def test_the_plane_may_pass_as_close_as_1e_12_to_the_optical_centre():
+    assert np.isfinite(line_interaction_matrix(0.1, 0.3, (0.0, 0.0, 1.0, 1e-12))).all()
+    with pytest.raises(ValueError, match=re.escape(
+            "plane (A, B, C, D) passes through the optical centre (D = 0): choose another plane "
+            "containing the line (allowed: |D| >= 1e-12)")):
+        line_interaction_matrix(0.1, 0.3, (0.0, 0.0, 1.0, 9e-13))
+
+
+def test_line_errors_wrap_every_theta_of_several_lines_and_name_a_bad_desired_one():
+    s = np.array([0.1, 3.0, 0.2, -3.0, 0.3, 0.5])
+    s_star = np.array([0.0, -3.0, 0.0, 3.0, 0.0, 0.4])
+    np.testing.assert_allclose(line_error(s, s_star),
+                               [0.1, 6.0 - 2 * np.pi, 0.2, 2 * np.pi - 6.0, 0.3, 0.1], atol=1e-12)
+    with pytest.raises(ValueError, match=re.escape(
+            "s_star (desired line features) must be finite (no NaN or inf)")):
+        line_error(s, s_star * np.nan)
+
+
+def test_plane_through_points_refuses_too_few_or_flat_input_by_its_shape():
+    for P in (np.zeros((3, 2)), np.zeros((2, 3)), np.zeros(9)):
+        with pytest.raises(ValueError, match=re.escape(
+                f"P: need (N>=3, 3) points for a plane, got {P.shape}")):
+            plane_through_points(P)
+    with pytest.raises(ValueError, match="^points are collinear: no unique plane$"):
+        plane_through_points([[0.0, 0, 0], [1, 1, 1], [2, 2, 2]])
+
+
+def test_the_collinearity_test_is_relative_to_the_spread_of_the_points():
+    """Points 100 m apart, 1e-11 m off their line: collinear at that scale. Points 0.1 m apart,
+    1.5e-12 m off: a plane (the tolerance is 1e-12 m below a spread of 1 m)."""
+    far = np.array([[0.0, 0, 1], [100.0, 0, 1], [50.0, 1e-11, 1]])
+    with pytest.raises(ValueError, match="collinear"):
+        plane_through_points(far)
+    c = np.array([[0.0, 0, 1], [0.1, 0, 1], [0.05, 0, 1]])
+    d = 1.5e-12 / np.linalg.svd(np.array([[0, 0], [0, 0], [0, 1.0]]) - [0, 1 / 3])[1][0]
+    near = c + np.array([[0, 0, 0], [0, 0, 0], [0, d, 0]])
+    s1 = np.linalg.svd(near - near.mean(0), compute_uv=False)[1]
+    assert 1e-12 < s1 < 2e-12
+    n = plane_through_points(near)
+    assert abs(abs(n[2]) - 1.0) < 1e-6  # the plane z = 1
