@@ -40,3 +40,20 @@ def test_the_rank_tolerance_is_passed_on_to_the_rank_the_solve_and_the_diagnosti
     assert loose.rank == 2 and loose.twist[1] == pytest.approx(-1.0)
     strict = ibvs_step(e, L, 1.0, rtol=1e-3)
     assert strict.rank == 1 and strict.twist[1] == 0.0 and strict.cond == pytest.approx(1.0)
+
+
+def test_ibvs_flattens_a_column_error_and_names_non_finite_input():
+    import re
+
+    from lapservo.control.ibvs import ibvs_twist
+
+    L = _diag(1.0, 2.0)
+    np.testing.assert_allclose(ibvs_twist(np.array([[1.0], [2.0]]), L, 1.0)[:2], [-1.0, -1.0])
+    with pytest.raises(ValueError, match=re.escape("error must be finite (no NaN or inf)")):
+        ibvs_twist([np.nan, 0.0], L, 1.0)
+    with pytest.raises(ValueError, match=re.escape(
+            "L (interaction matrix) must be finite (no NaN or inf)")):
+        ibvs_twist([0.0, 0.0], np.where(L > 0, np.inf, 0.0), 1.0)
+    with pytest.raises(ValueError, match=re.escape("L must have shape (3, 6) to match the error, "
+                                                   "got (2, 6)")):
+        ibvs_twist([0.0, 0.0, 0.0], L, 1.0)

@@ -59,3 +59,35 @@ def test_the_collinearity_test_is_relative_to_the_spread_of_the_points():
     assert 1e-12 < s1 < 2e-12
     n = plane_through_points(near)
     assert abs(abs(n[2]) - 1.0) < 1e-6  # the plane z = 1
+
+
+def test_line_points_are_3_vectors_in_front_of_the_camera_named_in_the_refusal():
+    from lapservo.features.lines import line_features
+
+    X1, X2 = np.array([0.1, 0.0, 0.5]), np.array([0.0, 0.1, 0.6])
+    ref = line_features(X1, X2)
+    assert line_features(X1[None, :], X2[:, None]) == ref  # a row or a column is a 3-vector
+    with pytest.raises(ValueError, match=re.escape("X2 (line point) must have shape (3,), got (2,)")):
+        line_features(X1, X2[:2])
+    with pytest.raises(ValueError, match=re.escape("X1 (line point) must have shape (3,), got (4,)")):
+        line_features(np.zeros(4), X2)
+    for a, b, zs in ((X1 * [1, 1, 0], X2, "0.0, 0.6"), (X1, X2 * [1, 1, 0], "0.5, 0.0")):
+        with pytest.raises(ValueError, match=re.escape(
+                f"line points must be in front of the camera (Z > 0), got Z = {zs}")):
+            line_features(a, b)
+
+
+def test_a_line_through_the_optical_centre_is_degenerate_at_any_scale():
+    """The tolerance on the image normal is relative to |X1| |X2| (above 1 m^2)."""
+    from lapservo.features.lines import line_features
+
+    with pytest.raises(ValueError, match="^degenerate line: both points project to the same "
+                                         "image point$"):
+        line_features([0.1, 0.1, 1.0], [0.2, 0.2, 2.0])
+    far1, far2 = np.array([0.0, 0.0, 100.0]), np.array([1e-13, 0.0, 200.0])
+    with pytest.raises(ValueError, match="degenerate line"):  # |N| = 2e-11 < 1e-12 * 2e4
+        line_features(far1, far2)
+    with pytest.raises(ValueError, match="degenerate line"):  # one point far: the product counts
+        line_features([0.0, 0.0, 0.5], [1e-11, 0.0, 1e3])
+    rho, theta = line_features([0.0, 0.0, 1.0], [1.5e-12, 0.0, 1.0])  # |N| = 1.5e-12 > 1e-12
+    assert np.isfinite([rho, theta]).all()
