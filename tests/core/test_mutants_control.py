@@ -57,3 +57,32 @@ def test_ibvs_flattens_a_column_error_and_names_non_finite_input():
     with pytest.raises(ValueError, match=re.escape("L must have shape (3, 6) to match the error, "
                                                    "got (2, 6)")):
         ibvs_twist([0.0, 0.0, 0.0], L, 1.0)
+
+
+def test_gain_0_and_rtol_0_are_allowed_and_rtol_outside_0_1_refused():
+    import re
+
+    from lapservo.control.ibvs import check_gain, pinv
+
+    assert check_gain(0) == 0.0 and ibvs_step([1.0], np.ones((1, 6)), 0.0).twist.tolist() == [0.0] * 6
+    L = _diag(1.0, 1e-12)
+    assert pinv(L, 0.0)[1, 1] == pytest.approx(1e12)  # rtol 0: nothing dropped
+    for bad in (1.0, 1.5, -0.1, float("nan")):
+        with pytest.raises(ValueError, match=re.escape(f"rtol must be in [0, 1), got {bad!r}")):
+            pinv(L, bad)
+
+
+def test_select_interaction_gives_float_matrices_and_names_the_missing_one():
+    import re
+
+    from lapservo.control.ibvs import select_interaction
+
+    Lc, Ld = np.ones((2, 6), dtype=int), np.zeros((2, 6), dtype=int)
+    for mode, want in (("current", 1.0), ("desired", 0.0), ("mean", 0.5)):
+        L = select_interaction(Lc, Ld, mode)
+        assert L.dtype == float and (L == want).all(), mode
+    for mode, args, msg in (("current", (None, Ld), "mode 'current' needs L_current"),
+                            ("desired", (Lc, None), "mode 'desired' needs L_desired"),
+                            ("mean", (Lc, None), "mode 'mean' needs both L_current and L_desired")):
+        with pytest.raises(ValueError, match="^" + re.escape(msg) + "$"):
+            select_interaction(*args, mode)
