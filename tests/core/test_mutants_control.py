@@ -49,13 +49,13 @@ def test_ibvs_flattens_a_column_error_and_names_non_finite_input():
 
     L = _diag(1.0, 2.0)
     np.testing.assert_allclose(ibvs_twist(np.array([[1.0], [2.0]]), L, 1.0)[:2], [-1.0, -1.0])
-    with pytest.raises(ValueError, match=re.escape("error must be finite (no NaN or inf)")):
+    with pytest.raises(ValueError, match="^" + re.escape("error must be finite (no NaN or inf)") + "$"):
         ibvs_twist([np.nan, 0.0], L, 1.0)
-    with pytest.raises(ValueError, match=re.escape(
-            "L (interaction matrix) must be finite (no NaN or inf)")):
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "L (interaction matrix) must be finite (no NaN or inf)") + "$"):
         ibvs_twist([0.0, 0.0], np.where(L > 0, np.inf, 0.0), 1.0)
-    with pytest.raises(ValueError, match=re.escape("L must have shape (3, 6) to match the error, "
-                                                   "got (2, 6)")):
+    with pytest.raises(ValueError, match="^" + re.escape("L must have shape (3, 6) to match the error, "
+                                                   "got (2, 6)") + "$"):
         ibvs_twist([0.0, 0.0, 0.0], L, 1.0)
 
 
@@ -68,7 +68,7 @@ def test_gain_0_and_rtol_0_are_allowed_and_rtol_outside_0_1_refused():
     L = _diag(1.0, 1e-12)
     assert pinv(L, 0.0)[1, 1] == pytest.approx(1e12)  # rtol 0: nothing dropped
     for bad in (1.0, 1.5, -0.1, float("nan")):
-        with pytest.raises(ValueError, match=re.escape(f"rtol must be in [0, 1), got {bad!r}")):
+        with pytest.raises(ValueError, match="^" + re.escape(f"rtol must be in [0, 1), got {bad!r}") + "$"):
             pinv(L, bad)
 
 

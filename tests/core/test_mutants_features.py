@@ -14,16 +14,16 @@ from lapservo.features.lines import line_error, line_interaction_matrix, plane_t
 def test_planes_with_one_or_two_zero_normal_components_are_planes():
     for plane in ((0.0, 1.0, 0.0, 1.0), (1.0, 0.0, 0.0, 1.0), (0.0, 0.0, 1.0, -0.2)):
         assert np.isfinite(line_interaction_matrix(0.1, 0.3, plane)).all()
-    with pytest.raises(ValueError, match=re.escape(
-            "plane (A, B, C, D) has a zero normal (A, B, C) = 0: not a plane")):
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "plane (A, B, C, D) has a zero normal (A, B, C) = 0: not a plane") + "$"):
         line_interaction_matrix(0.1, 0.3, (0.0, 0.0, 0.0, 1.0))
 
 
 def test_the_plane_may_pass_as_close_as_1e_12_to_the_optical_centre():
     assert np.isfinite(line_interaction_matrix(0.1, 0.3, (0.0, 0.0, 1.0, 1e-12))).all()
-    with pytest.raises(ValueError, match=re.escape(
+    with pytest.raises(ValueError, match="^" + re.escape(
             "plane (A, B, C, D) passes through the optical centre (D = 0): choose another plane "
-            "containing the line (allowed: |D| >= 1e-12)")):
+            "containing the line (allowed: |D| >= 1e-12)") + "$"):
         line_interaction_matrix(0.1, 0.3, (0.0, 0.0, 1.0, 9e-13))
 
 
@@ -32,15 +32,15 @@ def test_line_errors_wrap_every_theta_of_several_lines_and_name_a_bad_desired_on
     s_star = np.array([0.0, -3.0, 0.0, 3.0, 0.0, 0.4])
     np.testing.assert_allclose(line_error(s, s_star),
                                [0.1, 6.0 - 2 * np.pi, 0.2, 2 * np.pi - 6.0, 0.3, 0.1], atol=1e-12)
-    with pytest.raises(ValueError, match=re.escape(
-            "s_star (desired line features) must be finite (no NaN or inf)")):
+    with pytest.raises(ValueError, match="^" + re.escape(
+            "s_star (desired line features) must be finite (no NaN or inf), got [nan,")):
         line_error(s, s_star * np.nan)
 
 
 def test_plane_through_points_refuses_too_few_or_flat_input_by_its_shape():
     for P in (np.zeros((3, 2)), np.zeros((2, 3)), np.zeros(9)):
-        with pytest.raises(ValueError, match=re.escape(
-                f"P: need (N>=3, 3) points for a plane, got {P.shape}")):
+        with pytest.raises(ValueError, match="^" + re.escape(
+                f"P: need (N>=3, 3) points for a plane, got {P.shape}") + "$"):
             plane_through_points(P)
     with pytest.raises(ValueError, match="^points are collinear: no unique plane$"):
         plane_through_points([[0.0, 0, 0], [1, 1, 1], [2, 2, 2]])
@@ -67,13 +67,13 @@ def test_line_points_are_3_vectors_in_front_of_the_camera_named_in_the_refusal()
     X1, X2 = np.array([0.1, 0.0, 0.5]), np.array([0.0, 0.1, 0.6])
     ref = line_features(X1, X2)
     assert line_features(X1[None, :], X2[:, None]) == ref  # a row or a column is a 3-vector
-    with pytest.raises(ValueError, match=re.escape("X2 (line point) must have shape (3,), got (2,)")):
+    with pytest.raises(ValueError, match="^" + re.escape("X2 (line point) must have shape (3,), got (2,)") + "$"):
         line_features(X1, X2[:2])
-    with pytest.raises(ValueError, match=re.escape("X1 (line point) must have shape (3,), got (4,)")):
+    with pytest.raises(ValueError, match="^" + re.escape("X1 (line point) must have shape (3,), got (4,)") + "$"):
         line_features(np.zeros(4), X2)
     for a, b, zs in ((X1 * [1, 1, 0], X2, "0.0, 0.6"), (X1, X2 * [1, 1, 0], "0.5, 0.0")):
-        with pytest.raises(ValueError, match=re.escape(
-                f"line points must be in front of the camera (Z > 0), got Z = {zs}")):
+        with pytest.raises(ValueError, match="^" + re.escape(
+                f"line points must be in front of the camera (Z > 0), got Z = {zs}") + "$"):
             line_features(a, b)
 
 

@@ -116,7 +116,7 @@ def test_roi_weights_accept_zero_paint_and_every_vertex_and_refuse_the_rest():
     paint = [[0.0, 0.0], [3.0, 6.0]]  # (2, 2): flattened to 4 vertices
     np.testing.assert_allclose(roi_weights(F, paint), [1.0, 3.0])
     np.testing.assert_allclose(roi_weights(F, [0.5, 0.5, 0.5, 0.5]), [0.5, 0.5])
-    with pytest.raises(ValueError, match=re.escape("vertex_paint must be finite and >= 0")):
+    with pytest.raises(ValueError, match="^vertex_paint must be finite and >= 0$"):
         roi_weights(F, [1.0, -0.1, 1.0, 1.0])
     with pytest.raises(ValueError, match="faces reference vertex 4 but vertex_paint has 4 entries"):
         roi_weights(F + 1, [1.0] * 4)
@@ -202,12 +202,12 @@ def test_the_fusions_refuse_bad_shapes_and_values_with_a_message_naming_them():
         ((e, np.full((2, 2, 6), np.inf)), "Ls (interaction matrices) must be finite (no NaN or inf)"),
     ]
     for args, msg in cases:
-        with pytest.raises(ValueError, match=re.escape(msg)):
+        with pytest.raises(ValueError, match=re.escape(msg) + "$"):
             fuse_stacked(*args, 1.0)
     with pytest.raises(ValueError, match=re.escape("weights must have shape (2,), got (3,)")):
         fuse_stacked(np.zeros((2, 3)), np.zeros((2, 3, 6)), 1.0, weights=[1.0, 1.0, 1.0])
     for w in ([1.0, -1.0], [1.0, np.nan]):
-        with pytest.raises(ValueError, match=re.escape("weights must be finite and >= 0")):
+        with pytest.raises(ValueError, match="^weights must be finite and >= 0$"):
             fuse_stacked(e, L, 1.0, weights=w)
     r = fuse_stacked(e, L, 1.0, weights=[[1.0], [2.0]])  # a column of weights is flattened
     assert r.weights.tolist() == [1.0, 2.0]
@@ -249,5 +249,39 @@ def test_combined_weights_flatten_a_column_and_refuse_non_finite_ones():
 
     w = combine_weights(np.array([[1.0], [2.0]]), 0.5, roi=[[2.0], [1.0]], visible=[[True], [False]])
     assert w.tolist() == [3.0, 0.0]
-    with pytest.raises(ValueError, match=re.escape("w_deform must be finite (no NaN or inf)")):
+    with pytest.raises(ValueError, match=r"^w_deform must be finite \(no NaN or inf\)$"):
         combine_weights([np.nan], 0.1)
+
+
+def test_areas_are_flattened_checked_on_both_sides_and_min_area_0_allowed():
+    w = deformation_ratio_weights(np.array([[2.0], [1.0]]), np.array([[1.0], [1.0]]), min_area=0)
+    assert w.tolist() == [1.0, 0.0]
+    with pytest.raises(ValueError, match=re.escape(
+            "areas a (2,) and reference areas a0 (3,) differ in shape")):
+        deformation_ratio_weights([1.0, 1.0], [1.0, 1.0, 1.0])
+    for a, a0 in (([np.nan], [1.0]), ([1.0], [np.inf])):
+        with pytest.raises(ValueError, match="^non-finite triangle areas$"):
+            deformation_ratio_weights(a, a0)
+
+
+def test_points2d_name_the_non_finite_rows_first_ten():
+    from lapservo.features._checks import as_points2d
+
+    xy = np.zeros((12, 2))
+    xy[[1, 3], 0] = np.nan
+    with pytest.raises(ValueError, match=re.escape("xy has non-finite rows at indices [1, 3]") + "$"):
+        as_points2d(xy)
+    xy[1:, 1] = np.inf
+    with pytest.raises(ValueError, match=re.escape("indices [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]") + "$"):
+        as_points2d(xy)
+
+
+def test_averaged_fusion_passes_its_rank_tolerance_on_and_keeps_its_weights():
+    from lapservo.control.fusion import fuse_averaged
+
+    L = np.zeros((1, 2, 6))
+    L[0, 0, 0], L[0, 1, 1] = 1.0, 1e-4
+    e = np.array([[0.0, 1e-4]])
+    assert fuse_averaged(e, L, 1.0).twist[1] == pytest.approx(-1.0)
+    r = fuse_averaged(e, L, 1.0, weights=[2.0], rtol=1e-3)
+    assert r.twist[1] == 0.0 and r.weights.tolist() == [2.0]
