@@ -86,3 +86,13 @@ def test_select_interaction_gives_float_matrices_and_names_the_missing_one():
                             ("mean", (Lc, None), "mode 'mean' needs both L_current and L_desired")):
         with pytest.raises(ValueError, match="^" + re.escape(msg) + "$"):
             select_interaction(*args, mode)
+
+
+def test_rank_of_singular_values_counts_those_strictly_above_rtol_times_the_largest():
+    from lapservo.control.ibvs import rank_of_singular_values
+
+    assert rank_of_singular_values([]) == 0 and rank_of_singular_values([0.0, 0.0]) == 0
+    assert rank_of_singular_values([1.0, 0.0], rtol=0.0) == 1  # a zero value never counts
+    assert rank_of_singular_values([10.0, 1e-6]) == 1  # 1e-6 <= 1e-6 * 10
+    assert rank_of_singular_values([10.0, 2e-5]) == 2
+    assert rank_of_singular_values([[10.0], [2e-5]]) == 2
