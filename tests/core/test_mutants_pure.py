@@ -285,3 +285,10 @@ def test_averaged_fusion_passes_its_rank_tolerance_on_and_keeps_its_weights():
     assert fuse_averaged(e, L, 1.0).twist[1] == pytest.approx(-1.0)
     r = fuse_averaged(e, L, 1.0, weights=[2.0], rtol=1e-3)
     assert r.twist[1] == 0.0 and r.weights.tolist() == [2.0]
+
+
+def test_one_value_has_no_spread_estimate_and_no_numpy_warning():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        one = mean_interval([4.0])
+    assert math.isnan(one.std) and one.mean == 4.0
