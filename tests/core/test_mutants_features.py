@@ -91,3 +91,10 @@ def test_a_line_through_the_optical_centre_is_degenerate_at_any_scale():
         line_features([0.0, 0.0, 0.5], [1e-11, 0.0, 1e3])
     rho, theta = line_features([0.0, 0.0, 1.0], [1.5e-12, 0.0, 1.0])  # |N| = 1.5e-12 > 1e-12
     assert np.isfinite([rho, theta]).all()
+
+
+def test_an_image_normal_of_exactly_the_tolerance_is_a_line():
+    from lapservo.features.lines import line_features
+
+    rho, theta = line_features([0.0, 0.0, 1.0], [1e-12, 0.0, 1.0])  # |N| = 1e-12 exactly
+    assert theta == pytest.approx(np.pi / 2) and rho == 0.0
