@@ -144,3 +144,22 @@ def test_read_toml_names_the_file_and_what_is_wrong(tmp_path):
     good = tmp_path / "good.toml"
     good.write_text("x = 1\n")
     assert read_toml(good) == ({"x": 1}, str(good))
+
+
+def test_base_dir_is_no_key_and_fields_not_in_init_are_no_parameters():
+    from lapservo.config import SceneConfig
+
+    with pytest.raises(ConfigError) as ei:
+        from_dict(SceneConfig, {"base_dir": "/tmp"})
+    msg = str(ei.value)
+    assert msg.startswith("<dict>: unknown key 'base_dir'; allowed keys in the top level: name, ")
+    assert "base_dir" not in msg.partition("allowed keys")[2]
+    assert "base_dir" not in [k for k, _, _ in walk_params(SceneConfig)]
+
+    @dataclass(frozen=True)
+    class WithDerived:
+        a: int = param(1)
+        derived: int = dataclasses.field(default=0, init=False)
+        b: int = param(2)
+
+    assert [k for k, _, _ in walk_params(WithDerived)] == ["a", "b"]
