@@ -236,7 +236,11 @@ def walk_params(cls: type, prefix: str = ""):
 
 def section(cls: type) -> type:
     """Class decorator for a frozen dataclass section: validates every field on construction
-    (:func:`check_fields`), then runs the class's own ``__post_init__`` (cross-field checks)."""
+    (:func:`check_fields`), then runs the class's own ``__post_init__`` (cross-field checks).
+
+    A dataclass's ``__init__`` calls ``__post_init__`` only if the class had one when
+    ``@dataclass`` made it, so for a class without one the check is added to ``__init__``
+    (it used to be skipped: ``RenderSection(width=10**12)`` was accepted)."""
     own = cls.__dict__.get("__post_init__")
 
     def __post_init__(self) -> None:
@@ -245,4 +249,13 @@ def section(cls: type) -> type:
             own(self)
 
     cls.__post_init__ = __post_init__
+    if own is None:
+        init = cls.__init__
+
+        def __init__(self, *args, **kwargs) -> None:
+            init(self, *args, **kwargs)
+            __post_init__(self)
+
+        __init__.__doc__, __init__.__wrapped__ = init.__doc__, init
+        cls.__init__ = __init__
     return cls

@@ -163,3 +163,43 @@ def test_base_dir_is_no_key_and_fields_not_in_init_are_no_parameters():
         b: int = param(2)
 
     assert [k for k, _, _ in walk_params(WithDerived)] == ["a", "b"]
+
+
+@section
+@dataclass(frozen=True)
+class Cross:
+    """A section whose own check raises a ConfigError in check_fields' style."""
+
+    lo: float = param(0.0)
+    hi: float = param(1.0)
+
+    def __post_init__(self) -> None:
+        if self.hi < self.lo:
+            raise ConfigError(f"Cross: key 'hi' = {self.hi} must be >= lo = {self.lo}")
+
+
+def test_a_sections_own_refusal_is_renamed_to_the_file_and_table():
+    with pytest.raises(ConfigError, match=re.escape("f.toml: [a.b] key 'hi' = 0.0 must be >= lo = "
+                                                    "1.0") + "$"):
+        from_dict(Cross, {"lo": 1.0, "hi": 0.0}, src="f.toml", prefix="a.b")
+    with pytest.raises(ConfigError, match=re.escape("f.toml: [top level] key 'hi' = 0.0 must be "
+                                                    ">= lo = 1.0") + "$"):
+        from_dict(Cross, {"lo": 1.0, "hi": 0.0}, src="f.toml")
+    with pytest.raises(ConfigError, match=re.escape("f.toml: [top level] n = 7 is unlucky") + "$"):
+        from_dict(Sec, {"n": 7}, src="f.toml")
+
+
+def test_an_optional_value_is_checked_against_its_type_naming_the_file():
+    assert _err({"maybe": "x"}) == "f.toml: key 'sec.maybe' must be a number, got 'x'"
+
+
+def test_direct_construction_checks_the_fields_after_one_outside_init():
+    @section
+    @dataclass(frozen=True)
+    class WithDerived:
+        a: int = param(1)
+        derived: int = dataclasses.field(default=0, init=False)
+        b: int = param(2, range=(0, 3))
+
+    with pytest.raises(ConfigError, match=re.escape("WithDerived: key 'b' = 9 is out of range")):
+        WithDerived(b=9)
