@@ -18,14 +18,16 @@
 # Tests selected per module (their union is pytest_add_cli_args_test_selection in
 # pyproject.toml; mutmut narrows it further to the tests that reach each function):
 #   features/            tests/core/test_features.py, test_hardened_math.py, test_control.py,
-#                        test_properties_features.py, test_mutants_features.py
+#                        test_properties_features.py, test_mutants_features.py, test_mutants_pure.py
 #   control/             tests/core/test_control.py, test_servo.py, test_controllers_trocar.py,
-#                        test_hardened_math.py, test_pinned_metrics.py, test_mutants_control.py
+#                        test_hardened_math.py, test_pinned_metrics.py, test_mutants_control.py,
+#                        test_mutants_pure.py
 #   sweep/stats.py       tests/test_sweep.py (its fast tests), tests/core/test_mutants_pure.py
-#   loop/health.py       tests/core/test_pinned_metrics.py, tests/core/test_mutants_pure.py
-#   loop/frame_metrics.py  tests/core/test_mutants_pure.py (and the scene tests that reach it)
-#   schema.py            tests/test_config_tree.py, tests/core/test_properties_config.py
-#   scenario.py          tests/env/test_scenario.py
+#   loop/health.py       tests/core/test_pinned_metrics.py, test_mutants_health.py
+#   loop/frame_metrics.py  tests/core/test_pinned_metrics.py, test_mutants_pure.py
+#   schema.py            tests/test_config_tree.py, tests/core/test_properties_config.py,
+#                        test_mutants_schema.py
+#   scenario.py          tests/env/test_scenario.py, tests/core/test_pinned_metrics.py
 #   trajectory.py        tests/core/test_trajectory.py, tests/env/test_scenario.py
 #
 # The cores are shared: one mutant at a time (MUTMUT_CHILDREN, default 1). Score = (killed +
