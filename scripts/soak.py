@@ -78,6 +78,10 @@ def main(argv=None) -> int:
             data["randomize"].update(
                 tracker_dropout=[desc["dropout"]] * 2, tracker_pixel_noise_px=[desc["noise_px"]] * 2
             )
+            if desc["force_n"] > 0 and data["randomize"].get("force_scale"):
+                # the soak's force as drawn: a scene's scale would take it past the allowed
+                # 100 N, which the force's own check refuses at reset
+                data["randomize"]["force_scale"] = [1.0, 1.0]
         cfg = config_from_dict(data, f"<soak {i}>", base.base_dir, sets)
         key = json.dumps({k: data.get(k) for k in ("liver", "arm", "placement", "render",
                                                     "physics", "breathing", "retraction",
