@@ -41,7 +41,7 @@ from lapservo.cli_outputs import (  # noqa: E402, F401 - re-exported (the CLI's 
     prepare_out_dir,
     write_comparison,
 )
-from lapservo.cli_run import DEMO, cmd_compare, cmd_run, load_cli_config  # noqa: E402, F401
+from lapservo.cli_run import DEMO, cmd_compare, cmd_run, load_cli_config, write_merged  # noqa: E402, F401
 from lapservo.config import to_toml  # noqa: E402
 from lapservo.errors import InputError, LapservoError  # noqa: E402
 from lapservo.interrupts import RunInterrupted  # noqa: E402, F401 - re-exported
@@ -250,20 +250,16 @@ def _check_compare_seed(seed: int | None, spec: SweepSpec, runs) -> None:
 
 def _sweep_comparison(out: Path, seed: int, cfg: dict) -> None:
     """OUT/comparison_seed_SEED.rrd: the seed's runs in one recording (said when none exist)."""
-    from lapservo.recording_compare import merge_recordings, sweep_recordings  # Rerun
+    from lapservo.recording_compare import sweep_recordings  # Rerun: only with recordings
 
     runs = sweep_recordings(out, seed)
     if not runs:
         print(f"lapservo: no recording of seed {seed} to merge", file=sys.stderr)
         return
-    path = out / f"comparison_seed_{seed}.rrd"
     size = (cfg["render"]["width"], cfg["render"]["height"])
-    try:
-        merge_recordings(runs, path, f"sweep-seed-{seed}", size)
-    except (OSError, ValueError, RuntimeError) as e:  # a full disk, a recording Rerun refuses
-        print(f"lapservo: {path.name} could not be written ({e})", file=sys.stderr)
-        return
-    print(f"wrote {path} ({len(runs)} runs of seed {seed} overlaid, each scope image in a tab)")
+    path = write_merged(runs, out / f"comparison_seed_{seed}.rrd", f"sweep-seed-{seed}", size)
+    if path is not None:
+        print(f"wrote {path} ({len(runs)} runs of seed {seed} overlaid, each scope image in a tab)")
 
 
 def _is_spec(path: str) -> bool:

@@ -248,15 +248,22 @@ def cmd_compare(ns) -> int:
 def compare_recording(out: Path, subs: list[str], cfg) -> Path | None:
     """``comparison.rrd``: the controllers' recordings in one (None: none was written, or it
     could not be written: said on stderr, the comparison's other files stand)."""
-    from lapservo.recording_compare import merge_recordings  # Rerun: only with recordings
-
     runs = {s: out / s / "recording.rrd" for s in subs if (out / s / "recording.rrd").exists()}
     if not runs:
         return None
-    path = out / "comparison.rrd"
+    return write_merged(runs, out / "comparison.rrd", f"{cfg.name}-compare",
+                        (cfg.render.width, cfg.render.height))
+
+
+def write_merged(runs: dict[str, Path], path: Path, recording_id: str,
+                 image_size: tuple[int, int]) -> Path | None:
+    """``path``: the recordings ``{name: rrd}`` in one (None where it could not be written:
+    said on stderr, the run's other files stand)."""
+    from lapservo.recording_compare import merge_recordings  # Rerun: only with recordings
+
     try:
-        merge_recordings(runs, path, f"{cfg.name}-compare", (cfg.render.width, cfg.render.height))
+        merge_recordings(runs, path, recording_id, image_size)
     except (OSError, ValueError, RuntimeError) as e:  # a full disk, a recording Rerun refuses
-        print(f"lapservo: comparison.rrd could not be written ({e})", file=sys.stderr)
+        print(f"lapservo: {path.name} could not be written ({e})", file=sys.stderr)
         return None
     return path
