@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from lapservo.sweep.stats import Interval, mean_interval
+from lapservo.sweep.stats import paired_difference as diff
 
 EST = "estimator:{}+features:estimated"
 ESTIMATORS = ("rest", "rigid", "deform", "deform_depth")
@@ -81,10 +82,6 @@ def per_seed(idx, scene, ctrl, variant, col) -> dict:
 def ratio(a: dict, b: dict) -> Interval:
     """Interval of a[seed] / b[seed] over the shared seeds."""
     return mean_interval([a[s] / b[s] for s in sorted(set(a) & set(b)) if b[s] > 0])
-
-
-def diff(a: dict, b: dict) -> Interval:
-    return mean_interval([a[s] - b[s] for s in sorted(set(a) & set(b))])
 
 
 def _row(what, iv: Interval, goal: str, met: bool | None, note: str = "") -> dict:
@@ -139,22 +136,20 @@ def noise_rows(idx) -> list[dict]:
     for scene in BASE:
         for est in ("deform", "deform_depth"):
             v = EST.format(est)
-            th = diff(per_seed(idx, scene, "thesis", v + "+noise:3", col),
-                      per_seed(idx, scene, "thesis", v, col))
-            st = diff(per_seed(idx, scene, "stacked", "noise:3", col),
-                      per_seed(idx, scene, "stacked", "none", col))
-            seeds_th = {s: a - b for s, a, b in _zip(idx, scene, "thesis", v + "+noise:3", v, col)}
-            seeds_st = {s: a - b for s, a, b in _zip(idx, scene, "stacked", "noise:3", "none", col)}
-            d = diff(seeds_th, seeds_st)
+            th = _increase(idx, scene, "thesis", v + "+noise:3", v, col)
+            st = _increase(idx, scene, "stacked", "noise:3", "none", col)
+            d = diff(th, st)
             out.append(_row(f"{scene}: ROI error increase under 3 px noise, thesis + {est} "
                             f"estimate minus stacked [px]", d, "<= 0", (d.mean <= 0) if d.n else None,
-                            f"thesis + estimate {th.fmt(2)}, stacked {st.fmt(2)}"))
+                            f"thesis + estimate {mean_interval(th.values()).fmt(2)}, "
+                            f"stacked {mean_interval(st.values()).fmt(2)}"))
     return out
 
 
-def _zip(idx, scene, ctrl, va, vb, col):
-    a, b = per_seed(idx, scene, ctrl, va, col), per_seed(idx, scene, ctrl, vb, col)
-    return [(s, a[s], b[s]) for s in sorted(set(a) & set(b))]
+def _increase(idx, scene, ctrl, v_noisy, v_clean, col) -> dict:
+    """Per seed: ``col`` of the noisy run minus the clean run of the same seed."""
+    a, b = per_seed(idx, scene, ctrl, v_noisy, col), per_seed(idx, scene, ctrl, v_clean, col)
+    return {s: a[s] - b[s] for s in sorted(set(a) & set(b))}
 
 
 def harsh_rows(rows, idx) -> list[dict]:

@@ -70,3 +70,20 @@ def test_folders_merge_once_per_run_and_failed_runs_are_left_out(report, tmp_pat
     assert harsh["harsh: status ok, thesis none"]["value"] == "3 of 4"
     assert sorted(report.index(rows)[("harsh", "thesis", "none")]) == [0, 1, 2]
     assert report.main([str(tmp_path / "missing")]) == 2
+
+
+def test_the_noise_row_is_the_thesis_increase_minus_stacked_seed_by_seed(report, tmp_path):
+    noisy = EF + "+noise:3"
+    rows = []
+    for seed, base in enumerate((5.0, 9.0, 7.0)):
+        rows += [_run("combined", "stacked", "none", seed, base, base),
+                 _run("combined", "stacked", "noise:3", seed, base + 0.2, base),
+                 _run("combined", "thesis", EF, seed, base, base),
+                 _run("combined", "thesis", noisy, seed, base + 1.0 + 0.1 * seed, base)]
+    _write(tmp_path / "n", rows)
+    got = {r["what"]: r for r in report.noise_rows(report.index(report.load_rows([tmp_path / "n"])))}
+    row = got["combined: ROI error increase under 3 px noise, thesis + deform estimate minus "
+              "stacked [px]"]
+    assert row["n"] == 3 and row["mean"] == pytest.approx(0.9)  # (1.0, 1.1, 1.2) - 0.2
+    assert row["lo"] > 0 and row["verdict"] == "missed"
+    assert row["note"].startswith("thesis + estimate 1.10 [") and "stacked 0.20" in row["note"]
