@@ -29,6 +29,7 @@ SHOTS = (
     ("recording_overview.png", (0, 0, 0)),
     ("recording_close.png", (1, 1, 1)),
     ("recording_scenario.png", (0, 1, 2)),
+    ("recording_diagnostics.png", (1, 2, 3)),
 )
 
 
@@ -62,15 +63,17 @@ def start_display() -> tuple[str | None, subprocess.Popen | None, str]:
 
 
 def read_layout(path: Path) -> dict:
-    """The recording's ``run/layout`` document (eyes, image size), {} when it has none."""
+    """The recording's ``run/layout`` document (eyes, image size, plot ranges; the last one
+    logged: a run logs it again when it closes), {} when it has none."""
     from rerun.chunk import RrdReader  # Rerun: the recording's reader
 
+    layout: dict = {}
     for ch in RrdReader(path).stream():
         if ch.entity_path == "/run/layout" and ch.is_static:
             rows = ch.to_record_batch().column("TextDocument:text").to_pylist()
             if rows and rows[-1]:
-                return json.loads(rows[-1][0] if isinstance(rows[-1], list) else rows[-1])
-    return {}
+                layout = json.loads(rows[-1][0] if isinstance(rows[-1], list) else rows[-1])
+    return layout
 
 
 def _palette(png: Path, colours: int = 256) -> None:

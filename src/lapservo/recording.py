@@ -33,22 +33,26 @@ import rerun as rr
 
 # the static scene (blueprint, arm geometry, liver texture) lives in lapservo.recording_static;
 # its names are importable here as before
+from lapservo.recording_blueprint import blueprint, nice_range  # noqa: F401 - as before
 from lapservo.recording_columns import Rows, columns, finite_rows
+from lapservo.recording_overlays import clip_arrows, clip_strip, clip_triangles, inside_image
 from lapservo.recording_read import read_entities, read_rows  # noqa: F401 - as before
 from lapservo.recording_static import (  # noqa: F401
     ArmPart,
     _vertex_normals,
     arm_parts,
-    blueprint,
     liver_texture,
     log_arm_meshes,
     log_static_scene,
+    send_layout,
 )
 from lapservo.recording_style import (
+    BOUND_RGB,
     ROI_VERTEX,
     TRACKED_INVALID,
     TRACKED_VALID,
     error_colors,
+    series_colors,
     weight_colors,
 )
 
@@ -110,7 +114,7 @@ class RunRecorder:
             batcher_config=rr.ChunkBatcherConfig.LOW_LATENCY(),
         )
         self.rec.set_log_time_enabled(False)  # wall-clock stamps: 8 B a row and a column a chunk
-        self.rec.save(str(self.path))  # the layout comes with log_static (blueprint())
+        self.rec.save(str(self.path))  # the layout (blueprint) is sent by close()
         self.jpeg_quality = int(jpeg_quality)
         self.flush_every_s = float(flush_every_s)
         self.mesh_every = max(1, int(mesh_every))
@@ -124,6 +128,9 @@ class RunRecorder:
         self._arm: list[ArmPart] = []
         self._last, self._path_logged = (0, 0.0), 0
         self._mesh_logged = False  # this frame's log_frame logged the liver mesh
+        self._image_size: tuple[int, int] | None = None  # (W, H) px: 2-D marks cut to it
+        self._layout: dict | None = None  # the layout's inputs (recording_static.send_layout)
+        self._ranges: dict[str, list[float]] = {}  # plot panel -> [min, max] of its values
 
     # ------------------------------------------------------------------ static
 
@@ -145,7 +152,8 @@ class RunRecorder:
         trocar, the planned camera path and the intrinsics (once). ``liver_center``: the 3-D
         views then open on the scope's tip and the liver; ``with_estimate``: a panel for the
         estimate's errors; ``image_plane_m``: the frustum's depth (m)."""
-        self._liver_faces = log_static_scene(
+        self._image_size = (int(width), int(height))
+        self._liver_faces, self._layout = log_static_scene(
             self.rec, liver_faces, trocar_world, reference_positions, width, height, f_px,
             liver_texcoords, liver_texture, liver_center, with_estimate, image_plane_m)
 
@@ -160,6 +168,14 @@ class RunRecorder:
         log_arm_meshes(self.rec, parts, body_poses)
 
     # ------------------------------------------------------------------ per frame
+
+    def _inside(self, uv: np.ndarray) -> np.ndarray:
+        """(K,) bool: the pixels (K, 2) within the scope image (all where its size is not
+        known): the scope panel is pinned to the image, and a mark outside it would be drawn in
+        the panel's margin beside the picture."""
+        if self._image_size is None:
+            return np.ones(len(uv), bool)
+        return inside_image(uv, self._image_size)
 
     def _add(self, entity: str, kind: str, index: int, t_s: float, row) -> None:
         entry = self._buf.get(entity)
@@ -253,20 +269,23 @@ class RunRecorder:
                 self._add(f"world/arm/{p.name}", "pose", index, t_s,
                           (xpos[p.body_id].copy(), (q[1], q[2], q[3], q[0])))
         if uv_tracked is not None:
-            valid = np.asarray(valid, dtype=bool)
-            ids = np.where(valid, TRACKED_VALID, TRACKED_INVALID).astype(np.uint16)
+            uv = np.asarray(uv_tracked, np.float32)
+            ids = np.where(np.asarray(valid, dtype=bool), TRACKED_VALID, TRACKED_INVALID)
+            keep = self._inside(uv)
             self._add("world/camera/image/tracked", "points2d", index, t_s,
-                      (np.asarray(uv_tracked, np.float32), None, ids))
-        if uv_reference is not None:
-            self._add("world/camera/image/reference", "points2d", index, t_s,
-                      (finite_rows(uv_reference), None))
-        if uv_truth is not None:
-            self._add("world/camera/image/truth", "points2d", index, t_s,
-                      (finite_rows(uv_truth), None))
+                      (uv[keep], None, ids[keep].astype(np.uint16)))
+        for name, uv in (("reference", uv_reference), ("truth", uv_truth)):
+            if uv is not None:
+                uv = finite_rows(uv)
+                self._add(f"world/camera/image/{name}", "points2d", index, t_s,
+                          (uv[self._inside(uv)], None))
         if tri_uv is not None and len(tri_uv):
-            strips = np.concatenate([tri_uv, tri_uv[:, :1]], axis=1).astype(np.float32)
-            self._add("world/camera/image/triangles", "strips2d", index, t_s,
-                      (strips, weight_colors(tri_weights)))
+            colors = weight_colors(tri_weights)
+            if self._image_size is None:
+                strips = np.concatenate([tri_uv, tri_uv[:, :1]], axis=1).astype(np.float32)
+            else:
+                strips, colors = clip_triangles(tri_uv, colors, self._image_size)
+            self._add("world/camera/image/triangles", "strips2d", index, t_s, (strips, colors))
         self.log_scalars(index, t_s, scalars)
         if self._next_flush is None:
             self._next_flush = t_s + self.flush_every_s
@@ -297,14 +316,21 @@ class RunRecorder:
         """More marks on the scope image: ROI outlines (strips (k, 2) px, one class id each:
         the true outline now, the reference's), error arrows (origins (K, 2), vectors (K, 2)
         px: tracked -> reference), the estimated ROI's projection (K, 2) px."""
+        if roi_strips and self._image_size is not None:  # cut at the image's border
+            cut = [clip_strip(s, self._image_size) for s in roi_strips]
+            roi_classes = [c for parts, c in zip(cut, roi_classes, strict=True) for _ in parts]
+            roi_strips = [p for parts in cut for p in parts]
         if roi_strips:
             self._add("world/camera/image/roi", "strips2d_class", index, t_s,
                       (roi_strips, np.asarray(roi_classes, np.uint16)))
         if arrows is not None:
+            if self._image_size is not None:
+                arrows = clip_arrows(*arrows, self._image_size)
             self._add("world/camera/image/roi_error", "arrows2d", index, t_s, arrows)
         if estimate_uv is not None:
+            uv = finite_rows(estimate_uv)
             self._add("world/camera/image/estimate_roi", "points2d", index, t_s,
-                      (finite_rows(estimate_uv), None))
+                      (uv[self._inside(uv)], None))
 
     def log_instruments(self, index: int, t_s: float, poses: list) -> None:
         """The instruments' poses (name, position (3,), quaternion xyzw, scale: tiny when
@@ -335,10 +361,18 @@ class RunRecorder:
         a name -> list of values (one entity, several series; names by log_series_names)."""
         for name, value in scalars.items():
             if np.ndim(value):
-                self._add(f"plots/{name}", "scalar", int(index), float(t_s),
-                          np.asarray(value, dtype=float))
+                v = np.asarray(value, dtype=float)
+                self._add(f"plots/{name}", "scalar", int(index), float(t_s), v)
+                if np.isfinite(v).any():
+                    self._extend(name, float(np.nanmin(v)), float(np.nanmax(v)))
             elif value is not None and np.isfinite(value):
                 self._add(f"plots/{name}", "scalar", int(index), float(t_s), float(value))
+                self._extend(name, float(value), float(value))
+
+    def _extend(self, name: str, lo: float, hi: float) -> None:
+        """The value range of the panel (``plots/<panel>``) of series ``name`` grows to lo, hi."""
+        r = self._ranges.setdefault("plots/" + name.split("/")[0], [lo, hi])
+        r[0], r[1] = min(r[0], lo), max(r[1], hi)
 
     def log_steps(self, names: list[str]) -> None:
         """These plots/ series are drawn as steps (logged where they change, held between)."""
@@ -348,8 +382,11 @@ class RunRecorder:
 
     def log_constants(self, entity: str, value: float, n_frames: int, dt_frame: float,
                       name: str) -> None:
-        """A constant line ``value`` over the whole run (e.g. a health bound) at ``entity``."""
-        self.rec.log(entity, rr.SeriesLines(names=[name], colors=[[200, 30, 30]], widths=[1.0]),
+        """A constant line ``value`` over the whole run (e.g. a health bound) at ``entity``
+        (under ``plots/``: its panel's range includes it)."""
+        if entity.startswith("plots/") and np.isfinite(value):
+            self._extend(entity.removeprefix("plots/"), float(value), float(value))
+        self.rec.log(entity, rr.SeriesLines(names=[name], colors=[BOUND_RGB], widths=[1.0]),
                      static=True)
         last = max(int(n_frames) - 1, 0)
         self.rec.send_columns(
@@ -379,19 +416,28 @@ class RunRecorder:
         self.rec.log(entity, rr.TextDocument(text, media_type=media), static=True)
 
     def log_series_names(self, groups: dict[str, list[str] | str]) -> None:
-        """Static legend names of scalar series under plots/ (a list: a grouped entity's)."""
+        """Static names and colours (:func:`lapservo.recording_style.series_colors`) of the
+        scalar series under plots/ (a list: a grouped entity's, in order)."""
         for name, labels in groups.items():
             labels = [labels] if isinstance(labels, str) else list(labels)
-            self.rec.log(f"plots/{name}", rr.SeriesLines(names=labels), static=True)
+            colors = series_colors(name, len(labels))
+            self.rec.log(f"plots/{name}", rr.SeriesLines(names=labels, colors=colors),
+                         static=True)
 
     def close(self) -> None:
-        """Write the buffered rows (the whole camera path at the last frame), flush and finish
-        the file (writes the footer)."""
+        """Write the buffered rows (the whole camera path at the last frame) and the layout
+        again with each plot's value range fitted to the run's data (ends on labelled ticks:
+        :func:`lapservo.recording_blueprint.nice_range`), flush and finish the file (writes
+        the footer)."""
         try:
             if self._n_path > max(1, self._path_logged):
                 self._add("world/camera_path", "strip3d", *self._last,
                           self._cam_path[: self._n_path].copy())
             self.flush()
+            if self._layout is not None:  # the layout, once (a blueprint is ~200 kB)
+                ranges = {k: nice_range(*v) for k, v in self._ranges.items()}
+                send_layout(self.rec, {**self._layout, "y_ranges": {
+                    k: v for k, v in ranges.items() if v is not None}})
         finally:
             self.rec.flush()
             self.rec.disconnect()

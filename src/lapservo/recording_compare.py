@@ -69,8 +69,10 @@ def _copy_run(rec: rr.RecordingStream, path: Path, run: str, first: bool) -> int
             continue
         if dest.startswith("/plots/") and ch.is_static and not dest.endswith("/health_bound"):
             names = _series_names(ch)
-            if names is not None:  # the run's legend names, prefixed by the run's name
-                rec.log(dest, rr.SeriesLines(names=[f"{run} {x}" for x in names]), static=True)
+            if names is not None:  # the run's legend names, prefixed by the run's name (its
+                # colours left out: the viewer's own tell the runs apart)
+                names = [run] if len(names) == 1 else [f"{run} {x}" for x in names]
+                rec.log(dest, rr.SeriesLines(names=names), static=True)
                 named.add(dest)
                 continue
         if dest.startswith("/plots/"):
@@ -94,9 +96,9 @@ def compare_blueprint(runs: list[str], image_size: tuple[int, int] | None) -> rr
     texts = rrb.Tabs(rrb.TextLogView(name="events", origin="/events"),
                      *[rrb.TextDocumentView(name=f"summary: {r}", origin=f"/summary/{r}")
                        for r in runs])
-    return rrb.Blueprint(
-        rrb.Horizontal(rrb.Vertical(images, texts, row_shares=[3, 2]),
-                       plot_tabs(with_estimate=False), column_shares=[1, 1]),
+    return rrb.Blueprint(  # the plots across the width, as a run's (recording_blueprint)
+        rrb.Vertical(rrb.Horizontal(images, texts, column_shares=[3, 2]),
+                     plot_tabs(with_estimate=False, legends=True), row_shares=[1, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline="sim_time"),
     )

@@ -19,19 +19,14 @@ from lapservo.loop.record import STAGES
 from lapservo.loop.roi_features import controller_triangles_px
 from lapservo.recording_events import EventLog, summary_markdown
 from lapservo.recording_overlays import boundary_loops, error_arrows, project_px, strips_of
-from lapservo.recording_style import ROI_NOW, ROI_REFERENCE, legend_markdown
+from lapservo.recording_style import BOUNDS, ROI_NOW, ROI_REFERENCE, SERIES, legend_markdown
+
 
 #: Legend names of the grouped series (plots/<name>: one entity, several series).
-SERIES_NAMES = {
-    "twist_mm_s": ["vx", "vy", "vz"],
-    "twist_deg_s": ["wx", "wy", "wz"],
-    "scenario_mm": ["retraction depth", "breathing displacement"],
-    "joints_rad": [f"q{i + 1}" for i in range(6)],
-    "timing_ms": list(STAGES[:-1]),
-    "view_error_px": ["ROI", "all vertices"],
-    "estimate_error_mm/all": "all", "estimate_error_mm/roi": "ROI",
-    "estimate_error_mm/roi_untracked": "ROI, untracked",
-}
+def series_names() -> dict[str, list[str]]:
+    """Every plot entity's series names (:data:`lapservo.recording_style.SERIES`, and the
+    stage times')."""
+    return {**SERIES, "timing_ms": list(STAGES[:-1])}
 
 
 #: Developer diagnostics (joints, stage times) are logged every this many frames.
@@ -128,7 +123,7 @@ class RecordingObserver:
         log_arm_meshes(self.rec.rec, [p for p in tools if p.name in moved], None,
                        root="world/instruments")
         self.events = EventLog(self.tools.schedule(), cfg.health, loop.dt_frame)
-        self.rec.log_series_names({k: v for k, v in SERIES_NAMES.items()
+        self.rec.log_series_names({k: v for k, v in series_names().items()
                                    if self.estimating or not k.startswith("estimate")})
         self._log_documents(loop)
         self._log_bounds(loop)
@@ -155,16 +150,14 @@ class RecordingObserver:
     def _log_bounds(self, loop: Any) -> None:
         """The health bounds as constant lines on their plots."""
         h, n, dt = loop.cfg.health, loop.n_frames, loop.dt_frame
-        for entity, value, name in (
-            ("rcm_error_mm/health_bound", h.max_rcm_error_mm, "health bound (max)"),
-            ("pose_deviation_mm/health_bound", h.max_pose_deviation_mm, "health bound (max)"),
-            ("view_error_px/health_bound", h.max_roi_view_error_px, "health bound (ROI p95)"),
-            ("tracker_valid_fraction/health_bound", h.min_tracker_valid_fraction,
-             "health bound (min mean)"),
-            ("roi_visible_fraction/health_bound", h.min_roi_visible_fraction,
-             "view lost below"),
+        for panel, value in (
+            ("rcm_error_mm", h.max_rcm_error_mm),
+            ("pose_deviation_mm", h.max_pose_deviation_mm),
+            ("view_error_px", h.max_roi_view_error_px),
+            ("tracker_valid_fraction", h.min_tracker_valid_fraction),
+            ("roi_visible_fraction", h.min_roi_visible_fraction),
         ):
-            self.rec.log_constants(f"plots/{entity}", value, n, dt, name)
+            self.rec.log_constants(f"plots/{panel}/health_bound", value, n, dt, BOUNDS[panel])
 
     def on_frame(self, loop: Any, rec: Any) -> None:
         if self.failed or self.rec is None:

@@ -81,3 +81,83 @@ def error_arrows(uv_tracked: np.ndarray, uv_ref: np.ndarray, keep: np.ndarray
     a, b = np.asarray(uv_tracked, float), np.asarray(uv_ref, float)
     k = np.asarray(keep, bool) & np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
     return a[k].astype(np.float32), (b[k] - a[k]).astype(np.float32)
+
+
+# ---------------------------------------------------------------- kept to the image's bounds
+# The scope panel is pinned to the image, but the viewer widens it to the panel's aspect: a
+# mark outside the image would be drawn in that margin, beside the picture. Marks are cut at
+# the image's border instead (points dropped, segments clipped).
+
+def inside_image(uv: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(K,) bool: the pixels (K, 2) within the image of ``size`` (W, H), border included."""
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    w, h = float(size[0]), float(size[1])
+    with np.errstate(invalid="ignore"):
+        return (uv[:, 0] >= 0) & (uv[:, 0] <= w) & (uv[:, 1] >= 0) & (uv[:, 1] <= h)
+
+
+def clip_segments(a: np.ndarray, b: np.ndarray, size: tuple[int, int]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segments a -> b ((K, 2) px each) cut to the image of ``size`` (W, H) (Liang-Barsky):
+    (a', b', keep (K,)); a segment wholly outside (or with a non-finite end) is not kept."""
+    a, b = np.asarray(a, float).reshape(-1, 2), np.asarray(b, float).reshape(-1, 2)
+    d = b - a
+    t0, t1 = np.zeros(len(a)), np.ones(len(a))
+    keep = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    for p, q in ((-d[:, 0], a[:, 0]), (d[:, 0], float(size[0]) - a[:, 0]),
+                 (-d[:, 1], a[:, 1]), (d[:, 1], float(size[1]) - a[:, 1])):
+        par = p == 0
+        keep &= ~(par & (q < 0))  # parallel to this border and outside it
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(par, 0.0, q / np.where(par, 1.0, p))
+        t0 = np.where(~par & (p < 0), np.maximum(t0, r), t0)
+        t1 = np.where(~par & (p > 0), np.minimum(t1, r), t1)
+    keep &= t0 <= t1
+    return a + t0[:, None] * d, a + t1[:, None] * d, keep
+
+
+def clip_strip(uv: np.ndarray, size: tuple[int, int]) -> list[np.ndarray]:
+    """A line strip (k, 2) px cut to the image of ``size`` (W, H): the strips (each (j, 2),
+    float32, j >= 2) of its parts inside."""
+    uv = np.asarray(uv, float)
+    if len(uv) < 2:
+        return []
+    a, b, keep = clip_segments(uv[:-1], uv[1:], size)
+    out: list[list[np.ndarray]] = []
+    joined, last = False, -2  # the last kept segment (its index) ended uncut
+    for i in np.flatnonzero(keep):
+        starts_cut = not np.array_equal(a[i], uv[i])
+        if out and joined and not starts_cut and last == i - 1:
+            out[-1].append(b[i])
+        else:
+            out.append([a[i], b[i]])
+        joined, last = bool(np.array_equal(b[i], uv[i + 1])), int(i)
+    return [np.asarray(s, np.float32) for s in out]
+
+
+def clip_triangles(tri_uv: np.ndarray, colors: np.ndarray, size: tuple[int, int]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles (T, 3, 2) px with colours (T, C) as closed strips cut to the image of
+    ``size`` (W, H): (strips (S, 4, 2) float32, colours (S, C)). A triangle inside stays one
+    closed strip; one across the border becomes the strips of its parts inside, each padded to
+    4 points by repeating its last (one array for all: Rerun's fast path)."""
+    tri = np.asarray(tri_uv, float).reshape(-1, 3, 2)
+    colors = np.asarray(colors)
+    closed = np.concatenate([tri, tri[:, :1]], axis=1)
+    whole = inside_image(tri.reshape(-1, 2), size).reshape(len(tri), 3).all(axis=1)
+    strips, cols = [closed[whole]], [colors[whole]]
+    for k in np.flatnonzero(~whole):
+        for part in clip_strip(closed[k], size):
+            strips.append(np.concatenate([part, np.repeat(part[-1:], 4 - len(part), 0)])[None])
+            cols.append(colors[k][None])
+    return np.concatenate(strips).astype(np.float32), np.concatenate(cols)
+
+
+def clip_arrows(origins: np.ndarray, vectors: np.ndarray, size: tuple[int, int]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Arrows (origins (K, 2), vectors (K, 2) px) whose origin is in the image of ``size``,
+    their tips cut at its border."""
+    o, v = np.asarray(origins, float).reshape(-1, 2), np.asarray(vectors, float).reshape(-1, 2)
+    a, b, keep = clip_segments(o, o + v, size)
+    keep &= inside_image(o, size)
+    return a[keep].astype(np.float32), (b[keep] - a[keep]).astype(np.float32)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import rerun as rr
 
-from lapservo.recording_blueprint import blueprint
+from lapservo.recording_blueprint import blueprint_of_layout
 from lapservo.recording_instruments import log_trocar
 from lapservo.recording_style import (
     ERROR_ARROW,
@@ -48,6 +48,19 @@ def view_eyes(trocar: np.ndarray, tip: np.ndarray | None, liver_center: np.ndarr
     return eye, close
 
 
+def send_layout(rec: rr.RecordingStream, layout: dict, with_blueprint: bool = True) -> None:
+    """The layout's inputs (eyes, image size, estimate panel, plot ranges) as the static
+    document ``run/layout``, and (``with_blueprint``) the viewer's layout made of them
+    (:func:`lapservo.recording_blueprint.blueprint_of_layout`). A blueprint costs about 200 kB
+    in the file (74 chunks): a run sends it once, when it closes (:meth:`RunRecorder.close`,
+    with the plots' ranges); a recording cut by SIGKILL opens in the viewer's own layout,
+    and scripts/screenshot_recording.py rebuilds it from the document."""
+    if with_blueprint:
+        rec.send_blueprint(blueprint_of_layout(layout))
+    rec.log("run/layout", rr.TextDocument(json.dumps(layout, default=np.ndarray.tolist)),
+            static=True)
+
+
 def log_static_scene(
     rec: rr.RecordingStream,
     liver_faces: np.ndarray,
@@ -61,19 +74,17 @@ def log_static_scene(
     liver_center: np.ndarray | None = None,
     with_estimate: bool = False,
     image_plane_m: float = 0.02,
-) -> np.ndarray:
+) -> tuple[np.ndarray, dict]:
     """The static entities of :meth:`lapservo.recording.RunRecorder.log_static` on ``rec``;
-    returns the liver's faces (uint32) for the per-frame normals."""
+    returns the liver's faces (uint32) for the per-frame normals and the layout's inputs
+    (:func:`send_layout`)."""
     r = rec
     trocar = np.asarray(trocar_world, float)
     tip = np.asarray(reference_positions[0], float) if len(reference_positions) else None
     eyes = view_eyes(trocar, tip, liver_center)
-    r.send_blueprint(blueprint(*eyes, image_size=(width, height), with_estimate=with_estimate))
-    # the layout's inputs, so that a script can show other tabs (scripts/screenshot_recording.py)
     layout = {"eye": eyes[0], "eye_close": eyes[1], "image_size": [int(width), int(height)],
               "with_estimate": bool(with_estimate)}
-    r.log("run/layout", rr.TextDocument(json.dumps(layout, default=np.ndarray.tolist)),
-          static=True)
+    send_layout(r, layout, with_blueprint=False)  # the blueprint: when the recording closes
     r.log("world", annotation_context(), static=True)
     faces = np.asarray(liver_faces, dtype=np.uint32)
     textured = liver_texcoords is not None and liver_texture is not None
@@ -145,7 +156,7 @@ def log_static_scene(
         r.log(f"{img}/estimate_roi", rr.Points2D.from_fields(class_ids=[ESTIMATE_ROI], radii=1.0,
                                                              draw_order=38.0), static=True)
     r.log("world/liver/points", rr.Points3D.from_fields(radii=0.0013), static=True)
-    return faces
+    return faces, layout
 
 
 # ----------------------------------------------------------------------------- the arm

@@ -72,3 +72,78 @@ def error_colors(err_mm: np.ndarray, max_mm: float = 10.0) -> np.ndarray:
                    (1 - a) * ERROR_STOPS[1] + a * ERROR_STOPS[2])
     return np.round(rgb).astype(np.uint8)
 
+
+
+#: The plots' series colours (Okabe and Ito's palette, told apart with colour blindness) and
+#: their names in the panels' titles; red is kept for the health bounds.
+SERIES_RGB = {
+    "blue": (0, 114, 178), "orange": (230, 159, 0), "green": (0, 158, 115),
+    "pink": (204, 121, 167), "sky blue": (86, 180, 233), "yellow": (240, 228, 66),
+}
+BOUND_RGB = (200, 30, 30)
+
+#: The health bound drawn on a plot (``plots/<panel>/health_bound``): panel -> its name.
+BOUNDS = {
+    "view_error_px": "health bound (ROI p95)",
+    "pose_deviation_mm": "health bound (max)",
+    "rcm_error_mm": "health bound (max)",
+    "roi_visible_fraction": "view lost below",
+    "tracker_valid_fraction": "health bound (min mean)",
+}
+
+#: The series of each plot entity under ``plots/`` (its name, or a grouped entity's names in
+#: order), drawn in the colours of :data:`SERIES_RGB` in order (a child entity's one series:
+#: the next colour of its panel).
+SERIES = {
+    "view_error_px": ["ROI", "all vertices"],
+    "pose_deviation_mm": ["pose deviation"],
+    "pose_deviation_deg": ["pose deviation"],
+    "rcm_error_mm": ["RCM error"],
+    "roi_visible_fraction": ["ROI visible"],
+    "tracker_error_px": ["tracker error"],
+    "tracker_valid_fraction": ["valid"],
+    "controller_triangles_count": ["triangles"],
+    "controller_fallback_flag": ["fallback"],
+    "twist_mm_s": ["vx", "vy", "vz"],
+    "twist_deg_s": ["wx", "wy", "wz"],
+    "scenario_mm": ["retraction depth", "breathing displacement"],
+    "estimate_error_mm/all": ["all"],
+    "estimate_error_mm/roi": ["ROI"],
+    "estimate_error_mm/roi_untracked": ["ROI, untracked"],
+    "joints_rad": [f"q{i + 1}" for i in range(6)],
+}
+
+
+def series_colors(entity: str, n: int | None = None) -> list[tuple[int, int, int]]:
+    """The colours of the series of plot entity ``entity`` (under ``plots/``; ``n`` series
+    where :data:`SERIES` does not list it): the palette in order, a panel's child entities
+    after each other."""
+    names = list(SERIES_RGB.values())
+    panel = entity.split("/")[0]
+    start = 0
+    for key, labels in SERIES.items():  # the children listed before it in its panel
+        if key == entity:
+            break
+        if key.split("/")[0] == panel and "/" in key:
+            start += len(labels)
+    k = len(SERIES.get(entity, [])) if n is None else int(n)
+    return [names[(start + i) % len(names)] for i in range(k)]
+
+
+def series_key(panel: str, extra: list[str] | None = None) -> str:
+    """The colour key of a panel (a ``plots/`` entity and its children) for its title: each
+    series' colour and name (none for a single series), then its health bound's ("red: ...",
+    :data:`BOUNDS`). ``extra``: the panel's series names where :data:`SERIES` lacks them."""
+    bound = BOUNDS.get(panel)
+    palette = {rgb: name for name, rgb in SERIES_RGB.items()}
+    parts = []
+    entries = [(k, labels) for k, labels in SERIES.items() if k.split("/")[0] == panel]
+    if extra is not None:
+        entries = [(panel, extra)]
+    shown = [(lab, rgb) for k, labels in entries
+             for lab, rgb in zip(labels, series_colors(k, len(labels)), strict=True)]
+    if len(shown) > 1:
+        parts = [f"{palette[rgb]}: {lab}" for lab, rgb in shown]
+    if bound:
+        parts.append(f"red: {bound}")
+    return ", ".join(parts)

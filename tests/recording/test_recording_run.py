@@ -186,6 +186,72 @@ def test_compare_writes_every_controllers_series_into_one_recording(tmp_path):
 
 
 @pytest.mark.slow
+def test_the_scope_images_marks_stay_inside_the_image(demo):
+    """Out-of-image marks would be drawn in the panel's margin, beside the picture: points are
+    dropped, outlines, triangles and arrows cut at the border. The reference and the truth
+    then hold fewer points than the tracker tracks where the view has lost part of the ROI."""
+    path, m = demo
+    w, h = m["resolution"]
+    img = "/world/camera/image"
+    for entity, comp in (("tracked", "Points2D:positions"), ("reference", "Points2D:positions"),
+                         ("truth", "Points2D:positions"), ("triangles", "LineStrips2D:strips"),
+                         ("roi", "LineStrips2D:strips"), ("roi_error", "Arrows2D:origins")):
+        rows = read_component(path, f"{img}/{entity}", comp)
+        assert rows, entity
+        for _f, v in rows:
+            P = np.array([p for s in v for p in s] if entity in ("triangles", "roi") else v,
+                         float).reshape(-1, 2)
+            assert P.size and (P >= -1e-3).all(), entity
+            assert (P[:, 0] <= w + 1e-3).all() and (P[:, 1] <= h + 1e-3).all(), entity
+    origins = read_component(path, f"{img}/roi_error", "Arrows2D:origins")
+    vectors = read_component(path, f"{img}/roi_error", "Arrows2D:vectors")
+    for (_f, o), (_g, v) in zip(origins, vectors, strict=True):
+        tip = np.array(o, float).reshape(-1, 2) + np.array(v, float).reshape(-1, 2)
+        assert (tip >= -1e-3).all() and (tip[:, 0] <= w + 1e-3).all()
+        assert (tip[:, 1] <= h + 1e-3).all()
+    # the demo's reference leaves the image in part (its ROI visible fraction < 1)
+    n_ref = [len(v) for _f, v in read_component(path, f"{img}/reference", "Points2D:positions")]
+    n_trk = [len(v) for _f, v in read_component(path, f"{img}/tracked", "Points2D:positions")]
+    assert min(n_ref) < max(n_ref) and max(n_trk) <= m["n_tracked"]
+
+
+@pytest.mark.slow
+def test_the_plots_keys_match_their_colours_and_ranges_their_data(demo):
+    """No legend over the data: each panel's title names its series' colours, which are the
+    recording's; the layout written when the run closes fits each panel's range to its data
+    and bound, with ends the viewer labels."""
+    from lapservo.recording_blueprint import blueprint_of_layout, nice_range  # noqa: F401
+    from lapservo.recording_style import BOUND_RGB, SERIES_RGB, series_key
+
+    path, m = demo
+    rgb_name = {rgb: name for name, rgb in SERIES_RGB.items()}
+    for panel in ("twist_mm_s", "view_error_px", "scenario_mm", "joints_rad"):
+        names = read_static(path, f"/plots/{panel}", "SeriesLines:names")[-1]
+        colors = read_static(path, f"/plots/{panel}", "SeriesLines:colors")[-1]
+        rgbs = [((c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255) for c in colors]
+        key = series_key(panel)
+        assert len(names) == len(rgbs) > 1
+        for name, rgb in zip(names, rgbs, strict=True):
+            assert f"{rgb_name[rgb]}: {name}" in key, (panel, key)
+    bound = read_static(path, "/plots/rcm_error_mm/health_bound", "SeriesLines:colors")[-1][0]
+    assert ((bound >> 24) & 255, (bound >> 16) & 255, (bound >> 8) & 255) == BOUND_RGB
+    docs = read_static(path, "/run/layout", "TextDocument:text")
+    layout = json.loads(docs[-1][0] if isinstance(docs[-1], list) else docs[-1])
+    ranges = layout["y_ranges"]
+    deg = np.array([np.ravel(v)[0] for _f, v in
+                    read_component(path, "/plots/pose_deviation_deg", "Scalars:scalars")])
+    lo, hi = ranges["plots/pose_deviation_deg"]
+    assert lo < 0 <= deg.min() and deg.max() < 10 < hi  # 8.2 deg: labelled 0 and 10
+    lo, hi = ranges["plots/rcm_error_mm"]
+    assert hi > m["config"]["health"]["max_rcm_error_mm"]  # the bound in view
+    q = np.array([np.ravel(v) for _f, v in read_component(path, "/plots/joints_rad",
+                                                         "Scalars:scalars")])
+    lo, hi = ranges["plots/joints_rad"]
+    assert lo < q.min() and q.max() < hi
+    blueprint_of_layout(layout)  # a layout the viewer's blueprint is made of
+
+
+@pytest.mark.slow
 def test_the_demo_recording_stays_under_5_mb(demo):
     path, m = demo
     assert m["sim_time_s"] > 9.9  # the demo as it is, 10 s
@@ -207,8 +273,8 @@ def test_the_screenshot_script_draws_the_recording_in_the_real_viewer(demo, tmp_
     from PIL import Image
 
     shots = sorted(tmp_path.glob("recording_*.png"))
-    assert [s.name for s in shots] == ["recording_close.png", "recording_overview.png",
-                                       "recording_scenario.png"]
+    assert [s.name for s in shots] == ["recording_close.png", "recording_diagnostics.png",
+                                       "recording_overview.png", "recording_scenario.png"]
     pixels = [np.asarray(Image.open(s).convert("RGB"), float) for s in shots]
     for px in pixels:
         assert px.shape[1] >= 1200 and px.std() > 20  # a drawn layout, not a blank window

@@ -220,3 +220,83 @@ def test_error_colours_run_white_blue_red():
     assert c[4].tolist() == c[5].tolist() == c[6].tolist() == [230, 30, 30]
     assert c[1, 1] == round((235 + 90) / 2) and c[3, 1] == round((90 + 30) / 2)
     assert np.all(np.diff(error_colors(np.linspace(0, 10, 50))[:, 1].astype(int)) <= 0)
+
+
+def test_segments_are_cut_at_the_image_border():
+    from lapservo.recording_overlays import clip_segments
+
+    size = (100, 80)
+    a = np.array([[-10, 40], [50, 40], [-5, -5], [20, 90], [10, 10], [0, -20], [np.nan, 1]])
+    b = np.array([[50, 40], [60, 50], [-1, -1], [30, 100], [120, 60], [0, 100], [5, 5]])
+    a2, b2, keep = clip_segments(a, b, size)
+    assert keep.tolist() == [True, True, False, False, True, True, False]
+    np.testing.assert_allclose(np.r_[a2[0], b2[0]], [0, 40, 50, 40])
+    np.testing.assert_allclose(np.r_[a2[1], b2[1]], [50, 40, 60, 50])  # inside: as it was
+    np.testing.assert_allclose(b2[4], [100, 10 + 50 * 90 / 110])  # on the line, at x = W
+    np.testing.assert_allclose(np.r_[a2[5], b2[5]], [0, 0, 0, 80])  # along the border
+    # every kept end is inside, on the original segment
+    for i in np.flatnonzero(keep):
+        for p in (a2[i], b2[i]):
+            assert 0 <= p[0] <= 100 and 0 <= p[1] <= 80
+            d, e = b[i] - a[i], p - a[i]
+            assert abs(d[0] * e[1] - d[1] * e[0]) < 1e-6
+
+
+def test_strips_triangles_and_arrows_are_cut_to_the_image():
+    from lapservo.recording_overlays import clip_arrows, clip_strip, clip_triangles, inside_image
+
+    size = (100, 80)
+    strips = clip_strip(np.array([[-10, 40], [50, 40], [60, 50], [150, 50], [150, 60],
+                                  [50, 60]]), size)  # leaves at x = 100, comes back
+    assert len(strips) == 2
+    np.testing.assert_allclose(strips[0], [[0, 40], [50, 40], [60, 50], [100, 50]])
+    np.testing.assert_allclose(strips[1], [[100, 60], [50, 60]])
+    assert clip_strip(np.array([[200, 10], [300, 10]]), size) == []
+    tri = np.array([[[10, 10], [20, 10], [10, 20]], [[90, 10], [120, 10], [90, 20]],
+                    [[200, 10], [220, 10], [200, 20]]], float)
+    col = np.array([[1, 2, 3], [4, 5, 6], [7, 8, 9]], np.uint8)
+    s, c = clip_triangles(tri, col, size)
+    assert s.shape[1:] == (4, 2) and s.dtype == np.float32  # one array: the fast path
+    np.testing.assert_allclose(s[0], [[10, 10], [20, 10], [10, 20], [10, 10]])  # inside: whole
+    assert c.tolist()[0] == [1, 2, 3] and all(x == [4, 5, 6] for x in c.tolist()[1:])
+    assert inside_image(s.reshape(-1, 2), size).all()  # the outside triangle is gone
+    o, v = clip_arrows(np.array([[10, 10], [-1, 5], [90, 10]]),
+                       np.array([[5, 5], [3, 3], [20, 0]]), size)
+    np.testing.assert_allclose(o, [[10, 10], [90, 10]])  # an origin outside: no arrow
+    np.testing.assert_allclose(v, [[5, 5], [10, 0]])  # the tip cut at x = 100
+
+
+def test_a_plots_range_ends_on_ticks_the_viewer_labels():
+    from lapservo.recording_blueprint import nice_range
+
+    def ticks(r):  # the multiples of the range's power of ten inside it
+        lo, hi = r
+        d = 10.0 ** np.floor(np.log10(max(-lo, hi)))
+        return [k * d for k in range(int(np.ceil(lo / d)), int(np.floor(hi / d)) + 1)]
+
+    for lo, hi in ((0, 8.2), (0, 40), (0, 0.48), (0, 197), (0, 1), (-5, 22), (-2.5, 2.4),
+                   (0.1, 0.13), (0, 300), (-15.2, 9.1)):
+        r = nice_range(lo, hi)
+        assert r[0] < min(lo, 0) and r[1] > hi  # the data and 0 inside, with room
+        t = ticks(r)
+        assert len(t) >= 2  # at least two labelled ticks
+        # few enough to be far apart: up to 4 steps a side (the joints' -3 ... 4 in a tall plot)
+        assert len(t) <= (5 if lo >= 0 else 9), (lo, hi, t)
+        assert (r[1] - r[0]) <= 1.2 * 10.0 ** np.ceil(np.log10(max(-lo, hi))) * 2
+    assert nice_range(0, 0) is None and nice_range(0, np.inf) is None
+
+
+def test_each_plots_title_keys_its_series_colours():
+    import rerun.blueprint as rrb  # noqa: F401 - the blueprint's titles
+
+    from lapservo.recording_blueprint import plot_tabs
+    from lapservo.recording_style import SERIES, SERIES_RGB, series_colors, series_key
+
+    assert series_key("twist_mm_s") == "blue: vx, orange: vy, green: vz"
+    assert series_key("pose_deviation_mm") == "red: health bound (max)"  # one series: its bound
+    assert series_key("pose_deviation_deg") == ""
+    # a panel's child entities take the next colours: all, ROI, ROI untracked
+    assert [series_colors(f"estimate_error_mm/{k}")[0] for k in ("all", "roi", "roi_untracked")
+            ] == [SERIES_RGB["blue"], SERIES_RGB["orange"], SERIES_RGB["green"]]
+    assert all(len(series_colors(k)) == len(v) for k, v in SERIES.items())
+    assert plot_tabs(False) is not None and plot_tabs(True, legends=True) is not None
