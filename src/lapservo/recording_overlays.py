@@ -122,35 +122,41 @@ def clip_strip(uv: np.ndarray, size: tuple[int, int]) -> list[np.ndarray]:
     uv = np.asarray(uv, float)
     if len(uv) < 2:
         return []
+    if inside_image(uv, size).all():  # the usual case: nothing to cut
+        return [uv.astype(np.float32)]
     a, b, keep = clip_segments(uv[:-1], uv[1:], size)
-    out: list[list[np.ndarray]] = []
-    joined, last = False, -2  # the last kept segment (its index) ended uncut
-    for i in np.flatnonzero(keep):
-        starts_cut = not np.array_equal(a[i], uv[i])
-        if out and joined and not starts_cut and last == i - 1:
-            out[-1].append(b[i])
-        else:
-            out.append([a[i], b[i]])
-        joined, last = bool(np.array_equal(b[i], uv[i + 1])), int(i)
-    return [np.asarray(s, np.float32) for s in out]
+    idx = np.flatnonzero(keep)
+    if not len(idx):
+        return []
+    start_cut = (a[idx] != uv[idx]).any(axis=1)
+    end_cut = (b[idx] != uv[idx + 1]).any(axis=1)
+    # a kept segment goes on the strip before it when it follows it, uncut at their joint
+    joins = (np.diff(idx) == 1) & ~end_cut[:-1] & ~start_cut[1:]
+    out = []
+    for run in np.split(np.arange(len(idx)), np.flatnonzero(~joins) + 1):
+        seg = idx[run]
+        out.append(np.concatenate([a[seg[:1]], b[seg]]).astype(np.float32))
+    return out
 
 
 def clip_triangles(tri_uv: np.ndarray, colors: np.ndarray, size: tuple[int, int]
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Triangles (T, 3, 2) px with colours (T, C) as closed strips cut to the image of
     ``size`` (W, H): (strips (S, 4, 2) float32, colours (S, C)). A triangle inside stays one
-    closed strip; one across the border becomes the strips of its parts inside, each padded to
-    4 points by repeating its last (one array for all: Rerun's fast path)."""
+    closed strip; of one across the border, each edge's part inside becomes a strip of its
+    own, padded to 4 points by repeating its end (one array for all: Rerun's fast path)."""
     tri = np.asarray(tri_uv, float).reshape(-1, 3, 2)
     colors = np.asarray(colors)
     closed = np.concatenate([tri, tri[:, :1]], axis=1)
     whole = inside_image(tri.reshape(-1, 2), size).reshape(len(tri), 3).all(axis=1)
-    strips, cols = [closed[whole]], [colors[whole]]
-    for k in np.flatnonzero(~whole):
-        for part in clip_strip(closed[k], size):
-            strips.append(np.concatenate([part, np.repeat(part[-1:], 4 - len(part), 0)])[None])
-            cols.append(colors[k][None])
-    return np.concatenate(strips).astype(np.float32), np.concatenate(cols)
+    if whole.all():
+        return closed.astype(np.float32), colors
+    cut = closed[~whole]
+    a, b, keep = clip_segments(cut[:, :3].reshape(-1, 2), cut[:, 1:].reshape(-1, 2), size)
+    edges = np.stack([a[keep], b[keep], b[keep], b[keep]], axis=1)
+    edge_colors = np.repeat(colors[~whole], 3, axis=0)[keep]
+    return (np.concatenate([closed[whole], edges]).astype(np.float32),
+            np.concatenate([colors[whole], edge_colors]))
 
 
 def clip_arrows(origins: np.ndarray, vectors: np.ndarray, size: tuple[int, int]
@@ -158,6 +164,8 @@ def clip_arrows(origins: np.ndarray, vectors: np.ndarray, size: tuple[int, int]
     """Arrows (origins (K, 2), vectors (K, 2) px) whose origin is in the image of ``size``,
     their tips cut at its border."""
     o, v = np.asarray(origins, float).reshape(-1, 2), np.asarray(vectors, float).reshape(-1, 2)
+    if inside_image(np.r_[o, o + v], size).all():  # the usual case: nothing to cut
+        return o.astype(np.float32), v.astype(np.float32)
     a, b, keep = clip_segments(o, o + v, size)
     keep &= inside_image(o, size)
     return a[keep].astype(np.float32), (b[keep] - a[keep]).astype(np.float32)
