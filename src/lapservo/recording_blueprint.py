@@ -12,8 +12,9 @@ spaced at least about 65 points apart: a 10 s run gets its +1s ... +9s labels in
 least about 650 points wide (a 1600-point window gives about 780), and only "+0s" in the
 half-width plots of before. They carry no legend over the data: the title names each series'
 colour and the health bound's (:func:`lapservo.recording_style.series_key`; hovering a line
-names it too). A comparison keeps its legends (each run's name), in the corner its data
-reaches least.
+names it too). In a comparison each run has a colour of its own, named in the titles, and a
+run's several series (view error, twist, ...) go from that colour to lighter shades in the
+order the title names them.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 import rerun.blueprint as rrb
 
 from lapservo.loop.record import STAGES
-from lapservo.recording_style import series_key
+from lapservo.recording_style import SERIES, run_key, series_key
 
 #: The plot panels: (tab, origin entity, title, unit). The origin's name carries the unit.
 PANELS = (
@@ -45,17 +46,6 @@ PANELS = (
     ("diagnostics", "plots/joints_rad", "joints [rad]", "rad"),
     ("diagnostics", "plots/timing_ms", "stage time [ms]", "ms"),
 )
-
-#: Where a comparison's legend goes (inside the plot, a corner its data seldom reaches).
-_LEGEND = {
-    "plots/view_error_px": rrb.Corner2D.LeftTop,
-    "plots/twist_mm_s": rrb.Corner2D.LeftTop,
-    "plots/twist_deg_s": rrb.Corner2D.LeftTop,
-    "plots/scenario_mm": rrb.Corner2D.RightTop,
-    "plots/estimate_error_mm": rrb.Corner2D.RightTop,
-    "plots/joints_rad": rrb.Corner2D.RightBottom,
-    "plots/timing_ms": rrb.Corner2D.RightTop,
-}
 
 #: The series of the panels whose names come from the loop, not from recording_style.SERIES.
 _EXTRA = {"plots/timing_ms": list(STAGES[:-1])}
@@ -92,29 +82,30 @@ def nice_range(lo: float, hi: float, pad: float = 0.06) -> tuple[float, float] |
     return (float(-bottom - pad * span), float(top + pad * span))
 
 
-def _plot(origin: str, title: str, legends: bool,
+def _plot(origin: str, title: str, runs: list[str] | None,
           y_range: tuple[float, float] | None = None) -> rrb.TimeSeriesView:
     axis = None if y_range is None else rrb.ScalarAxis(range=tuple(map(float, y_range)))
-    if legends:  # a comparison: each run's name
-        corner = _LEGEND.get(origin, rrb.Corner2D.RightBottom)  # a bound's label: bottom right
-        return rrb.TimeSeriesView(name=title, origin=origin, plot_legend=corner, axis_y=axis)
-    key = series_key(origin.removeprefix("plots/"), _EXTRA.get(origin))
+    panel = origin.removeprefix("plots/")
+    if runs is None:
+        key = series_key(panel, _EXTRA.get(origin))
+    else:  # a comparison: the runs' colours, and a run's series from dark to light
+        key = run_key(panel, runs, _EXTRA.get(origin) or SERIES.get(panel))
     return rrb.TimeSeriesView(name=f"{title}  ·  {key}" if key else title, origin=origin,
                               plot_legend=rrb.PlotLegend(visible=False), axis_y=axis)
 
 
-def plot_tabs(with_estimate: bool, active: int = 0, legends: bool = False,
+def plot_tabs(with_estimate: bool, active: int = 0, runs: list[str] | None = None,
               y_ranges: dict | None = None) -> rrb.Tabs:
     """The plot panels in their tabs, two a row (the estimate's panel only with an estimator),
-    tab ``active`` shown; ``legends``: a legend in each plot (a comparison's run names), else
-    the colour key in the title; ``y_ranges``: origin -> (lo, hi), a panel's value range (the
-    viewer's own fit where absent)."""
+    tab ``active`` shown, the colour key in each title; ``runs``: a comparison's (its runs in
+    the colours of :func:`lapservo.recording_style.run_colors`); ``y_ranges``: origin -> (lo, hi), a panel's value range (the viewer's own
+    fit where absent)."""
     y_ranges = y_ranges or {}
     tabs: dict[str, list] = {}
     for tab, origin, title, _unit in PANELS:
         if origin == "plots/estimate_error_mm" and not with_estimate:
             continue
-        tabs.setdefault(tab, []).append(_plot(origin, title, legends, y_ranges.get(origin)))
+        tabs.setdefault(tab, []).append(_plot(origin, title, runs, y_ranges.get(origin)))
     return rrb.Tabs(*[rrb.Grid(*views, name=tab, grid_columns=min(2, len(views)))
                       for tab, views in tabs.items()], active_tab=int(active))
 

@@ -25,7 +25,7 @@ import rerun.blueprint as rrb
 from rerun.chunk import RrdReader
 
 from lapservo.recording_blueprint import BACKGROUND, PANELS, plot_tabs
-from lapservo.recording_style import annotation_context
+from lapservo.recording_style import annotation_context, run_colors
 
 _IMAGE = "/world/camera/image"
 
@@ -58,8 +58,11 @@ def _series_names(chunk) -> list[str] | None:
     return rows[-1] if rows and rows[-1] else None
 
 
-def _copy_run(rec: rr.RecordingStream, path: Path, run: str, first: bool) -> int:
-    """Re-path ``run``'s chunks into ``rec``; returns the number of chunks copied."""
+def _copy_run(rec: rr.RecordingStream, path: Path, run: str, index: int) -> int:
+    """Re-path the ``index``-th run ``run``'s chunks into ``rec`` (its series in the run's
+    colours, :func:`lapservo.recording_style.run_colors`); returns the number of chunks
+    copied."""
+    first = index == 0
     named: set[str] = set()
     series: set[str] = set()
     n = 0
@@ -69,10 +72,11 @@ def _copy_run(rec: rr.RecordingStream, path: Path, run: str, first: bool) -> int
             continue
         if dest.startswith("/plots/") and ch.is_static and not dest.endswith("/health_bound"):
             names = _series_names(ch)
-            if names is not None:  # the run's legend names, prefixed by the run's name (its
-                # colours left out: the viewer's own tell the runs apart)
+            if names is not None:  # the run's legend names, prefixed by the run's name,
+                # in the run's colour (the titles name it)
+                colors = run_colors(index, len(names))
                 names = [run] if len(names) == 1 else [f"{run} {x}" for x in names]
-                rec.log(dest, rr.SeriesLines(names=names), static=True)
+                rec.log(dest, rr.SeriesLines(names=names, colors=colors), static=True)
                 named.add(dest)
                 continue
         if dest.startswith("/plots/"):
@@ -81,7 +85,7 @@ def _copy_run(rec: rr.RecordingStream, path: Path, run: str, first: bool) -> int
         n += 1
     for dest in sorted(series - named):  # a single series: the run's name as its legend
         if not dest.endswith("/health_bound"):
-            rec.log(dest, rr.SeriesLines(names=[run]), static=True)
+            rec.log(dest, rr.SeriesLines(names=[run], colors=run_colors(index, 1)), static=True)
     return n
 
 
@@ -98,7 +102,7 @@ def compare_blueprint(runs: list[str], image_size: tuple[int, int] | None) -> rr
                        for r in runs])
     return rrb.Blueprint(  # the plots across the width, as a run's (recording_blueprint)
         rrb.Vertical(rrb.Horizontal(images, texts, column_shares=[3, 2]),
-                     plot_tabs(with_estimate=False, legends=True), row_shares=[1, 1]),
+                     plot_tabs(with_estimate=False, runs=runs), row_shares=[1, 1]),
         rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed", timeline="sim_time"),
     )
@@ -119,7 +123,7 @@ def merge_recordings(runs: dict[str, Path], out_path: Path, recording_id: str = 
         rec.send_blueprint(compare_blueprint(list(have), image_size))
         rec.log("/", annotation_context(), static=True)
         for i, (name, path) in enumerate(have.items()):
-            copied[name] = _copy_run(rec, path, name, first=i == 0)
+            copied[name] = _copy_run(rec, path, name, i)
         rec.flush()
     finally:
         rec.disconnect()

@@ -147,3 +147,23 @@ def series_key(panel: str, extra: list[str] | None = None) -> str:
     if bound:
         parts.append(f"red: {bound}")
     return ", ".join(parts)
+
+
+def run_colors(i: int, n: int) -> list[tuple[int, int, int]]:
+    """The colours of run ``i``'s ``n`` series in a comparison: the run's palette colour
+    (:data:`SERIES_RGB` in order), its later series lighter."""
+    base = np.array(list(SERIES_RGB.values())[i % len(SERIES_RGB)], float)
+    return [tuple(int(round(c)) for c in base + (255 - base) * min(0.6, 0.3 * j))
+            for j in range(int(n))]
+
+
+def run_key(panel: str, runs: list[str], series: list[str] | None = None) -> str:
+    """A comparison panel's colour key: each run's colour and name, then (a run's several
+    ``series``) their order from the run's colour to lighter, then the bound's."""
+    names = list(SERIES_RGB)
+    key = ", ".join(f"{names[i % len(names)]}: {r}" for i, r in enumerate(runs))
+    if series is not None and len(series) > 1:
+        key += "; dark to light: " + ", ".join(series)
+    if BOUNDS.get(panel):
+        key += f"; red: {BOUNDS[panel]}"
+    return key

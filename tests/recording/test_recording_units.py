@@ -290,7 +290,14 @@ def test_each_plots_title_keys_its_series_colours():
     import rerun.blueprint as rrb  # noqa: F401 - the blueprint's titles
 
     from lapservo.recording_blueprint import plot_tabs
-    from lapservo.recording_style import SERIES, SERIES_RGB, series_colors, series_key
+    from lapservo.recording_style import (
+        SERIES,
+        SERIES_RGB,
+        run_colors,
+        run_key,
+        series_colors,
+        series_key,
+    )
 
     assert series_key("twist_mm_s") == "blue: vx, orange: vy, green: vz"
     assert series_key("pose_deviation_mm") == "red: health bound (max)"  # one series: its bound
@@ -299,4 +306,7 @@ def test_each_plots_title_keys_its_series_colours():
     assert [series_colors(f"estimate_error_mm/{k}")[0] for k in ("all", "roi", "roi_untracked")
             ] == [SERIES_RGB["blue"], SERIES_RGB["orange"], SERIES_RGB["green"]]
     assert all(len(series_colors(k)) == len(v) for k, v in SERIES.items())
-    assert plot_tabs(False) is not None and plot_tabs(True, legends=True) is not None
+    assert plot_tabs(False) is not None and plot_tabs(True, runs=["a", "b"]) is not None
+    assert run_key("rcm_error_mm", ["a", "b"]) == "blue: a, orange: b; red: health bound (max)"
+    assert run_key("twist_mm_s", ["a"], ["vx", "vy"]) == "blue: a; dark to light: vx, vy"
+    assert run_colors(1, 2)[0] == SERIES_RGB["orange"] and run_colors(1, 2)[1] != SERIES_RGB["orange"]
