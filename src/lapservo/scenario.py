@@ -43,8 +43,9 @@ PLAN_KINDS = ("hold", "sweep", "circle")
 SCENARIO_STREAM = 0x5CE7A
 
 
-def _rng(doc: str, range_: tuple, **kw: Any) -> Any:
-    return param(None, range=range_, length=2, doc=doc, **kw)
+def _rng(doc: str, range_: tuple) -> Any:
+    """A [lo, hi] range key within ``range_`` (None: not drawn)."""
+    return param(None, range=range_, length=2, doc=doc)
 
 
 @dataclass(frozen=True)
