@@ -98,8 +98,8 @@ def plot_tabs(with_estimate: bool, active: int = 0, runs: list[str] | None = Non
               y_ranges: dict | None = None) -> rrb.Tabs:
     """The plot panels in their tabs, two a row (the estimate's panel only with an estimator),
     tab ``active`` shown, the colour key in each title; ``runs``: a comparison's (its runs in
-    the colours of :func:`lapservo.recording_style.run_colors`); ``y_ranges``: origin -> (lo, hi), a panel's value range (the viewer's own
-    fit where absent)."""
+    the colours of :func:`lapservo.recording_style.run_colors`); ``y_ranges``: origin ->
+    (lo, hi), a panel's value range (the viewer's own fit where absent)."""
     y_ranges = y_ranges or {}
     tabs: dict[str, list] = {}
     for tab, origin, title, _unit in PANELS:

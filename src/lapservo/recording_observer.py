@@ -22,7 +22,6 @@ from lapservo.recording_overlays import boundary_loops, error_arrows, project_px
 from lapservo.recording_style import BOUNDS, ROI_NOW, ROI_REFERENCE, SERIES, legend_markdown
 
 
-#: Legend names of the grouped series (plots/<name>: one entity, several series).
 def series_names() -> dict[str, list[str]]:
     """Every plot entity's series names (:data:`lapservo.recording_style.SERIES`, and the
     stage times')."""
