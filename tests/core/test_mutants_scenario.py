@@ -133,3 +133,52 @@ def test_the_seed_note_says_whether_the_seed_changes_anything():
     on = dataclasses.replace(off, enabled=True)
     assert seed_note(_scene(randomize=on)) is None
     assert seed_note(_scene(randomize=RandomizeSection(enabled=True))) == NOTE + QUIET + SEE
+
+
+# ---------------------------------------------------------------- refusals, word for word
+
+def test_a_probability_of_one_always_draws_the_retraction():
+    cfg = _cfg()
+    sec = dataclasses.replace(cfg.randomize, retraction_probability=1.0)
+    assert all(draw(sec, cfg, s).retraction is True for s in range(10))
+    sec = dataclasses.replace(cfg.randomize, retraction_probability=0.0)
+    assert all(draw(sec, cfg, s).retraction is False for s in range(10))
+
+
+def test_bad_choices_are_refused_naming_their_key():
+    with pytest.raises(ValueError, match=r"^key 'plan_kinds' = \['waypoints'\]: choose from"):
+        RandomizeSection(plan_kinds=("waypoints",))
+    with pytest.raises(ValueError, match=r"^key 'retraction_regions' = \['spleen'\]: choose"):
+        RandomizeSection(retraction_regions=("spleen",))
+
+
+def test_cross_section_refusals_name_their_key_word_for_word():
+    from lapservo.config import ConfigError
+    from lapservo.scenario import check_randomize
+
+    cfg = _cfg("retraction.enabled=false", "randomize.enabled=false")
+    with pytest.raises(ConfigError, match=r"^key 'randomize.retraction_regions' needs "
+                       r"\[retraction\] enabled = true in the scene$"):
+        check_randomize(RandomizeSection(retraction_regions=("left_lobe",)), cfg)
+    no_forces = dataclasses.replace(_cfg(), forces=[])
+    with pytest.raises(ConfigError, match=r"^key 'randomize.force_scale' needs at least one "
+                       r"\[\[forces\]\] item$"):
+        check_randomize(RandomizeSection(force_scale=(0.5, 1.0)), no_forces)
+
+
+def test_the_start_insertion_is_checked_against_the_range_at_its_ends():
+    from lapservo.config import ConfigError
+    from lapservo.scenario import check_randomize
+
+    # binary fractions: home 62.5 mm, range [15.625, 109.375] mm; -46.875 / +46.875 mm reach
+    # its ends exactly, and are allowed
+    cfg = _cfg("arm.home_insertion_depth_m=0.0625", "ik.insertion_range_m=[0.015625, 0.109375]")
+    check_randomize(RandomizeSection(start_insertion_mm=(-46.875, 46.875)), cfg)
+    # the message's numbers in mm, rounded (chosen so that a factor of 1.001 would show)
+    cfg = _cfg("arm.home_insertion_depth_m=0.12045", "ik.insertion_range_m=[0.30045, 0.40045]",
+               "randomize.enabled=false")
+    with pytest.raises(ConfigError) as e:
+        check_randomize(RandomizeSection(start_insertion_mm=(120.0, 130.0)), cfg)
+    assert str(e.value) == (
+        "key 'randomize.start_insertion_mm' = [120.0, 130.0]: the start depth spans [240, 250] "
+        "mm, outside ik.insertion_range_m [300, 400] mm (home 120 mm)")

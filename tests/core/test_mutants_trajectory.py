@@ -56,14 +56,15 @@ def test_the_pose_for_a_tip_has_no_roll_unless_asked():
         fr.pose_for_tip(TROCAR)
 
 
-@pytest.mark.parametrize(("w", "sign"), [([0.6, 0.04, -0.29], 1.0), ([-0.28, 1.29, 1.01], -1.0)])
+@pytest.mark.parametrize(("w", "sign"), [([-0.28, 1.29, 1.01], 1.0), ([0.0, 0.45, 0.47], -1.0)])
 def test_a_tip_straight_across_the_frame_gets_a_finite_tilt(w, sign):
     """The shaft along the trocar frame's +-y: rounding puts |u_y| at 1 + 2e-16, which arcsin
     takes only once clipped to [-1, 1]."""
     R = so3_exp(np.array(w))
-    d = sign * 0.05 * R[:, 1]
+    tip_world = TROCAR + sign * 0.05 * R[:, 1]
+    d = tip_world - TROCAR
     assert abs((R.T @ (d / np.linalg.norm(d)))[1]) > 1.0  # the rounding this is about
-    p = RCMFrame(TROCAR, R, R_CV).pose_for_tip(TROCAR + d)
+    p = RCMFrame(TROCAR, R, R_CV).pose_for_tip(tip_world)
     assert p.tilt == -sign * np.pi / 2
 
 
@@ -187,3 +188,13 @@ def test_check_allows_a_speed_just_under_its_cap():
     peak = np.abs(np.diff(q)).max() / 0.02
     assert wp_plan(rows).check(PlanLimits(insertion_speed_m_s=peak * 1.00005)) == []
     assert wp_plan(rows).check(PlanLimits(insertion_speed_m_s=peak * 0.9998)) != []
+
+
+def test_check_prints_metres_as_millimetres():
+    """Limits whose millimetres sit just under a rounding step: a factor of 1.001 would show."""
+    lim = PlanLimits(depth_min_m=0.60045, depth_max_m=0.90045, insertion_speed_m_s=5.0)
+    assert wp_plan([[0, 0, 0, 0, 70], [1, 0, 0, 0, 70]]).check(lim) == [
+        "insertion depth spans [70.0, 70.0] mm, allowed [600, 900] mm"]
+    lim = PlanLimits(depth_max_m=1.0, insertion_speed_m_s=0.90045)
+    assert wp_plan([[0, 0, 0, 0, 70], [0.5, 0, 0, 0, 570]]).check(lim) == [
+        "insertion speed reaches 1499.2 mm/s, cap 900.4 mm/s"]  # 900.45 in binary: 900.4
