@@ -27,7 +27,8 @@
 #   loop/frame_metrics.py  tests/core/test_pinned_metrics.py, test_mutants_pure.py
 #   schema.py            tests/test_config_tree.py, tests/core/test_properties_config.py,
 #                        test_mutants_schema.py
-#   scenario.py          tests/env/test_scenario.py, tests/core/test_pinned_metrics.py
+#   scenario.py          tests/env/test_scenario.py, tests/core/test_pinned_metrics.py,
+#                        tests/loop/test_occluder_draws.py
 #   trajectory.py        tests/core/test_trajectory.py, tests/env/test_scenario.py
 #
 # The cores are shared: one mutant at a time (MUTMUT_CHILDREN, default 1). Score = (killed +
