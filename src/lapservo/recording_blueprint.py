@@ -7,10 +7,10 @@ Bottom, across the whole width: the plots in tabs (servo, tracker and controller
 developer diagnostics), two a row, one unit per plot: every entity under ``plots/`` ends in the
 unit of its panel (:data:`PANELS`).
 
-The plots span the width because the viewer labels a time axis only in steps of 1 s, 10 s, ...
-spaced at least about 65 points apart: a 10 s run gets its +1s ... +9s labels in a plot at
-least about 650 points wide (a 1600-point window gives about 780), and only "+0s" in the
-half-width plots of before. They carry no legend over the data: the title names each series'
+The plots span the width because the viewer labels a time axis only in steps of 1 s, 10 s,
+..., and only where they are far enough apart (none at 48 points a second, all at 70): a 10 s
+run gets its +1s ... +9s labels in a plot about 700 points wide (a 1600-point window gives
+about 780), and only "+0s" in the half-width plots of before. They carry no legend over the data: the title names each series'
 colour and the health bound's (:func:`lapservo.recording_style.series_key`; hovering a line
 names it too). In a comparison each run has a colour of its own, named in the titles, and a
 run's several series (view error, twist, ...) go from that colour to lighter shades in the
