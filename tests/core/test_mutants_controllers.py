@@ -197,3 +197,15 @@ def test_make_controller_prefers_the_spec_and_names_a_wrong_kind():
         make_controller(NotOne())
     assert str(e.value) == (f"controller {name}: {name} is not a controller: it has no compute() "
                             "(a controller has reset(), compute())")
+
+
+def test_stacked_weighs_each_usable_triangle_one_and_the_others_zero():
+    from lapservo.control.controllers import Stacked
+
+    assert Stacked().cfg.name == "stacked"  # built without a configuration: its own name
+    m = _measure()
+    valid = np.ones(len(m.uv_px), bool)
+    valid[0] = False
+    out = _ctl("stacked").compute(dataclasses.replace(m, valid=valid))
+    assert (~out.used).any() and out.weights.dtype == np.float64
+    assert out.weights.tolist() == np.where(out.used, 1.0, 0.0).tolist()
