@@ -113,9 +113,11 @@ def weighted_ls_correction(
 
 
 def _finish(H, g, EtE, W_small, E_small, rank_tol, basis=None) -> LSCorrection:
-    n_rows = 0 if W_small is None else int(W_small.shape[0])
+    """The rank cases of the weighted rows ``W_small`` (M, 6) and errors ``E_small`` (M,), with
+    their normal equations ``H = W^T W``, ``g = W^T E``, ``EtE = E^T E``."""
+    n_rows = int(W_small.shape[0])
     k = 6 if basis is None else np.asarray(basis).shape[1]
-    if W_small is None or n_rows >= k:
+    if n_rows >= k:
         dc, case, rank, res = _solve_normal(H, g, EtE, n_rows, rank_tol, basis)
         if case is not None:
             return LSCorrection(dc, case, rank, n_rows, res)
