@@ -224,3 +224,13 @@ def test_mesh_faces_are_refused_with_their_indices():
         with pytest.raises(ValueError, match=rf"^faces must be \(T, 3\) indices in \[0, {n}\), "
                            r"got \("):
             MeshWeightedLS(bad, n)
+
+
+def test_the_point_paths_take_weights_as_a_column_too():
+    xy, Z, err, F = _mesh()
+    w = RNG.uniform(0.5, 2.0, len(F))
+    Lv = point_interaction_matrices(xy, np.where(Z > 0, Z, 1.0))
+    _same(weighted_ls_correction_mesh(Lv, err, F, w[:, None]),
+          weighted_ls_correction_mesh(Lv, err, F, w))
+    _same(weighted_ls_correction_points(xy, Z, err, F, w[:, None]),
+          weighted_ls_correction_points(xy, Z, err, F, w))
