@@ -33,9 +33,10 @@ import rerun as rr
 
 # the static scene (blueprint, arm geometry, liver texture) lives in lapservo.recording_static;
 # its names are importable here as before
-from lapservo.recording_blueprint import blueprint, nice_range  # noqa: F401 - as before
+from lapservo.recording_blueprint import blueprint  # noqa: F401 - as before
 from lapservo.recording_columns import Rows, columns, finite_rows
 from lapservo.recording_overlays import clip_arrows, clip_strip, clip_triangles, inside_image
+from lapservo.recording_plots import PlotLog
 from lapservo.recording_read import read_entities, read_rows  # noqa: F401 - as before
 from lapservo.recording_static import (  # noqa: F401
     ArmPart,
@@ -47,12 +48,10 @@ from lapservo.recording_static import (  # noqa: F401
     send_layout,
 )
 from lapservo.recording_style import (
-    BOUND_RGB,
     ROI_VERTEX,
     TRACKED_INVALID,
     TRACKED_VALID,
     error_colors,
-    series_colors,
     weight_colors,
 )
 
@@ -85,7 +84,7 @@ def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     return q[[1, 2, 3, 0]]
 
 
-class RunRecorder:
+class RunRecorder(PlotLog):
     """Writes one run to ``path`` (``.rrd``).
 
     Args:
@@ -130,7 +129,7 @@ class RunRecorder:
         self._mesh_logged = False  # this frame's log_frame logged the liver mesh
         self._image_size: tuple[int, int] | None = None  # (W, H) px: 2-D marks cut to it
         self._layout: dict | None = None  # the layout's inputs (recording_static.send_layout)
-        self._ranges: dict[str, list[float]] = {}  # plot panel -> [min, max] of its values
+        self._ranges: dict[str, list[float]] = {}  # plot panel -> [min, max] (PlotLog)
 
     # ------------------------------------------------------------------ static
 
@@ -356,45 +355,6 @@ class RunRecorder:
         for level, text in events:
             self._add("events", "textlog", int(index), float(t_s), (text, level))
 
-    def log_scalars(self, index: int, t_s: float, scalars: dict) -> None:
-        """Scalars under plots/ at a frame: 'group/name' -> value (non-finite: not logged), or
-        a name -> list of values (one entity, several series; names by log_series_names)."""
-        for name, value in scalars.items():
-            if np.ndim(value):
-                v = np.asarray(value, dtype=float)
-                self._add(f"plots/{name}", "scalar", int(index), float(t_s), v)
-                if np.isfinite(v).any():
-                    self._extend(name, float(np.nanmin(v)), float(np.nanmax(v)))
-            elif value is not None and np.isfinite(value):
-                self._add(f"plots/{name}", "scalar", int(index), float(t_s), float(value))
-                self._extend(name, float(value), float(value))
-
-    def _extend(self, name: str, lo: float, hi: float) -> None:
-        """The value range of the panel (``plots/<panel>``) of series ``name`` grows to lo, hi."""
-        r = self._ranges.setdefault("plots/" + name.split("/")[0], [lo, hi])
-        r[0], r[1] = min(r[0], lo), max(r[1], hi)
-
-    def log_steps(self, names: list[str]) -> None:
-        """These plots/ series are drawn as steps (logged where they change, held between)."""
-        for name in names:
-            self.rec.log(f"plots/{name}", rr.SeriesLines(interpolation_mode="StepAfter"),
-                         static=True)
-
-    def log_constants(self, entity: str, value: float, n_frames: int, dt_frame: float,
-                      name: str) -> None:
-        """A constant line ``value`` over the whole run (e.g. a health bound) at ``entity``
-        (under ``plots/``: its panel's range includes it)."""
-        if entity.startswith("plots/") and np.isfinite(value):
-            self._extend(entity.removeprefix("plots/"), float(value), float(value))
-        self.rec.log(entity, rr.SeriesLines(names=[name], colors=[BOUND_RGB], widths=[1.0]),
-                     static=True)
-        last = max(int(n_frames) - 1, 0)
-        self.rec.send_columns(
-            entity,
-            indexes=[rr.TimeColumn("frame", sequence=[0, last]),
-                     rr.TimeColumn("sim_time", duration=[0.0, last * float(dt_frame)])],
-            columns=rr.Scalars.columns(scalars=[float(value)] * 2))
-
     def flush(self) -> None:
         """Write the buffered rows: one chunk per entity (``rr.send_columns``)."""
         buf, self._buf = self._buf, {}
@@ -415,15 +375,6 @@ class RunRecorder:
         media = rr.MediaType.MARKDOWN if markdown else rr.MediaType.TEXT
         self.rec.log(entity, rr.TextDocument(text, media_type=media), static=True)
 
-    def log_series_names(self, groups: dict[str, list[str] | str]) -> None:
-        """Static names and colours (:func:`lapservo.recording_style.series_colors`) of the
-        scalar series under plots/ (a list: a grouped entity's, in order)."""
-        for name, labels in groups.items():
-            labels = [labels] if isinstance(labels, str) else list(labels)
-            colors = series_colors(name, len(labels))
-            self.rec.log(f"plots/{name}", rr.SeriesLines(names=labels, colors=colors),
-                         static=True)
-
     def close(self) -> None:
         """Write the buffered rows (the whole camera path at the last frame) and the layout
         again with each plot's value range fitted to the run's data (ends on labelled ticks:
@@ -435,9 +386,7 @@ class RunRecorder:
                           self._cam_path[: self._n_path].copy())
             self.flush()
             if self._layout is not None:  # the layout, once (a blueprint is ~200 kB)
-                ranges = {k: nice_range(*v) for k, v in self._ranges.items()}
-                send_layout(self.rec, {**self._layout, "y_ranges": {
-                    k: v for k, v in ranges.items() if v is not None}})
+                send_layout(self.rec, {**self._layout, "y_ranges": self.plot_ranges()})
         finally:
             self.rec.flush()
             self.rec.disconnect()
