@@ -203,3 +203,22 @@ def test_direct_construction_checks_the_fields_after_one_outside_init():
 
     with pytest.raises(ConfigError, match=re.escape("WithDerived: key 'b' = 9 is out of range")):
         WithDerived(b=9)
+
+
+def test_an_unsupported_field_type_is_a_programming_error_naming_it():
+    from lapservo.schema import convert
+
+    with pytest.raises(TypeError, match=r"^unsupported config field type complex for k$"):
+        convert(1, complex, "k", "s", {})
+    with pytest.raises(TypeError, match=r"^unsupported config field type 3\.5 for k$"):
+        convert(1, 3.5, "k", "s", {})  # no __name__: its str()
+
+
+def test_variable_length_arrays_check_their_elements_type():
+    from lapservo.schema import convert
+
+    assert convert([1, 2.5], tuple[float, ...], "k", "s", {}) == (1.0, 2.5)
+    with pytest.raises(ConfigError, match=r"^s: key 'k\[0\]' must be a number, got 'a'$"):
+        convert(["a"], tuple[float, ...], "k", "s", {})
+    with pytest.raises(ConfigError, match=r"^s: key 'k\[0\]' must be an integer, got 1\.5$"):
+        convert([1.5], list[int], "k", "s", {})
