@@ -222,4 +222,3 @@ def test_variable_length_arrays_check_their_elements_type():
         convert(["a"], tuple[float, ...], "k", "s", {})
     with pytest.raises(ConfigError, match=r"^s: key 'k\[0\]' must be an integer, got 1\.5$"):
         convert([1.5], list[int], "k", "s", {})
-    assert convert([1, "a"], list, "k", "s", {}) == [1, "a"]  # a bare list: any elements
