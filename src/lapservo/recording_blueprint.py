@@ -47,8 +47,9 @@ PANELS = (
     ("diagnostics", "plots/timing_ms", "stage time [ms]", "ms"),
 )
 
-#: The series of the panels whose names come from the loop, not from recording_style.SERIES.
-_EXTRA = {"plots/timing_ms": list(STAGES[:-1])}
+#: Every plot entity's series names: :data:`lapservo.recording_style.SERIES` and the stage
+#: times' (from the loop). The recording logs them and the titles' keys name them.
+SERIES_NAMES = {**SERIES, "timing_ms": list(STAGES[:-1])}
 
 #: The 3-D views' background: light, so that the dark arm and scope stand out.
 BACKGROUND = [236, 238, 242]
@@ -87,9 +88,9 @@ def _plot(origin: str, title: str, runs: list[str] | None,
     axis = None if y_range is None else rrb.ScalarAxis(range=tuple(map(float, y_range)))
     panel = origin.removeprefix("plots/")
     if runs is None:
-        key = series_key(panel, _EXTRA.get(origin))
+        key = series_key(panel, None if panel in SERIES else SERIES_NAMES.get(panel))
     else:  # a comparison: the runs' colours, and a run's series from dark to light
-        key = run_key(panel, runs, _EXTRA.get(origin) or SERIES.get(panel))
+        key = run_key(panel, runs, SERIES_NAMES.get(panel))
     return rrb.TimeSeriesView(name=f"{title}  ·  {key}" if key else title, origin=origin,
                               plot_legend=rrb.PlotLegend(visible=False), axis_y=axis)
 

@@ -17,16 +17,10 @@ import numpy as np
 
 from lapservo.loop.record import STAGES
 from lapservo.loop.roi_features import controller_triangles_px
+from lapservo.recording_blueprint import SERIES_NAMES
 from lapservo.recording_events import EventLog, summary_markdown
 from lapservo.recording_overlays import boundary_loops, error_arrows, project_px, strips_of
-from lapservo.recording_style import BOUNDS, ROI_NOW, ROI_REFERENCE, SERIES, legend_markdown
-
-
-def series_names() -> dict[str, list[str]]:
-    """Every plot entity's series names (:data:`lapservo.recording_style.SERIES`, and the
-    stage times')."""
-    return {**SERIES, "timing_ms": list(STAGES[:-1])}
-
+from lapservo.recording_style import BOUNDS, ROI_NOW, ROI_REFERENCE, legend_markdown
 
 #: Developer diagnostics (joints, stage times) are logged every this many frames.
 DIAG_EVERY = 3
@@ -122,7 +116,7 @@ class RecordingObserver:
         log_arm_meshes(self.rec.rec, [p for p in tools if p.name in moved], None,
                        root="world/instruments")
         self.events = EventLog(self.tools.schedule(), cfg.health, loop.dt_frame)
-        self.rec.log_series_names({k: v for k, v in series_names().items()
+        self.rec.log_series_names({k: v for k, v in SERIES_NAMES.items()
                                    if self.estimating or not k.startswith("estimate")})
         self._log_documents(loop)
         self._log_bounds(loop)

@@ -73,7 +73,6 @@ def error_colors(err_mm: np.ndarray, max_mm: float = 10.0) -> np.ndarray:
     return np.round(rgb).astype(np.uint8)
 
 
-
 #: The plots' series colours (Okabe and Ito's palette, told apart with colour blindness) and
 #: their names in the panels' titles; red is kept for the health bounds.
 SERIES_RGB = {
