@@ -130,26 +130,20 @@ def test_usable_triangles_exclude_areas_at_the_bound_and_vertices_at_or_behind_t
 
 # ---------------------------------------------------------------- weights
 
-def test_the_thesis_weights_take_the_roi_multipliers_and_leave_unused_triangles_at_zero():
+@pytest.mark.parametrize(("name", "every", "hi", "lo"),
+                         [("thesis", 2, 2.0, 0.5), ("deformation", 3, 2.0, 1.0)])
+def test_the_weights_take_the_roi_multipliers_and_leave_unused_triangles_at_zero(
+        name, every, hi, lo):
     m = _measure(deform=0.01)
     T = len(m.faces)
-    roi = np.where(np.arange(T) % 2 == 0, 2.0, 0.5)
-    w1 = _ctl("thesis").compute(m).weights
-    w2 = _ctl("thesis").compute(dataclasses.replace(m, roi=roi)).weights
+    roi = np.where(np.arange(T) % every == 0, hi, lo)
+    w1 = _ctl(name).compute(m).weights
+    w2 = _ctl(name).compute(dataclasses.replace(m, roi=roi)).weights
     np.testing.assert_allclose(w2, w1 * roi, rtol=1e-12)
     valid = np.ones(len(m.uv_px), bool)
     valid[0] = False  # the triangles of vertex 0 are not usable: their weight is 0
-    out = _ctl("thesis").compute(dataclasses.replace(m, valid=valid))
+    out = _ctl(name).compute(dataclasses.replace(m, valid=valid))
     assert not out.weights[~out.used].any() and (out.weights[out.used] > 0).all()
-
-
-def test_the_deformation_weights_take_the_roi_multipliers():
-    m = _measure(deform=0.01)
-    T = len(m.faces)
-    roi = np.where(np.arange(T) % 3 == 0, 2.0, 1.0)
-    w1 = _ctl("deformation").compute(m).weights
-    w2 = _ctl("deformation").compute(dataclasses.replace(m, roi=roi)).weights
-    np.testing.assert_allclose(w2, w1 * roi, rtol=1e-12)
 
 
 @pytest.mark.parametrize("basis", [False, True])
