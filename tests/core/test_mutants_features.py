@@ -61,6 +61,25 @@ def test_the_collinearity_test_is_relative_to_the_spread_of_the_points():
     assert abs(abs(n[2]) - 1.0) < 1e-6  # the plane z = 1
 
 
+def test_a_spread_exactly_at_the_collinearity_tolerance_is_still_a_plane():
+    """The refusal is strictly below 1e-12 max(1, s0): four centred points on two axes whose
+    second singular value is exactly 1e-12 (found by stepping b one ulp at a time) give the
+    plane z = 0."""
+    b = 1e-12 / np.sqrt(2.0)
+    for _ in range(64):
+        P = np.array([[0.5, 0, 0], [-0.5, 0, 0], [0, b, 0], [0, -b, 0]])
+        s1 = np.linalg.svd(P, compute_uv=False)[1]
+        if s1 == 1e-12:
+            break
+        b = np.nextafter(b, np.inf if s1 < 1e-12 else -np.inf)
+    else:
+        pytest.skip(f"this LAPACK gives no exact tie near b = {b!r}")
+    n = plane_through_points(P)
+    assert abs(abs(n[2]) - 1.0) < 1e-9 and abs(n[3]) < 1e-15
+    with pytest.raises(ValueError, match="collinear"):
+        plane_through_points(P * np.array([1.0, 0.5, 1.0]))  # half the spread: refused
+
+
 def test_line_points_are_3_vectors_in_front_of_the_camera_named_in_the_refusal():
     from lapservo.features.lines import line_features
 

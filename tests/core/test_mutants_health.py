@@ -16,6 +16,8 @@ from lapservo.loop.health import (
     EXIT_OK,
     assess,
     exit_code,
+    following_ratio,
+    oscillation_warnings,
     status_of,
 )
 from lapservo.run_config import HealthSection
@@ -199,3 +201,49 @@ def test_an_angular_component_is_judged_only_against_the_angular_bound():
     w = assess(_healthy(fb_wx_deg_s=[15.0] * 20), DT, H)
     assert w == ["oscillation or a gain too high: the feedback twist's wx has RMS 15.0 deg/s > "
                  "health.max_feedback_rms_deg_s = 6.0 deg/s"]
+
+
+# --- following or oscillating (following_ratio and the oscillation check) --------------------
+
+
+def _follow(err, motion) -> dict:
+    return {"roi_view_error_px": list(err), "roi_motion_px": list(motion)}
+
+
+def test_the_following_ratio_is_over_the_finite_pairs_after_the_settle_window():
+    """settle_s = 1 s at 0.05 s a frame skips 20 frames (their huge values would dominate);
+    a frame counts only where both the error and the motion are finite."""
+    err = [100.0] * 20 + [3.0, 4.0, np.nan, 3.0]
+    motion = [1.0] * 20 + [6.0, 8.0, 5.0, np.nan]
+    assert following_ratio(_follow(err, motion), 0.05, 1.0) == pytest.approx(0.5, rel=1e-12)
+    # one frame after the window is enough; a motion below 1 px is still a motion
+    assert following_ratio(_follow([9.0] * 20 + [0.25], [9.0] * 20 + [0.5]), 0.05, 1.0) == 0.5
+    # no settle window: every frame
+    assert following_ratio(_follow([1.0, 3.0], [1.0, 3.0]), 0.05, 0.0) == 1.0
+
+
+def test_the_following_ratio_is_nan_without_usable_pairs_and_inf_for_a_still_organ():
+    assert np.isnan(following_ratio({"roi_view_error_px": [1.0] * 30}, 0.05, 1.0))  # no motion
+    assert np.isnan(following_ratio({"roi_motion_px": [1.0] * 30}, 0.05, 1.0))  # no error
+    assert np.isnan(following_ratio(_follow([1.0] * 30, [1.0] * 29), 0.05, 1.0))  # lengths
+    assert np.isnan(following_ratio(_follow([1.0] * 20, [1.0] * 20), 0.05, 1.0))  # all settling
+    assert np.isnan(following_ratio(_follow([np.nan] * 25, [1.0] * 25), 0.05, 1.0))
+    assert following_ratio(_follow([1.0] * 25, [0.0] * 25), 0.05, 1.0) == float("inf")
+
+
+def _twisting(err, motion, vz: float = 20.0) -> dict:
+    n = len(err)
+    s = {"t_s": list(np.arange(n) * 0.05), **_follow(err, motion)}
+    for k in ("fb_vx_mm_s", "fb_vy_mm_s", "fb_wx_deg_s", "fb_wy_deg_s", "fb_wz_deg_s"):
+        s[k] = [0.0] * n
+    s["fb_vz_mm_s"] = [vz] * n  # RMS 20 mm/s > 10
+    return s
+
+
+def test_a_ratio_at_its_bound_is_following_and_one_above_names_itself():
+    h = HealthSection(max_following_ratio=0.5, settle_s=1.0)
+    assert oscillation_warnings(_twisting([1.0] * 40, [2.0] * 40), 0.05, h) == []  # 0.5: a tie
+    w = oscillation_warnings(_twisting([1.6] * 40, [2.0] * 40), 0.05, h)
+    assert w == ["oscillation or a gain too high: the feedback twist's vz has RMS 20.0 mm/s > "
+                 "health.max_feedback_rms_mm_s = 10.0 mm/s, and the ROI error is 0.80 of the "
+                 "organ's own motion > health.max_following_ratio = 0.5 (not following it)"]

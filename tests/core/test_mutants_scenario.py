@@ -182,3 +182,15 @@ def test_the_start_insertion_is_checked_against_the_range_at_its_ends():
     assert str(e.value) == (
         "key 'randomize.start_insertion_mm' = [120.0, 130.0]: the start depth spans [240, 250] "
         "mm, outside ik.insertion_range_m [300, 400] mm (home 120 mm)")
+
+
+def test_a_range_key_is_an_undrawn_pair_within_its_declared_range():
+    """`_rng` builds each [randomize] range key; called here, at test time, since the class's
+    own keys are built at import."""
+    from lapservo.scenario import _rng
+
+    f = _rng("a range", (0.0, 0.5))
+    assert f.default is None
+    assert dict(f.metadata) == {"range": (0.0, 0.5), "choices": None, "length": 2,
+                                "doc": "a range"}
+    assert dataclasses.fields(RandomizeSection)[1].metadata["length"] == 2

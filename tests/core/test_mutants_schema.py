@@ -222,3 +222,78 @@ def test_variable_length_arrays_check_their_elements_type():
         convert(["a"], tuple[float, ...], "k", "s", {})
     with pytest.raises(ConfigError, match=r"^s: key 'k\[0\]' must be an integer, got 1\.5$"):
         convert([1.5], list[int], "k", "s", {})
+
+
+# --- param and section called at test time ---------------------------------------------------
+# The configuration classes above and in lapservo.config are built at import, before a mutant is
+# switched on, so these tests call `param` and `section` themselves: a field's metadata and the
+# construction-time checks of a class decorated here, not of one decorated at import.
+
+
+def test_param_stores_its_metadata_under_the_names_check_fields_reads():
+    f = param(1.5, range=(0.0, 2.0), choices=None, length=None, doc="a number")
+    assert f.default == 1.5 and f.default_factory is dataclasses.MISSING
+    assert dict(f.metadata) == {"range": (0.0, 2.0), "choices": None, "length": None,
+                                "doc": "a number"}
+    g = param("a", choices=("a", "b"), length=None)
+    assert dict(g.metadata) == {"range": None, "choices": ("a", "b"), "length": None, "doc": ""}
+    h = param((0, 0), length=2)
+    assert h.metadata["length"] == 2 and h.default == (0, 0)
+
+
+def test_param_copies_a_list_or_dict_default_for_every_instance():
+    for default in ([1, 2], {"k": [3]}):
+        f = param(default, length=2, doc="mutable")
+        assert f.default is dataclasses.MISSING
+        assert dict(f.metadata) == {"range": None, "choices": None, "length": 2, "doc": "mutable"}
+        made = f.default_factory()
+        assert made == default and made is not default and type(made) is type(default)
+    # and on a real class: two instances never share the list
+    @section
+    @dataclass(frozen=True)
+    class WithList:
+        xs: list[int] = param([1, 2])
+
+    a, b = WithList(), WithList()
+    assert a.xs == [1, 2] and a.xs is not b.xs
+
+
+def test_section_checks_fields_then_runs_the_classes_own_check_on_the_instance():
+    seen = []
+
+    @dataclass(frozen=True)
+    class Own:
+        x: float = param(1.0, range=(0.0, 2.0))
+
+        def __post_init__(self):
+            seen.append(self.x)
+            if self.x == 1.25:
+                raise ConfigError("x: own cross-field check")
+
+    S = section(Own)
+    assert S(1.5).x == 1.5 and seen == [1.5]  # own check ran once, with the instance
+    with pytest.raises(ConfigError, match=r"'x' = 3\.0 is out of range"):
+        S(3.0)
+    assert seen == [1.5]  # the field check comes first: the own check never saw 3.0
+    with pytest.raises(ConfigError, match="own cross-field check"):
+        S(1.25)
+
+
+def test_section_adds_the_check_to_a_class_without_its_own_and_keeps_positional_args():
+    @dataclass(frozen=True)
+    class Bare:
+        """Bare's doc."""
+
+        x: float = param(1.0, range=(0.0, 2.0))
+        n: int = param(2, range=(1, 5))
+
+    init = Bare.__init__
+    S = section(Bare)
+    got = S(1.5, 4)
+    assert (got.x, got.n) == (1.5, 4)
+    assert S(n=3).n == 3
+    with pytest.raises(ConfigError, match="'n' = 9 is out of range"):
+        S(1.0, 9)
+    with pytest.raises(ConfigError, match=r"'x' = 5\.0 is out of range"):
+        S(5.0)
+    assert S.__init__.__wrapped__ is init and S.__init__.__doc__ == init.__doc__
