@@ -22,8 +22,7 @@ from __future__ import annotations
 import numpy as np
 import rerun.blueprint as rrb
 
-from lapservo.loop.record import STAGES
-from lapservo.recording_style import SERIES, run_key, series_key
+from lapservo.recording_style import SERIES, SERIES_NAMES, run_key, series_key
 
 #: The plot panels: (tab, origin entity, title, unit). The origin's name carries the unit.
 PANELS = (
@@ -47,9 +46,6 @@ PANELS = (
     ("diagnostics", "plots/timing_ms", "stage time [ms]", "ms"),
 )
 
-#: Every plot entity's series names: :data:`lapservo.recording_style.SERIES` and the stage
-#: times' (from the loop). The recording logs them and the titles' keys name them.
-SERIES_NAMES = {**SERIES, "timing_ms": list(STAGES[:-1])}
 
 #: The 3-D views' background: light, so that the dark arm and scope stand out.
 BACKGROUND = [236, 238, 242]

@@ -17,10 +17,9 @@ import numpy as np
 
 from lapservo.loop.record import STAGES
 from lapservo.loop.roi_features import controller_triangles_px
-from lapservo.recording_blueprint import SERIES_NAMES
 from lapservo.recording_events import EventLog, summary_markdown
 from lapservo.recording_overlays import boundary_loops, error_arrows, project_px, strips_of
-from lapservo.recording_style import BOUNDS, ROI_NOW, ROI_REFERENCE, legend_markdown
+from lapservo.recording_style import BOUNDS, ROI_NOW, ROI_REFERENCE, SERIES_NAMES, legend_markdown
 
 #: Developer diagnostics (joints, stage times) are logged every this many frames.
 DIAG_EVERY = 3

@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lapservo.loop.record import STAGES
+
 if TYPE_CHECKING:
     import rerun as rr
 
@@ -111,6 +113,11 @@ SERIES = {
     "estimate_error_mm/roi_untracked": ["ROI, untracked"],
     "joints_rad": [f"q{i + 1}" for i in range(6)],
 }
+
+#: Every plot entity's series names: :data:`SERIES` and the stage times' (from the loop). The
+#: recording logs them and the titles' keys name them. Here, not in the blueprint module, so
+#: that a run without a recording never imports Rerun.
+SERIES_NAMES = {**SERIES, "timing_ms": list(STAGES[:-1])}
 
 
 def series_colors(entity: str, n: int | None = None) -> list[tuple[int, int, int]]:
