@@ -106,6 +106,12 @@ def test_import_lapservo_registers_the_env_with_gymnasium_only():
     assert _heavy_loaded("import lapservo") == ["gymnasium"]
 
 
+def test_the_loop_and_its_observers_load_rerun_only_for_a_recording():
+    """A run with ``--no-record`` (the CLI's tests, a sweep's workers) never pays for Rerun's
+    import (about 0.45 s): the recording observer imports it when it opens a recording."""
+    assert "rerun" not in _heavy_loaded("import lapservo.loop.run, lapservo.loop.observers")
+
+
 def test_every_packaged_scene_config_loads_without_the_simulator_the_tracker_or_rerun():
     code = ("from lapservo.config import load_scene_config\n"
             "from lapservo.resources import packaged_scenes, scene_path\n"
