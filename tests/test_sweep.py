@@ -214,6 +214,12 @@ def other_ray():
         port = s.getsockname()[1]
     temp = tempfile.mkdtemp(prefix="rayo", dir="/tmp")  # short: Ray's socket paths are limited
     log = open(os.path.join(temp, "start.log"), "w+")  # noqa: SIM115 - closed below
+    # Ray 2.60 turns token authentication on for `ray start` and a local `ray.init()` when the
+    # mode is unset and ~/.ray/auth_token exists, but never for a client given an address; and
+    # a local `ray.init()` exports RAY_AUTH_MODE=token to this process. The mode is pinned for
+    # the module, so no test depends on which ran before it in this process.
+    old_auth = os.environ.get("RAY_AUTH_MODE")
+    os.environ["RAY_AUTH_MODE"] = "disabled"
     env = dict(os.environ, MUJOCO_GL="egl", OPENBLAS_NUM_THREADS="1")
     env.pop("RAY_ADDRESS", None)
     head = subprocess.Popen(
@@ -241,6 +247,10 @@ def other_ray():
                 os.environ.pop("RAY_ADDRESS", None)
             else:
                 os.environ["RAY_ADDRESS"] = old
+        if old_auth is None:
+            os.environ.pop("RAY_AUTH_MODE", None)
+        else:
+            os.environ["RAY_AUTH_MODE"] = old_auth
         # SIGTERM lets `ray start --block` stop its processes (it takes ~35 s when it gets
         # there); the instance lives in its own temp folder and process group, so a SIGKILL of
         # the group after a short grace period leaves nothing behind that the rmtree misses
