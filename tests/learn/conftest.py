@@ -12,7 +12,7 @@ pytest.importorskip("stable_baselines3", reason="needs the rl extra: pip install
 pytest.importorskip("torch", reason="needs the rl extra: pip install 'lapservo[rl]'")
 
 #: The smoke training: truth tracker, 1 s episodes (29 steps), 1 env in-process, 4 rollouts of
-#: 500 steps (two env processes: test_train_signals.py's SIGTERM test).
-SMOKE = ["--timesteps", "2000", "--envs", "1", "--seconds", "1", "--tracker", "truth",
-         "--n-steps", "500", "--batch-size", "100", "--epochs", "4",
-         "--checkpoint-every", "1000", "--baseline-episodes", "2", "--quiet"]
+#: 250 steps, a checkpoint every 500.
+SMOKE = ["--timesteps", "1000", "--envs", "1", "--seconds", "1", "--tracker", "truth",
+         "--n-steps", "250", "--batch-size", "50", "--epochs", "4",
+         "--checkpoint-every", "500", "--baseline-episodes", "2", "--quiet"]

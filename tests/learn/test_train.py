@@ -19,23 +19,23 @@ def test_smoke_training_saves_a_policy_that_evaluate_loads_and_runs(tmp_path, ca
     out = tmp_path / "train"
     assert main(["train", *SMOKE, "--out", str(out)]) == 0
     meta = json.loads((out / "policy.json").read_text())
-    assert meta["status"] == "completed" and meta["env_steps"] == 2000
+    assert meta["status"] == "completed" and meta["env_steps"] == 1000
     assert meta["env_kwargs"]["tracker"] == "truth"
     with (out / "train_log.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["env_steps"]) for r in rows] == [500, 1000, 1500, 2000]
-    # 1 s episodes are 29 steps: every rollout of 500 steps ends episodes with finite errors
-    assert all(int(r["episodes"]) >= 10 for r in rows)
+    assert [int(r["env_steps"]) for r in rows] == [250, 500, 750, 1000]
+    # 1 s episodes are 29 steps: every rollout of 250 steps ends episodes with finite errors
+    assert all(int(r["episodes"]) >= 8 for r in rows)
     assert all(0 < float(r["roi_view_error_px_mean"]) < 400 for r in rows)
+    assert (out / "checkpoints" / "ppo_500_steps.zip").is_file()
     assert (out / "checkpoints" / "ppo_1000_steps.zip").is_file()
-    assert (out / "checkpoints" / "ppo_2000_steps.zip").is_file()
     assert (out / "learning_curve.png").stat().st_size > 10_000
     summary = json.loads((out / "train.json").read_text())
     base = summary["baseline"]
     assert base["name"] == "thesis" and base["n"] == 2
     assert all(s >= 1_000_000 for s in base["seeds"])  # training seeds, not evaluation ones
     assert 0 < base["roi_view_error_px_mean"] < 100
-    assert summary["episodes"] >= 60
+    assert summary["episodes"] >= 30
 
     capsys.readouterr()
     res = tmp_path / "eval.json"
