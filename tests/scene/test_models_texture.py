@@ -54,6 +54,49 @@ def test_the_kept_png_is_the_textures_and_is_kept_per_size_and_seed():
     np.testing.assert_array_equal(rgb, make_liver_texture(256, seed=3))
 
 
+def _umask() -> int:
+    import os
+
+    old = os.umask(0)
+    os.umask(old)
+    return old
+
+
+def test_the_texture_is_kept_on_disk_for_later_processes_and_a_bad_file_is_never_used(
+        tmp_path, monkeypatch):
+    from lapservo.scene import texture as tx
+
+    monkeypatch.setenv(tx.CACHE_ENV, str(tmp_path / "cache"))
+    tx.liver_texture_png.cache_clear()
+    drawn = tx.texture_png_bytes(make_liver_texture(128, seed=5))
+    assert tx.liver_texture_png(128, 5) == drawn  # drawn, then written
+    (kept,) = (tmp_path / "cache").glob("liver_texture_128_5_*.png")
+    assert kept.read_bytes() == drawn and len(list((tmp_path / "cache").iterdir())) == 1
+    assert kept.stat().st_mode & 0o777 == 0o666 & ~_umask()  # as open() creates files
+
+    def no_drawing(*a, **k):
+        raise AssertionError("drawn again")
+
+    tx.liver_texture_png.cache_clear()  # a later process: read from disk, not drawn
+    with monkeypatch.context() as m:
+        m.setattr(tx, "make_liver_texture", no_drawing)
+        assert tx.liver_texture_png(128, 5) == drawn
+    # a damaged file (its bytes no longer match the digest in its name) is drawn again
+    kept.write_bytes(drawn[:-1] + b"x")
+    tx.liver_texture_png.cache_clear()
+    assert tx.liver_texture_png(128, 5) == drawn
+    # "off" keeps nothing; an unwritable folder costs only the drawing
+    monkeypatch.setenv(tx.CACHE_ENV, "off")
+    assert tx.cache_dir() is None
+    tx.liver_texture_png.cache_clear()
+    assert tx.liver_texture_png(64, 1) == tx.texture_png_bytes(make_liver_texture(64, seed=1))
+    (tmp_path / "file").write_text("not a folder")
+    monkeypatch.setenv(tx.CACHE_ENV, str(tmp_path / "file" / "sub"))
+    tx.liver_texture_png.cache_clear()
+    assert tx.liver_texture_png(64, 1) == tx.texture_png_bytes(make_liver_texture(64, seed=1))
+    tx.liver_texture_png.cache_clear()
+
+
 @pytest.mark.slow
 def test_thesis_scale_12k_liver_builds_and_steps():
     from lapservo.config import ArmSection, LiverSection, SceneConfig

@@ -11,9 +11,14 @@ Seen at the default 100 mm working distance (docs/method.md parameters) with fov
 from __future__ import annotations
 
 import functools
+import hashlib
+import os
+from pathlib import Path
 
 import cv2
 import numpy as np
+
+from lapservo.metrics import atomic_target
 
 #: Base liver colour (RGB, 0-255): a dark red-brown.
 BASE_RGB = np.array([120.0, 42.0, 34.0])
@@ -104,9 +109,73 @@ def texture_png_bytes(texture_rgb: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+#: Where drawn textures are kept between processes: ``$LAPSERVO_CACHE_DIR``, else
+#: ``$XDG_CACHE_HOME/lapservo``, else ``~/.cache/lapservo``; ``LAPSERVO_CACHE_DIR=off`` keeps none.
+CACHE_ENV = "LAPSERVO_CACHE_DIR"
+
+
+def cache_dir() -> Path | None:
+    """The texture cache folder (None: caching is off)."""
+    own = os.environ.get(CACHE_ENV)
+    if own is not None:
+        return None if own.strip().lower() in ("", "off") else Path(own)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "lapservo"
+
+
+@functools.lru_cache(maxsize=1)
+def _code_key() -> str:
+    """What the drawn bytes depend on besides (size, seed): this module's source, the OpenCV
+    and numpy versions and the CPU features OpenCV dispatches on (16 hex digits)."""
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    for part in (cv2.__version__, np.__version__, cv2.getCPUFeaturesLine()):
+        h.update(b"\0" + part.encode())
+    return h.hexdigest()[:16]
+
+
+def _cache_prefix(size: int, seed: int) -> str:
+    return f"liver_texture_{size}_{seed}_{_code_key()}_"
+
+
+def _read_cached(folder: Path, size: int, seed: int) -> bytes | None:
+    """A cached PNG whose name's digest matches its bytes (a damaged file is ignored)."""
+    try:
+        for path in sorted(folder.glob(_cache_prefix(size, seed) + "*.png")):
+            data = path.read_bytes()
+            if hashlib.sha256(data).hexdigest()[:16] == path.stem.rsplit("_", 1)[-1]:
+                return data
+    except OSError:
+        pass
+    return None
+
+
+def _write_cached(folder: Path, size: int, seed: int, png: bytes) -> None:
+    """Keep ``png`` for later processes (written whole, then renamed, with the user's umask);
+    never raises: a cache that cannot be written (read-only, full disk) only costs the next
+    process the drawing."""
+    name = _cache_prefix(size, seed) + hashlib.sha256(png).hexdigest()[:16] + ".png"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with atomic_target(folder / name) as tmp:
+            Path(tmp).write_bytes(png)
+    except OSError:
+        pass
+
+
 @functools.lru_cache(maxsize=4)
 def liver_texture_png(size: int = 1024, seed: int = 0) -> bytes:
-    """The PNG bytes of :func:`make_liver_texture` ``(size, seed)``, kept for the process: a
-    texture takes most of a scene build's time, and scenes built again (a sweep worker, an
-    env's resets, a test file) need the same bytes. Bytes are immutable: a cached copy is safe."""
-    return texture_png_bytes(make_liver_texture(size, seed))
+    """The PNG bytes of :func:`make_liver_texture` ``(size, seed)``, kept for the process and in
+    :func:`cache_dir` for later processes: drawing a 1024^2 texture takes about 0.5 s, most of a
+    scene build, and every run, sweep worker, env process and test builds the same one. The
+    cached file is named by what the bytes depend on and by their digest, so a file of another
+    version, machine or a damaged one is never used. Bytes are immutable: a cached copy is
+    safe."""
+    folder = cache_dir()
+    if folder is not None:
+        png = _read_cached(folder, size, seed)
+        if png is not None:
+            return png
+    png = texture_png_bytes(make_liver_texture(size, seed))
+    if folder is not None:
+        _write_cached(folder, size, seed, png)
+    return png
