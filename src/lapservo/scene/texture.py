@@ -153,8 +153,8 @@ def _write_cached(folder: Path, size: int, seed: int, png: bytes) -> None:
     """Keep ``png`` for later processes (written whole, then renamed, with the user's umask);
     never raises: a cache that cannot be written (read-only, full disk) only costs the next
     process the drawing."""
-    name = _cache_prefix(size, seed) + hashlib.sha256(png).hexdigest()[:16] + ".png"
     try:
+        name = _cache_prefix(size, seed) + hashlib.sha256(png).hexdigest()[:16] + ".png"
         folder.mkdir(parents=True, exist_ok=True)
         with atomic_target(folder / name) as tmp:
             Path(tmp).write_bytes(png)
