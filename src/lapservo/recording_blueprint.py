@@ -10,9 +10,9 @@ unit of its panel (:data:`PANELS`).
 The plots span the width because the viewer labels a time axis only in steps of 1 s, 10 s,
 ..., and only where they are far enough apart (none at 48 points a second, all at 70): a 10 s
 run gets its +1s ... +9s labels in a plot about 700 points wide (a 1600-point window gives
-about 780), and only "+0s" in the half-width plots of before. They carry no legend over the data: the title names each series'
-colour and the health bound's (:func:`lapservo.recording_style.series_key`; hovering a line
-names it too). In a comparison each run has a colour of its own, named in the titles, and a
+about 780), and only "+0s" in the half-width plots of before. They carry no legend over the
+data: the title names each series' colour and the health bound's
+(:func:`lapservo.recording_style.series_key`; hovering a line names it too). In a comparison each run has a colour of its own, named in the titles, and a
 run's several series (view error, twist, ...) go from that colour to lighter shades in the
 order the title names them.
 """
@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import rerun.blueprint as rrb
 
-from lapservo.recording_style import SERIES, SERIES_NAMES, run_key, series_key
+from lapservo.recording_style import SERIES_NAMES, run_key, series_key
 
 #: The plot panels: (tab, origin entity, title, unit). The origin's name carries the unit.
 PANELS = (
@@ -84,7 +84,7 @@ def _plot(origin: str, title: str, runs: list[str] | None,
     axis = None if y_range is None else rrb.ScalarAxis(range=tuple(map(float, y_range)))
     panel = origin.removeprefix("plots/")
     if runs is None:
-        key = series_key(panel, None if panel in SERIES else SERIES_NAMES.get(panel))
+        key = series_key(panel)
     else:  # a comparison: the runs' colours, and a run's series from dark to light
         key = run_key(panel, runs, SERIES_NAMES.get(panel))
     return rrb.TimeSeriesView(name=f"{title}  ·  {key}" if key else title, origin=origin,

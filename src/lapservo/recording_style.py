@@ -136,16 +136,14 @@ def series_colors(entity: str, n: int | None = None) -> list[tuple[int, int, int
     return [names[(start + i) % len(names)] for i in range(k)]
 
 
-def series_key(panel: str, extra: list[str] | None = None) -> str:
+def series_key(panel: str) -> str:
     """The colour key of a panel (a ``plots/`` entity and its children) for its title: each
-    series' colour and name (none for a single series), then its health bound's ("red: ...",
-    :data:`BOUNDS`). ``extra``: the panel's series names where :data:`SERIES` lacks them."""
+    series' colour and name (:data:`SERIES_NAMES`; none for a single series), then its health
+    bound's ("red: ...", :data:`BOUNDS`)."""
     bound = BOUNDS.get(panel)
     palette = {rgb: name for name, rgb in SERIES_RGB.items()}
     parts = []
-    entries = [(k, labels) for k, labels in SERIES.items() if k.split("/")[0] == panel]
-    if extra is not None:
-        entries = [(panel, extra)]
+    entries = [(k, labels) for k, labels in SERIES_NAMES.items() if k.split("/")[0] == panel]
     shown = [(lab, rgb) for k, labels in entries
              for lab, rgb in zip(labels, series_colors(k, len(labels)), strict=True)]
     if len(shown) > 1:
