@@ -231,19 +231,16 @@ def test_the_following_ratio_is_nan_without_usable_pairs_and_inf_for_a_still_org
     assert following_ratio(_follow([1.0] * 25, [0.0] * 25), 0.05, 1.0) == float("inf")
 
 
-def _twisting(err, motion, vz: float = 20.0) -> dict:
-    n = len(err)
-    s = {"t_s": list(np.arange(n) * 0.05), **_follow(err, motion)}
-    for k in ("fb_vx_mm_s", "fb_vy_mm_s", "fb_wx_deg_s", "fb_wy_deg_s", "fb_wz_deg_s"):
-        s[k] = [0.0] * n
-    s["fb_vz_mm_s"] = [vz] * n  # RMS 20 mm/s > 10
-    return s
+def _twisting(err: float, motion: float, n: int = 40) -> dict:
+    """A healthy run but for a feedback vz of RMS 20 mm/s (> 10), with constant errors."""
+    return _healthy(n, roi_view_error_px=[err] * n, roi_motion_px=[motion] * n,
+                    fb_vz_mm_s=[20.0] * n)
 
 
 def test_a_ratio_at_its_bound_is_following_and_one_above_names_itself():
     h = HealthSection(max_following_ratio=0.5, settle_s=1.0)
-    assert oscillation_warnings(_twisting([1.0] * 40, [2.0] * 40), 0.05, h) == []  # 0.5: a tie
-    w = oscillation_warnings(_twisting([1.6] * 40, [2.0] * 40), 0.05, h)
+    assert oscillation_warnings(_twisting(1.0, 2.0), DT, h) == []  # 0.5: a tie
+    w = oscillation_warnings(_twisting(1.6, 2.0), DT, h)
     assert w == ["oscillation or a gain too high: the feedback twist's vz has RMS 20.0 mm/s > "
                  "health.max_feedback_rms_mm_s = 10.0 mm/s, and the ROI error is 0.80 of the "
                  "organ's own motion > health.max_following_ratio = 0.5 (not following it)"]
