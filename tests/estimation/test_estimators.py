@@ -166,3 +166,46 @@ def test_the_basis_resolution_is_the_estimator_s_own():
     e0 = DeformEstimator(DeformConfig(n_modes=0))  # no modes: a rigid fit with a Kalman prior
     out = run("deform", case("rigid"), est=e0, frames=5)
     assert np.abs(out.V_world_m - case("rigid").V_true).max() < 1e-5
+
+
+@pytest.mark.parametrize("name", ["deform", "deform_depth"])
+def test_the_tracks_noise_is_estimated_online_from_the_residuals(name):
+    """sigma_px, the noise the fit whitens by, follows the tracks' true noise (the residuals'
+    robust scale corrected for the parameters the pixels determine: without that correction
+    3 px reads as 2.8), stays at the floor pixel_sigma_px without noise and is hardly moved by
+    10 % wild tracks (+25 px); noise_tau_s = 0 keeps the configured value."""
+    c = case("push+bend")
+
+    def sigma_after(noise_px, wild=False, cfg=None):
+        est = make_estimator(name) if cfg is None else type(make_estimator(name))(cfg)
+        est.reset(c.rest, CAMERA)
+        rng = np.random.default_rng(0)
+        for k in range(60):
+            uv = c.uv + rng.normal(0, noise_px, c.uv.shape)
+            if wild:
+                uv[::10] += 25.0
+            est.update(frame(c, k / 30, uv=uv, depth=True))
+        return est.sigma_px
+
+    assert 2.9 <= sigma_after(3.0) <= 3.2
+    assert 4.8 <= sigma_after(5.0) <= 5.4
+    assert sigma_after(0.0) == 1.0  # the floor: the fit's residual scale (~0.5 px) is below it
+    assert sigma_after(1.0, wild=True) < 1.4
+    assert sigma_after(3.0, cfg=DeformConfig(noise_tau_s=0.0)) == 1.0
+
+
+def test_whitening_by_the_estimated_noise_lowers_the_error_under_noise():
+    c = case("push+bend")
+
+    def err(cfg):
+        est = DeformEstimator(cfg)
+        est.reset(c.rest, CAMERA)
+        rng = np.random.default_rng(1)
+        e = []
+        for k in range(60):
+            out = est.update(frame(c, k / 30, uv=c.uv + rng.normal(0, 3.0, c.uv.shape)))
+            e.append(untracked_mm(out, c) if k >= 20 else np.nan)
+        return np.nanmean(e)
+
+    adaptive, fixed = err(DeformConfig()), err(DeformConfig(noise_tau_s=0.0))
+    assert adaptive < 0.95 * fixed, (adaptive, fixed)

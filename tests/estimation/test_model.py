@@ -94,7 +94,7 @@ def test_surface_residual_jacobian_matches_finite_differences(setup):
     Q = model.positions(x, ids) + rng.normal(0, 0.002, (len(ids), 3))
     obs = Observations(np.eye(4), CAMERA, np.zeros(0, int), np.zeros((0, 2)), 1.0,
                        sigma_depth_m=0.001, surf_ids=ids, surf_Q=Q, surf_n=n)
-    H, g, cost = _terms(model, x, obs)
+    H, g, cost, _ = _terms(model, x, obs)
     h = 1e-7
     g_fd = np.array([(_terms(model, x + h * e, obs)[2] - _terms(model, x - h * e, obs)[2])
                      / (2 * h) for e in np.eye(model.P)])

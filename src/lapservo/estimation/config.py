@@ -71,7 +71,15 @@ class DeformConfig:
         range=(0.0, 10.0),
         doc="prior RMS edge strain of the surface (stretching energy, unitless); 0: no such prior",
     )
-    pixel_sigma_px: float = param(1.0, range=(1e-3, 100.0), doc="tracker noise, 1-sigma (px)")
+    pixel_sigma_px: float = param(
+        1.0, range=(1e-3, 100.0),
+        doc="tracker noise, 1-sigma (px); with noise_tau_s > 0 the floor of the online estimate",
+    )
+    noise_tau_s: float = param(
+        1.0, range=(0.0, 1e3),
+        doc="time constant of the online estimate of the tracks' noise from the fit's residuals "
+            "(s); 0: the fit whitens by pixel_sigma_px alone",
+    )
     huber_px: float = param(
         3.0, range=(0.0, 1000.0), doc="Huber threshold on pixel residuals (px); 0: least squares"
     )

@@ -36,7 +36,7 @@ from lapservo.estimation.base import (
 )
 from lapservo.estimation.basis import eigenmodes, strain_matrix
 from lapservo.estimation.config import DeformConfig
-from lapservo.estimation.fit import Observations, gauss_newton
+from lapservo.estimation.fit import FitResult, Observations, gauss_newton, pixel_residuals
 from lapservo.estimation.model import SurfaceModel, sample_depth, vertex_sigma
 from lapservo.estimation.rest import rest_centre, section_of
 
@@ -55,7 +55,8 @@ class DeformEstimator:
 
     Attributes after :meth:`reset`: ``model`` (:class:`SurfaceModel`), ``basis``
     (:class:`lapservo.estimation.basis.ModeBasis`), ``x`` (6 + 3K,) the state, ``xdot`` its
-    rate, ``last_fit`` the last Gauss-Newton result.
+    rate, ``last_fit`` the last Gauss-Newton result, ``sigma_px`` the pixel noise the next fit
+    whitens by (:meth:`_update_noise`).
     """
 
     name = "deform"
@@ -104,6 +105,8 @@ class DeformEstimator:
         self.last_fit = None
         self._visible = np.zeros(len(V), bool)
         self._roi = rest.roi_mask
+        self.sigma_px = c.pixel_sigma_px
+        self._noise_var_px2: float | None = None
 
     # ------------------------------------------------------------------ frame
 
@@ -125,7 +128,7 @@ class DeformEstimator:
             return None
         ids, uv = ids[valid], uv[valid]
         T = np.asarray(inp.T_world_cam, float)
-        obs = Observations(T, inp.camera, ids, uv, c.pixel_sigma_px, c.huber_px)
+        obs = Observations(T, inp.camera, ids, uv, self.sigma_px, c.huber_px)
         if self.use_depth and inp.depth_m is not None:
             d = sample_depth(inp.depth_m, uv)
             Z_p = ((m.positions(x_p, ids) - T[:3, 3]) @ T[:3, :3])[:, 2]
@@ -188,6 +191,8 @@ class DeformEstimator:
             self.Pvv = 0.5 * (self.Pvv + self.Pvv.T)
             self.Pxv = Sigma @ Kg.T
             self.x, self.Pxx = fit.x, Sigma
+            if c.noise_tau_s > 0:
+                self._update_noise(fit, obs, Sigma, dt)
         z = m.local(self.x)
         V = z + (m.c + self.x[3:6])
         sigma = np.sqrt(vertex_sigma(m, self.x, self.Pxx, z) ** 2 + c.sigma_floor_m**2)
@@ -196,6 +201,30 @@ class DeformEstimator:
                             c.zbuffer_cell_px, V_next)
         self._visible = est.visible
         return est
+
+
+    def _update_noise(self, fit: FitResult, obs: Observations, Sigma: np.ndarray, dt: float) -> None:
+        """The tracks' pixel noise, estimated online from this frame's fit (``sigma_px``).
+
+        The robust scale of the 2N residual components (1.4826 x their median absolute
+        value) is corrected for the parameters the pixels determine, ``edf = tr(H_px Sigma)``
+        (the regularised fit's effective degrees of freedom): ``s^2 = (1.4826 med|r|)^2 n /
+        (n - edf)``. Its variance is averaged over ``noise_tau_s`` (exponentially), and the
+        next frame whitens by ``max(pixel_sigma_px, sqrt(average))``: what the fit cannot
+        explain, tracker noise or the model's misfit, weighs the tracks against the priors
+        and the prediction as it should. Frames with fewer than 10 residual degrees of
+        freedom leave it as it was."""
+        c = self.cfg
+        r = pixel_residuals(self.model, fit.x, obs)
+        r = np.abs(r[np.isfinite(r).all(axis=1)]).ravel()
+        edf = float(np.sum(fit.H_px * Sigma))  # tr(H_px Sigma): both symmetric
+        if r.size - edf < 10:
+            return
+        s2 = (1.4826 * float(np.median(r))) ** 2 * r.size / (r.size - edf)
+        a = 1.0 - np.exp(-max(dt, c.frame_period_s) / c.noise_tau_s)
+        prev = self._noise_var_px2
+        self._noise_var_px2 = s2 if prev is None else (1.0 - a) * prev + a * s2
+        self.sigma_px = max(c.pixel_sigma_px, float(np.sqrt(self._noise_var_px2)))
 
 
 class DeformDepthEstimator(DeformEstimator):

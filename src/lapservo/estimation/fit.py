@@ -46,12 +46,14 @@ class Observations:
 
 @dataclass
 class FitResult:
-    """x (P,) the estimate; H (P, P) its information matrix; cost E; iterations run."""
+    """x (P,) the estimate; H (P, P) its information matrix; cost E; iterations run; H_px
+    (P, P) the tracked pixels' part of H (``J_uv^T W J_uv``, Huber weights included)."""
 
     x: np.ndarray
     H: np.ndarray
     cost: float
     iterations: int
+    H_px: np.ndarray | None = None
 
 
 def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
@@ -64,7 +66,8 @@ def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
     rho = np.where(n <= k, n**2, 2 * k * n - k**2)
     Jf = J_uv.reshape(-1, model.P)
     rw = (r_uv * w[:, None]).ravel()
-    H = Jf.T @ (J_uv * w[:, None, None]).reshape(-1, model.P)
+    H_px = Jf.T @ (J_uv * w[:, None, None]).reshape(-1, model.P)
+    H = H_px.copy()
     g = Jf.T @ rw
     cost = float(rho.sum())
     if len(out) == 4:
@@ -79,18 +82,33 @@ def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
         H += J_s.T @ J_s
         g += J_s.T @ r_s
         cost += float(r_s @ r_s)
-    return H, g, cost
+    return H, g, cost, H_px
 
 
-def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> float:
-    """The data part of E at x (no Jacobians: the line search's evaluation)."""
+def _project(model: SurfaceModel, x: np.ndarray, obs: Observations):
+    """(P_cam (N, 3), ok (N,) more than 1 mm in front, r (N, 2) reprojection residuals in px)."""
     T = obs.T_world_cam
     cam = obs.camera
     Pc = (model.positions(x, obs.ids) - T[:3, 3]) @ T[:3, :3]
     ok = Pc[:, 2] > 1e-3
     Z = np.where(ok, Pc[:, 2], 1.0)
-    r_uv = np.stack([cam.fx * Pc[:, 0] / Z + cam.cx - obs.uv_px[:, 0],
-                     cam.fy * Pc[:, 1] / Z + cam.cy - obs.uv_px[:, 1]], 1) / obs.sigma_px
+    r = np.stack([cam.fx * Pc[:, 0] / Z + cam.cx - obs.uv_px[:, 0],
+                  cam.fy * Pc[:, 1] / Z + cam.cy - obs.uv_px[:, 1]], 1)
+    return Pc, ok, r
+
+
+def pixel_residuals(model: SurfaceModel, x: np.ndarray, obs: Observations) -> np.ndarray:
+    """(N, 2) reprojection residuals in pixels (not whitened) of the tracked vertices at x;
+    NaN rows for points less than 1 mm in front of the camera."""
+    _, ok, r = _project(model, x, obs)
+    r[~ok] = np.nan
+    return r
+
+
+def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> float:
+    """The data part of E at x (no Jacobians: the line search's evaluation)."""
+    Pc, ok, r_px = _project(model, x, obs)
+    r_uv = r_px / obs.sigma_px
     n = np.where(ok, np.linalg.norm(r_uv, axis=1), 0.0)
     k = obs.huber_px / obs.sigma_px if obs.huber_px > 0 else np.inf
     cost = float(np.where(n <= k, n**2, 2 * k * n - k**2).sum())
@@ -129,7 +147,7 @@ def gauss_newton(
         dx = xv - m
         return float(dx @ Lam @ dx + xv @ D @ xv)
 
-    H, g, c = _terms(model, x, obs)
+    H, g, c, H_px = _terms(model, x, obs)
     cost = c + prior(x)
     it = 0
     while it < max_iters:
@@ -156,5 +174,5 @@ def gauss_newton(
             x, cost = xn, cn
         if not accepted or cost_prev - cost <= rtol * cost_prev or it == max_iters:
             break
-        H, g, _ = _terms(model, x, obs)  # linearise again for the next iteration
-    return FitResult(x, H + Lam + D, cost, it)
+        H, g, _, H_px = _terms(model, x, obs)  # linearise again for the next iteration
+    return FitResult(x, H + Lam + D, cost, it, H_px)
