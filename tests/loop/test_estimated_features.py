@@ -35,9 +35,29 @@ def test_the_roi_mesh_is_the_roi_faces_wound_positive_where_they_face_the_camera
         np.testing.assert_array_equal(lp.reference.roi.faces, rf.faces)
 
 
-def _cfg(name):
+def test_the_view_features_are_every_mesh_face_painted_as_the_tracked_mesh():
+    """features = 'estimated_view': every face of the surface, wound as the ROI's, each with
+    the tracked mesh's multiplier (the mean over its corners of plan.roi_weight in the ROI, 1
+    outside)."""
+    with ClosedLoop(make_cfg(0.1, "estimator.name='rest'", "controller.features='estimated_view'",
+                             "plan.roi_weight=4.0")) as lp:
+        tv, cam = lp.truth, lp.camera
+        T = lp.scene.home_pose["T_world_cam"]
+        rv = lp.reference.roi
+        roi = roi_features(tv.faces, tv.roi_mask, tv.V_rest, T, cam)
+        assert len(rv.faces) == len(tv.faces) and len(rv.vertex_ids) == len(np.unique(tv.faces))
+        F = rv.vertex_ids[rv.faces]
+        n_roi = tv.roi_mask[F].sum(axis=1)
+        np.testing.assert_allclose(rv.roi_tri, (4.0 * n_roi + (3 - n_roi)) / 3)
+        assert (rv.roi_tri[n_roi == 3] == 4.0).all() and (rv.roi_tri[n_roi == 0] == 1.0).all()
+        # the ROI's faces, wound the same way as with features = 'estimated'
+        wound = {tuple(f) for f in F.tolist()}
+        assert all(tuple(f) in wound for f in roi.vertex_ids[roi.faces].tolist())
+
+
+def _cfg(name, features="estimated"):
     return make_cfg(1.0, "tracker.kind='truth'", f"controller.name='{name}'",
-                    "estimator.name='rigid'", "controller.features='estimated'",
+                    "estimator.name='rigid'", f"controller.features='{features}'",
                     "retraction.enabled=true", "retraction.start_s=0.2")
 
 
@@ -47,18 +67,25 @@ def open_loop_roi_px():
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("features", ["estimated", "estimated_view"])
 @pytest.mark.parametrize("name", CONTROLLERS[1:])
-def test_every_controller_servoes_on_the_estimated_roi(name, open_loop_roi_px):
+def test_every_controller_servoes_on_the_estimated_roi(name, features, open_loop_roi_px):
     """The feedback controllers on the estimated ROI (the retraction starts at 0.2 s) use the
-    ROI's own triangles every frame and hold the ROI at less than half the open loop's error."""
-    cfg = _cfg(name)
+    ROI's own triangles (or, for estimated_view, the whole surface's the estimate sees) every
+    frame and hold the ROI at less than half the open loop's error."""
+    cfg = _cfg(name, features)
     res = run_closed_loop(cfg, None)
     s = res.series
     assert res.completed and len(s["t_s"]) >= 29
     with ClosedLoop(cfg) as lp:
-        n_roi_faces = len(lp.reference.roi.faces)
+        n_faces = len(lp.reference.roi.faces)
+        n_roi_faces = int(lp.truth.roi_mask[lp.truth.faces].all(axis=1).sum())
     used = np.asarray(s["triangles_used"])
-    assert used.min() > 40 and used.max() <= n_roi_faces  # far more than the tracked ROI's
+    assert used.max() <= n_faces
+    if features == "estimated":
+        assert used.min() > 40  # far more than the tracked ROI's
+    else:
+        assert used.min() > n_roi_faces  # the visible surface beyond the ROI
     assert np.asarray(s["controller_fallback"]).max() == 0
     roi = np.asarray(s["roi_view_error_px"])
     assert np.isfinite(roi).all() and roi.mean() < 0.5 * open_loop_roi_px, (roi.mean(),
@@ -74,7 +101,8 @@ def test_estimated_depths_for_the_tracked_features_and_a_clear_error_without_an_
         T = lp.scene.T_world_cam()
         Z = world_to_camera(T, lp.truth.V_rest[lp.episode.vertex_ids])[:, 2]
         np.testing.assert_allclose(m.Z_m, Z, rtol=1e-12)  # the rest estimate: the rest depths
-    for key in ("controller.features='estimated'", "controller.depth='estimate'"):
+    for key in ("controller.features='estimated'", "controller.features='estimated_view'",
+                "controller.depth='estimate'"):
         with pytest.raises(ConfigError, match=r"controller\.(features|depth).*estimator\.name"):
             ClosedLoop(make_cfg(0.5, key))
     # with estimated features the depths are the estimate's: the image's would be ignored

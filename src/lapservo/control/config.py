@@ -37,15 +37,16 @@ class ControllerConfig:
         "model",
         choices=("model", "image", "estimate"),
         doc="depth of the tracked vertices: the rest mesh in the current camera, the depth "
-        "image, or the surface estimate ([estimator]); with features = 'estimated' the depths "
+        "image, or the surface estimate ([estimator]); with estimated features the depths "
         "are the estimate's ('image' is refused there)",
     )
     features: str = param(
         "tracked",
-        choices=("tracked", "estimated"),
-        doc="the controller's points: the tracked vertices and the triangles over them, or "
+        choices=("tracked", "estimated", "estimated_view"),
+        doc="the controller's points: the tracked vertices and the triangles over them, "
         "every ROI vertex visible in the surface estimate ([estimator]) on the mesh's own ROI "
-        "triangles",
+        "triangles, or every vertex the estimate sees on all the mesh's triangles, painted as "
+        "the tracked mesh's (ROI x plan.roi_weight)",
     )
     feedforward: str = param(
         "none",

@@ -19,6 +19,7 @@ from lapservo.camera import PinholeCamera, world_to_camera
 from lapservo.control.controllers import Measurement
 from lapservo.geometry import triangle_areas_2d
 from lapservo.loop.prediction import prediction_twist
+from lapservo.loop.roi_features import ESTIMATED
 from lapservo.loop.shaping import depth_from_image
 from lapservo.trocar import rcm_twist_basis
 
@@ -102,7 +103,7 @@ class Reference:
         P_ref = world_to_camera(T_ref, self.V_rest[ids])
         uv_ref = self.camera.project(P_ref)
         B_rcm = self.rcm_basis(T_cam)
-        if cc.features == "estimated":
+        if cc.features in ESTIMATED:
             return self._measure_estimated(t, T_cam, T_ref, estimate, B_rcm), B_rcm, uv_ref
         Z_model = world_to_camera(T_cam, self.V_rest[ids])[:, 2]
         if cc.depth == "model":

@@ -5,6 +5,8 @@ silhouette, under an instrument), so the controller can servo on the whole regio
 looks at: its points are the ROI vertices visible in the estimate, its triangles the mesh's own
 ROI faces (every corner in the ROI), wound so that a face turned to the camera has a positive
 image area (the orientation the controllers' area weights and usable-triangle test expect).
+``"estimated_view"`` takes every face of the mesh instead (the whole surface the estimate sees),
+with the multipliers the tracked mesh's triangles get (``plan.roi_weight`` in the ROI, 1 out).
 Pure numpy.
 """
 
@@ -17,6 +19,9 @@ import numpy as np
 from lapservo.camera import PinholeCamera, world_to_camera
 from lapservo.errors import ConfigError
 from lapservo.geometry import triangle_areas_2d
+
+#: The ``controller.features`` values that servo on the surface estimate.
+ESTIMATED = ("estimated", "estimated_view")
 
 
 @dataclass(frozen=True)
@@ -33,14 +38,19 @@ class RoiFeatures:
 
 
 def roi_features(faces_all: np.ndarray, roi_mask: np.ndarray, V_world: np.ndarray,
-                 T_world_cam: np.ndarray, camera: PinholeCamera) -> RoiFeatures:
+                 T_world_cam: np.ndarray, camera: PinholeCamera,
+                 roi_weight: float | None = None) -> RoiFeatures:
     """The ROI's faces of the surface mesh ``faces_all`` (F, 3) with every corner in
     ``roi_mask`` (M,), re-indexed, wound from the view ``T_world_cam`` (4, 4) of the surface
     points ``V_world`` (M, 3): the faces turned to that camera decide the image orientation of
-    the mesh's winding (one sign for the whole outward-wound surface)."""
+    the mesh's winding (one sign for the whole outward-wound surface).
+
+    ``roi_weight`` given: every face of the mesh instead (the whole surface the estimate sees,
+    ``controller.features = "estimated_view"``), each with the multiplier the tracked mesh's
+    triangles get (the mean over its corners of ``roi_weight`` in the ROI, 1 outside)."""
     F = np.asarray(faces_all, np.int64)
     roi = np.asarray(roi_mask, bool)
-    Fr = F[roi[F].all(axis=1)]
+    Fr = F[roi[F].all(axis=1)] if roi_weight is None else F
     if len(Fr) == 0:
         raise ValueError("the region of interest has no triangle of the mesh (all 3 corners in it)")
     ids = np.unique(Fr)
@@ -54,16 +64,20 @@ def roi_features(faces_all: np.ndarray, roi_mask: np.ndarray, V_world: np.ndarra
     sign = np.sign(np.median(a[facing])) if facing.any() else 1.0
     if sign < 0:
         faces = faces[:, ::-1].copy()
-    return RoiFeatures(ids, faces, np.ones(len(faces)))
+    if roi_weight is None:
+        return RoiFeatures(ids, faces, np.ones(len(faces)))
+    paint = np.where(roi[ids], float(roi_weight), 1.0)
+    return RoiFeatures(ids, faces, paint[faces].mean(axis=1))
 
 
 def roi_features_for(controller_cfg, truth, T_world_cam_home: np.ndarray,
-                     camera: PinholeCamera) -> RoiFeatures | None:
+                     camera: PinholeCamera, roi_weight: float = 1.0) -> RoiFeatures | None:
     """The ROI features of a loop's ground-truth view ``truth`` (its faces, ROI mask and rest
     surface points) when ``controller.features = "estimated"``, else None."""
-    if controller_cfg.features != "estimated":
+    if controller_cfg.features not in ESTIMATED:
         return None
-    return roi_features(truth.faces, truth.roi_mask, truth.V_rest, T_world_cam_home, camera)
+    w = roi_weight if controller_cfg.features == "estimated_view" else None
+    return roi_features(truth.faces, truth.roi_mask, truth.V_rest, T_world_cam_home, camera, w)
 
 
 def check_features(controller_cfg, has_estimator: bool) -> None:
@@ -71,21 +85,21 @@ def check_features(controller_cfg, has_estimator: bool) -> None:
     ``controller.feedforward = "prediction"`` need a surface estimator: a ConfigError naming
     the keys otherwise. With estimated features the depths are the estimate's, so
     ``controller.depth = "image"`` (which would be ignored) is refused too."""
-    for key, value, needs in (("features", controller_cfg.features, "estimated"),
+    for key, value, needs in (("features", controller_cfg.features, ESTIMATED),
                               ("depth", controller_cfg.depth, "estimate"),
                               ("feedforward", controller_cfg.feedforward, "prediction")):
-        if value == needs and not has_estimator:
+        if (value in needs if isinstance(needs, tuple) else value == needs) and not has_estimator:
             raise ConfigError(
                 f"key 'controller.{key}' = {value!r} needs a surface estimator: set key "
                 f"'estimator.name' (rest, rigid, deform, deform_depth or 'module:Class'), "
                 f"it is 'none'"
             )
-    if controller_cfg.features == "estimated" and controller_cfg.depth == "image":
+    if controller_cfg.features in ESTIMATED and controller_cfg.depth == "image":
         raise ConfigError(
             "key 'controller.depth' = 'image' is not used with controller.features = "
-            "'estimated': the ROI's depths are then the estimate's (an estimator that reads the "
-            "depth image: estimator.name = 'deform_depth'); leave controller.depth at 'model' "
-            "or set 'estimate'"
+            f"{controller_cfg.features!r}: the ROI's depths are then the estimate's (an "
+            "estimator that reads the depth image: estimator.name = 'deform_depth'); leave "
+            "controller.depth at 'model' or set 'estimate'"
         )
 
 
