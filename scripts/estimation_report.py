@@ -37,13 +37,17 @@ from lapservo.sweep.stats import Interval, mean_interval
 from lapservo.sweep.stats import paired_difference as diff
 
 EST = "estimator:{}+features:estimated"
+VIEW = "estimator:{}+features:estimated_view"
 ESTIMATORS = ("rest", "rigid", "deform", "deform_depth")
 BASE = ("retraction", "combined")
 #: (label, variant) of the runs servoing on the estimate.
 SERVO_VARIANTS = (("tracked features (no estimate)", "none"),
                   ("deform estimate", EST.format("deform")),
                   ("deform_depth estimate", EST.format("deform_depth")),
-                  ("deform estimate + prediction", EST.format("deform") + "+feedforward:prediction"))
+                  ("deform estimate + prediction", EST.format("deform") + "+feedforward:prediction"),
+                  ("deform estimate, whole surface", VIEW.format("deform")),
+                  ("deform estimate, whole surface + prediction",
+                   VIEW.format("deform") + "+feedforward:prediction"))
 
 
 def load_rows(folders: list[Path]) -> list[dict]:
@@ -100,7 +104,9 @@ def accuracy_rows(idx) -> list[dict]:
             for scene in scenes:
                 a = per_seed(idx, scene, "thesis", EST.format(est), col)
                 b = per_seed(idx, scene, "stacked", EST.format(est), col)
-                vals += [np.nanmean([a.get(s, np.nan), b.get(s, np.nan)]) for s in sorted(set(a) | set(b))]
+                for s in sorted(set(a) | set(b)):
+                    pair = [v for v in (a.get(s, np.nan), b.get(s, np.nan)) if np.isfinite(v)]
+                    vals.append(float(np.mean(pair)) if pair else float("nan"))
             iv = mean_interval(vals)
             g = goals.get(est) if label != "fine grid" else None
             out.append(_row(f"untracked-ROI estimate error, {est}, {label} [mm]", iv,
@@ -134,8 +140,9 @@ def noise_rows(idx) -> list[dict]:
     out = []
     col = "roi_view_error_px_mean"
     for scene in BASE:
-        for est in ("deform", "deform_depth"):
-            v = EST.format(est)
+        for est, v in (("deform", EST.format("deform")),
+                       ("deform_depth", EST.format("deform_depth")),
+                       ("deform (whole surface)", VIEW.format("deform"))):
             th = _increase(idx, scene, "thesis", v + "+noise:3", v, col)
             st = _increase(idx, scene, "stacked", "noise:3", "none", col)
             d = diff(th, st)
@@ -200,11 +207,24 @@ def occlusion_rows(idx) -> list[dict]:
             a = _window_means(idx, "occlusion", ctrl, var)
             b = _window_means(idx, "combined", ctrl, var)
             r = ratio(a, b)
-            estimate = "features:estimated" in var
+            estimate = "features:estimated" in var  # estimated and estimated_view
             out.append(_row(f"occlusion: ROI error while occluded / same seeds without, {ctrl} "
                             f"{var}", r, "<= 1.2" if estimate else "reported",
                             (r.mean <= 1.2) if estimate and r.n else None))
     return out
+
+
+def write_csv(rows: list[dict], path: Path) -> None:
+    """The rows as one CSV, sorted by scene, controller, variant and seed; the columns of all
+    rows in their first order (a row without one leaves it empty), run_dir left out."""
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols and k != "run_dir"]
+    key = lambda r: (r["scene"], r["controller"], r["variant"], int(r["seed"]))  # noqa: E731
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(sorted(rows, key=key))
 
 
 def markdown(sections: dict) -> str:
@@ -223,6 +243,9 @@ def main(argv=None) -> int:
     ap.add_argument("folders", type=Path, nargs="+", help="sweep folders (each holds results.csv)")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows as JSON here")
     ap.add_argument("--md", type=Path, default=None, help="also write the tables as markdown here")
+    ap.add_argument("--csv", type=Path, default=None,
+                    help="also write the runs the tables use (each run id once, the first folder's "
+                         "first; without the machine's run_dir column) as one CSV here")
     args = ap.parse_args(argv)
     missing = [str(f) for f in args.folders if not (f / "results.csv").is_file()]
     if missing:
@@ -242,6 +265,8 @@ def main(argv=None) -> int:
     print(text)
     if args.md:
         args.md.write_text(text)
+    if args.csv:
+        write_csv(rows, args.csv)
     if args.json:
         args.json.write_text(json.dumps(sections, indent=1, default=str))
     return 0

@@ -87,3 +87,18 @@ def test_the_noise_row_is_the_thesis_increase_minus_stacked_seed_by_seed(report,
     assert row["n"] == 3 and row["mean"] == pytest.approx(0.9)  # (1.0, 1.1, 1.2) - 0.2
     assert row["lo"] > 0 and row["verdict"] == "missed"
     assert row["note"].startswith("thesis + estimate 1.10 [") and "stacked 0.20" in row["note"]
+
+
+def test_the_merged_csv_holds_each_run_once_from_the_first_folder_without_run_dir(report, tmp_path):
+    new = [_run("combined", "thesis", EF, s, 4.0, 5.0, run_dir=f"/x/{s}") for s in (1, 0)]
+    old = [_run("combined", "thesis", EF, 0, 9.0, 9.0), _run("combined", "stacked", "none", 0, 6.0,
+                                                              6.0, extra_col=1.5)]
+    _write(tmp_path / "new", new)
+    _write(tmp_path / "old", old)
+    out = tmp_path / "merged.csv"
+    assert report.main([str(tmp_path / "new"), str(tmp_path / "old"), "--csv", str(out)]) == 0
+    with open(out, newline="") as f:
+        got = list(csv.DictReader(f))
+    assert [(r["controller"], r["seed"], r["roi_view_error_px_mean"]) for r in got] == [
+        ("stacked", "0", "6.0"), ("thesis", "0", "4.0"), ("thesis", "1", "4.0")]
+    assert "run_dir" not in got[0] and got[0]["extra_col"] == "1.5" and got[1]["extra_col"] == ""
