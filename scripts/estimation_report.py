@@ -185,11 +185,12 @@ def _window_means(idx, scene, ctrl, var) -> dict:
     out = {}
     for s, r in idx.get((scene, ctrl, var), {}).items():
         src = idx.get(("occlusion", ctrl, var), {}).get(s)
-        if src is None:
-            continue
-        m = json.loads((Path(src["run_dir"]) / "metrics.json").read_text())
+        files = [Path(x.get("run_dir") or "/nonexistent") / "metrics.json" for x in (src or {}, r)]
+        if src is None or not all(f.is_file() for f in files):
+            continue  # no per-frame series here (a CSV without its run folders)
+        m = json.loads(files[0].read_text())
         occ = m["config"]["occluders"]
-        mm = json.loads((Path(r["run_dir"]) / "metrics.json").read_text())
+        mm = json.loads(files[1].read_text())
         t = np.asarray(mm["series"]["t_s"], float)
         y = np.asarray(mm["series"]["roi_view_error_px"], float)
         inside = np.zeros(t.shape, bool)
