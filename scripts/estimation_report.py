@@ -42,6 +42,9 @@ ESTIMATORS = ("rest", "rigid", "deform", "deform_depth")
 BASE = ("retraction", "combined")
 #: (label, variant) of the runs servoing on the estimate.
 SERVO_VARIANTS = (("tracked features (no estimate)", "none"),
+                  ("tracked features, deform's depths", "estimator:deform+depth:estimate"),
+                  ("rest estimate", EST.format("rest")),
+                  ("rigid estimate", EST.format("rigid")),
                   ("deform estimate", EST.format("deform")),
                   ("deform_depth estimate", EST.format("deform_depth")),
                   ("deform estimate + prediction", EST.format("deform") + "+feedforward:prediction"),
@@ -120,7 +123,11 @@ def whole_roi_rows(idx) -> list[dict]:
         for est, v in SERVO_VARIANTS:
             r = ratio(per_seed(idx, scene, "thesis", v, "roi_view_error_px_mean"),
                       per_seed(idx, scene, "stacked", "none", "roi_view_error_px_mean"))
-            goal = scene in BASE and v != "none"  # the tracked-only row is the reference
+            # the goal is on servoing on an estimate of the deforming surface; the tracked
+            # features and the rest / rigid baselines are reported beside
+            goal = scene in BASE and "deform" in v and "features:" in v
+            if r.n == 0 and not goal:
+                continue  # a variant this scene did not run
             met = r.mean <= 0.85 and r.hi is not None and r.hi < 1.0
             out.append(_row(f"{scene}: ROI error, thesis on the {est} / stacked tracked",
                             r, "<= 0.85, interval below 1" if goal else "reported",
@@ -173,9 +180,11 @@ def harsh_rows(rows, idx) -> list[dict]:
     for est, v in SERVO_VARIANTS:
         r = ratio(per_seed(idx, "harsh", "thesis", v, "roi_view_error_px_mean"),
                   per_seed(idx, "harsh", "stacked", "none", "roi_view_error_px_mean"))
+        goal = "feedforward:prediction" in v  # the goal: the estimate with its prediction
+        if r.n == 0 and not goal:
+            continue
         out.append(_row(f"harsh: ROI error, thesis on the {est} / stacked tracked", r,
-                        "<= 0.7" if v != "none" else "reported",
-                        (r.mean <= 0.7) if r.n and v != "none" else None))
+                        "<= 0.7" if goal else "reported", (r.mean <= 0.7) if r.n and goal else None))
     return out
 
 

@@ -215,7 +215,7 @@ class DeformEstimator:
         and the prediction as it should. Frames with fewer than 10 residual degrees of
         freedom leave it as it was."""
         c = self.cfg
-        r = pixel_residuals(self.model, fit.x, obs)
+        r = fit.r_px if fit.r_px is not None else pixel_residuals(self.model, fit.x, obs)
         r = np.abs(r[np.isfinite(r).all(axis=1)]).ravel()
         edf = float(np.sum(fit.H_px * Sigma))  # tr(H_px Sigma): both symmetric
         if r.size - edf < 10:

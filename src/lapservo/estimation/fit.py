@@ -47,13 +47,15 @@ class Observations:
 @dataclass
 class FitResult:
     """x (P,) the estimate; H (P, P) its information matrix; cost E; iterations run; H_px
-    (P, P) the tracked pixels' part of H (``J_uv^T W J_uv``, Huber weights included)."""
+    (P, P) the tracked pixels' part of H (``J_uv^T W J_uv``, Huber weights included); r_px
+    (N, 2) the tracks' reprojection residuals at x in pixels (:func:`pixel_residuals`)."""
 
     x: np.ndarray
     H: np.ndarray
     cost: float
     iterations: int
     H_px: np.ndarray | None = None
+    r_px: np.ndarray | None = None
 
 
 def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
@@ -105,8 +107,9 @@ def pixel_residuals(model: SurfaceModel, x: np.ndarray, obs: Observations) -> np
     return r
 
 
-def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> float:
-    """The data part of E at x (no Jacobians: the line search's evaluation)."""
+def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> tuple[float, np.ndarray]:
+    """The data part of E at x (no Jacobians: the line search's evaluation) and the pixel
+    residuals there (as :func:`pixel_residuals`)."""
     Pc, ok, r_px = _project(model, x, obs)
     r_uv = r_px / obs.sigma_px
     n = np.where(ok, np.linalg.norm(r_uv, axis=1), 0.0)
@@ -120,7 +123,8 @@ def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> float:
         Ps = model.positions(x, obs.surf_ids)
         r_s = np.einsum("ij,ij->i", obs.surf_n, Ps - obs.surf_Q) / obs.sigma_depth_m
         cost += float(r_s @ r_s)
-    return cost
+    r_px[~ok] = np.nan
+    return cost, r_px
 
 
 def gauss_newton(
@@ -149,6 +153,7 @@ def gauss_newton(
 
     H, g, c, H_px = _terms(model, x, obs)
     cost = c + prior(x)
+    r_px = None  # the pixel residuals at x, once a line search has evaluated them
     it = 0
     while it < max_iters:
         it += 1
@@ -161,18 +166,22 @@ def gauss_newton(
             step = -np.linalg.lstsq(Ht, gt, rcond=1e-12)[0]
         if np.max(np.abs(step)) < tol:
             x = x + step  # converged: the last Newton step, no line search
+            r_px = None
             break
         alpha, accepted = 1.0, False
         for _ in range(8):  # step halving while the cost does not decrease
             xn = x + alpha * step
-            cn = _cost(model, xn, obs) + prior(xn)
+            cn, rn = _cost(model, xn, obs)
+            cn += prior(xn)
             if cn <= cost * (1 + 1e-12) + 1e-18:
                 accepted = True
                 break
             alpha *= 0.5
         if accepted:
-            x, cost = xn, cn
+            x, cost, r_px = xn, cn, rn
         if not accepted or cost_prev - cost <= rtol * cost_prev or it == max_iters:
             break
         H, g, _, H_px = _terms(model, x, obs)  # linearise again for the next iteration
-    return FitResult(x, H + Lam + D, cost, it, H_px)
+    if r_px is None:  # no line search evaluated the final x
+        r_px = pixel_residuals(model, x, obs)
+    return FitResult(x, H + Lam + D, cost, it, H_px, r_px)
