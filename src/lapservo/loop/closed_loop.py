@@ -119,8 +119,7 @@ class ClosedLoop:
         self.reference = Reference(traj, self.camera, self.truth.V_rest, self.R_scope_cv,
                                    self.trocar_world, self.dt_frame, cfg.controller,
                                    self.truth.roi_mask)
-        self.reference.roi = roi_features_for(cfg.controller, self.truth, home_T, self.camera,
-                                              cfg.plan.roi_weight)
+        self.reference.roi = roi_features_for(cfg, self.truth, home_T, self.camera)
         shaper = TwistShaper(self.caps, cfg.controller.max_twist_change, self.dt_frame)
         self.actuator = Actuator(self.scene, self.ik, shaper, self.n_sub, self.dt_frame)
         self.initializers = standard_initializers(cfg, self.scene, self.ik, self.camera,

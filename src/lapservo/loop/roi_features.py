@@ -70,13 +70,16 @@ def roi_features(faces_all: np.ndarray, roi_mask: np.ndarray, V_world: np.ndarra
     return RoiFeatures(ids, faces, paint[faces].mean(axis=1))
 
 
-def roi_features_for(controller_cfg, truth, T_world_cam_home: np.ndarray,
-                     camera: PinholeCamera, roi_weight: float = 1.0) -> RoiFeatures | None:
-    """The ROI features of a loop's ground-truth view ``truth`` (its faces, ROI mask and rest
-    surface points) when ``controller.features = "estimated"``, else None."""
-    if controller_cfg.features not in ESTIMATED:
+def roi_features_for(cfg, truth, T_world_cam_home: np.ndarray,
+                     camera: PinholeCamera) -> RoiFeatures | None:
+    """The features of a loop's ground-truth view ``truth`` (its faces, ROI mask and rest
+    surface points) for the scene configuration ``cfg``: the ROI's mesh with
+    ``controller.features = "estimated"``, the whole surface painted with ``plan.roi_weight``
+    with ``"estimated_view"``, else None."""
+    features = cfg.controller.features
+    if features not in ESTIMATED:
         return None
-    w = roi_weight if controller_cfg.features == "estimated_view" else None
+    w = cfg.plan.roi_weight if features == "estimated_view" else None
     return roi_features(truth.faces, truth.roi_mask, truth.V_rest, T_world_cam_home, camera, w)
 
 
