@@ -202,7 +202,6 @@ class DeformEstimator:
         self._visible = est.visible
         return est
 
-
     def _update_noise(self, fit: FitResult, obs: Observations, Sigma: np.ndarray, dt: float) -> None:
         """The tracks' pixel noise, estimated online from this frame's fit (``sigma_px``).
 
