@@ -188,17 +188,22 @@ def harsh_rows(rows, idx) -> list[dict]:
     return out
 
 
+def _metrics_file(row: dict | None) -> Path | None:
+    """The run's metrics.json where its folder is on this machine, else None."""
+    f = Path(row["run_dir"]) / "metrics.json" if row and row.get("run_dir") else None
+    return f if f is not None and f.is_file() else None
+
+
 def _window_means(idx, scene, ctrl, var) -> dict:
     """Per seed: the mean ROI error of the ``scene`` run over the frames while the occlusion
     run of the same seed, controller and variant has an occluder scheduled ([start_s, end_s])."""
     out = {}
     for s, r in idx.get((scene, ctrl, var), {}).items():
         src = idx.get(("occlusion", ctrl, var), {}).get(s)
-        files = [Path(x.get("run_dir") or "/nonexistent") / "metrics.json" for x in (src or {}, r)]
-        if src is None or not all(f.is_file() for f in files):
+        files = [_metrics_file(x) for x in (src, r)]
+        if None in files:
             continue  # no per-frame series here (a CSV without its run folders)
-        m = json.loads(files[0].read_text())
-        occ = m["config"]["occluders"]
+        occ = json.loads(files[0].read_text())["config"]["occluders"]
         mm = json.loads(files[1].read_text())
         t = np.asarray(mm["series"]["t_s"], float)
         y = np.asarray(mm["series"]["roi_view_error_px"], float)

@@ -12,9 +12,9 @@ The plots span the width because the viewer labels a time axis only in steps of 
 run gets its +1s ... +9s labels in a plot about 700 points wide (a 1600-point window gives
 about 780), and only "+0s" in the half-width plots of before. They carry no legend over the
 data: the title names each series' colour and the health bound's
-(:func:`lapservo.recording_style.series_key`; hovering a line names it too). In a comparison each run has a colour of its own, named in the titles, and a
-run's several series (view error, twist, ...) go from that colour to lighter shades in the
-order the title names them.
+(:func:`lapservo.recording_style.series_key`; hovering a line names it too). In a comparison
+each run has a colour of its own, named in the titles, and a run's several series (view
+error, twist, ...) go from that colour to lighter shades in the order the title names them.
 """
 
 from __future__ import annotations

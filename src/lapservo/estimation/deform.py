@@ -36,7 +36,7 @@ from lapservo.estimation.base import (
 )
 from lapservo.estimation.basis import eigenmodes, strain_matrix
 from lapservo.estimation.config import DeformConfig
-from lapservo.estimation.fit import FitResult, Observations, gauss_newton, pixel_residuals
+from lapservo.estimation.fit import FitResult, Observations, gauss_newton
 from lapservo.estimation.model import SurfaceModel, sample_depth, vertex_sigma
 from lapservo.estimation.rest import rest_centre, section_of
 
@@ -214,8 +214,7 @@ class DeformEstimator:
         and the prediction as it should. Frames with fewer than 10 residual degrees of
         freedom leave it as it was."""
         c = self.cfg
-        r = fit.r_px if fit.r_px is not None else pixel_residuals(self.model, fit.x, obs)
-        r = np.abs(r[np.isfinite(r).all(axis=1)]).ravel()
+        r = np.abs(fit.r_px[np.isfinite(fit.r_px).all(axis=1)]).ravel()
         edf = float(np.sum(fit.H_px * Sigma))  # tr(H_px Sigma): both symmetric
         if r.size - edf < 10:
             return

@@ -31,6 +31,7 @@ import numpy as np
 
 from lapservo.config import ConfigError, SceneConfig
 from lapservo.control.controllers import ControlOutput, Measurement, make_controller
+from lapservo.control.weights import roi_weights
 from lapservo.errors import ResetNeeded
 from lapservo.loop.actuator import Actuator
 from lapservo.loop.checks import control_output, external_output, plugin_call
@@ -174,7 +175,7 @@ class ClosedLoop:
                 info["scenario_draw"] = draw.attempt + 1
         roi_tracked = self.truth.roi_mask[ids]
         paint = np.where(roi_tracked, cfg.plan.roi_weight, 1.0)
-        self.episode = Episode(ids, faces, paint[faces].mean(axis=1), roi_tracked, uv0, seed, info)
+        self.episode = Episode(ids, faces, roi_weights(faces, paint), roi_tracked, uv0, seed, info)
         return self.episode
 
     def _reset_state(self) -> None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lapservo.camera import PinholeCamera, world_to_camera
+from lapservo.control.weights import roi_weights
 from lapservo.errors import ConfigError
 from lapservo.geometry import triangle_areas_2d
 
@@ -66,8 +67,7 @@ def roi_features(faces_all: np.ndarray, roi_mask: np.ndarray, V_world: np.ndarra
         faces = faces[:, ::-1].copy()
     if roi_weight is None:
         return RoiFeatures(ids, faces, np.ones(len(faces)))
-    paint = np.where(roi[ids], float(roi_weight), 1.0)
-    return RoiFeatures(ids, faces, paint[faces].mean(axis=1))
+    return RoiFeatures(ids, faces, roi_weights(faces, np.where(roi[ids], float(roi_weight), 1.0)))
 
 
 def roi_features_for(cfg, truth, T_world_cam_home: np.ndarray,
@@ -89,9 +89,9 @@ def check_features(controller_cfg, has_estimator: bool) -> None:
     the keys otherwise. With estimated features the depths are the estimate's, so
     ``controller.depth = "image"`` (which would be ignored) is refused too."""
     for key, value, needs in (("features", controller_cfg.features, ESTIMATED),
-                              ("depth", controller_cfg.depth, "estimate"),
-                              ("feedforward", controller_cfg.feedforward, "prediction")):
-        if (value in needs if isinstance(needs, tuple) else value == needs) and not has_estimator:
+                              ("depth", controller_cfg.depth, ("estimate",)),
+                              ("feedforward", controller_cfg.feedforward, ("prediction",))):
+        if value in needs and not has_estimator:
             raise ConfigError(
                 f"key 'controller.{key}' = {value!r} needs a surface estimator: set key "
                 f"'estimator.name' (rest, rigid, deform, deform_depth or 'module:Class'), "
