@@ -102,3 +102,30 @@ def test_the_merged_csv_holds_each_run_once_from_the_first_folder_without_run_di
     assert [(r["controller"], r["seed"], r["roi_view_error_px_mean"]) for r in got] == [
         ("stacked", "0", "6.0"), ("thesis", "0", "4.0"), ("thesis", "1", "4.0")]
     assert "run_dir" not in got[0] and got[0]["extra_col"] == "1.5" and got[1]["extra_col"] == ""
+
+
+def test_baselines_are_reported_not_judged_and_unrun_variants_are_left_out(report, tmp_path):
+    """The rest and rigid estimates and the tracked features carry no goal; a variant no run of
+    a scene has is left out unless it is a goal's (then 'no data'); harsh judges only the
+    estimate with its prediction."""
+    rest = "estimator:rest+features:estimated"
+    rows = []
+    for seed, base in enumerate((10.0, 12.0, 14.0)):
+        rows += [_run("combined", "stacked", "none", seed, base, base),
+                 _run("combined", "thesis", rest, seed, 0.5 * base, base),
+                 _run("harsh", "stacked", "none", seed, base, base),
+                 _run("harsh", "thesis", "none", seed, 0.5 * base, base)]
+    _write(tmp_path / "r", rows)
+    idx = report.index(report.load_rows([tmp_path / "r"]))
+    got = {r["what"]: r for r in report.whole_roi_rows(idx)}
+    rest_row = got["combined: ROI error, thesis on the rest estimate / stacked tracked"]
+    assert rest_row["goal"] == "reported" and rest_row["verdict"] == "-"  # 0.5, yet no verdict
+    assert got["combined: ROI error, thesis on the deform estimate / stacked tracked"][
+        "verdict"] == "no data"  # a goal's row stays, saying so
+    assert "combined: ROI error, thesis on the rigid estimate / stacked tracked" not in got
+    harsh = {r["what"]: r for r in report.harsh_rows(report.load_rows([tmp_path / "r"]), idx)}
+    tracked = harsh["harsh: ROI error, thesis on the tracked features (no estimate) / stacked tracked"]
+    assert tracked["goal"] == "reported" and tracked["verdict"] == "-"
+    assert harsh["harsh: ROI error, thesis on the deform estimate + prediction / stacked "
+                 "tracked"]["verdict"] == "no data"
+    assert "harsh: ROI error, thesis on the deform estimate / stacked tracked" not in harsh
