@@ -121,15 +121,33 @@ def test_residual_jacobians_match_finite_differences(setup):
 
 
 def test_vertex_sigma_is_the_trace_of_the_propagated_covariance(setup):
-    _, _, model, x = setup
+    _, _, model, x0 = setup
     rng = np.random.default_rng(4)
-    A = rng.normal(size=(model.P, model.P)) * 1e-3
-    cov = A @ A.T
     ids = np.arange(0, 1500, 101)
-    _, J = model.jacobian(x, ids)
-    ref = np.sqrt(np.einsum("nap,pq,naq->n", J, cov, J))
-    assert np.allclose(vertex_sigma(model, x, cov)[ids],
-                       ref, rtol=1e-9)
+    # twice, at other states and covariances: the buffers it keeps per model are refilled
+    for x in (x0, x0 + rng.normal(0, 0.05, model.P)):
+        A = rng.normal(size=(model.P, model.P)) * 1e-3
+        cov = A @ A.T
+        _, J = model.jacobian(x, ids)
+        ref = np.sqrt(np.einsum("nap,pq,naq->n", J, cov, J))
+        assert np.allclose(vertex_sigma(model, x, cov)[ids], ref, rtol=1e-9)
+        assert np.allclose(vertex_sigma(model, x, cov, model.local(x))[ids], ref, rtol=1e-9)
+
+
+def test_spd_solve_is_scipys_cholesky_solve_and_refuses_indefinite_matrices():
+    import scipy.linalg as sla
+
+    from lapservo.estimation.fit import spd_solve
+
+    rng = np.random.default_rng(8)
+    A = rng.normal(size=(30, 30))
+    A = A @ A.T + 0.1 * np.eye(30)
+    for B in (rng.normal(size=30), np.eye(30)):
+        ref = sla.cho_solve(sla.cho_factor(A), B)
+        assert np.array_equal(spd_solve(A, B), ref)  # the same LAPACK calls: the same numbers
+        assert np.allclose(A @ spd_solve(A, B), B, atol=1e-9)
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        spd_solve(A - 100.0 * np.eye(30), np.ones(30))
 
 
 def test_sample_depth_is_bilinear_on_smooth_depth_and_nearest_at_steps():

@@ -142,7 +142,8 @@ class NormalOperator:
         e2x, e2y, e2z = x[F2] - ax, y[F2] - ay, z[F2] - az
         n_f = np.stack([e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x], 1)
         n = self._A @ n_f
-        n /= np.maximum(np.sqrt((n * n).sum(axis=1)), 1e-300)[:, None]
+        nx, ny, nz = n[:, 0], n[:, 1], n[:, 2]
+        n /= np.maximum(np.sqrt(nx * nx + ny * ny + nz * nz), 1e-300)[:, None]
         return n
 
 

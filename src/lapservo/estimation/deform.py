@@ -21,7 +21,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 
 from lapservo.camera import PinholeCamera
 from lapservo.errors import ResetNeeded
@@ -36,7 +35,7 @@ from lapservo.estimation.base import (
 )
 from lapservo.estimation.basis import eigenmodes, strain_matrix
 from lapservo.estimation.config import DeformConfig
-from lapservo.estimation.fit import FitResult, Observations, gauss_newton
+from lapservo.estimation.fit import FitResult, Observations, gauss_newton, spd_solve
 from lapservo.estimation.model import SurfaceModel, sample_depth, vertex_sigma
 from lapservo.estimation.rest import rest_centre, section_of
 
@@ -44,8 +43,7 @@ from lapservo.estimation.rest import rest_centre, section_of
 def _spd_inv(A: np.ndarray) -> np.ndarray:
     """Inverse of a symmetric positive definite matrix (Cholesky; pinv if it is not)."""
     try:
-        c = sla.cho_factor(A, check_finite=False)
-        return sla.cho_solve(c, np.eye(len(A)), check_finite=False)
+        return spd_solve(A, np.eye(len(A)))
     except np.linalg.LinAlgError:
         return np.linalg.pinv(A)
 
@@ -94,6 +92,7 @@ class DeformEstimator:
             self.reg[6:, 6:] += self._strain / c.strain_sigma**2
         q = np.concatenate([[c.accel_rad_s2] * 3, [c.accel_m_s2] * (3 + 3 * K)])
         self._q2 = q**2
+        self._diag = np.diag_indices(m.P)
         self.camera = camera
         self.x = np.zeros(m.P)
         self.xdot = np.zeros(m.P)
@@ -111,14 +110,14 @@ class DeformEstimator:
     # ------------------------------------------------------------------ frame
 
     def _predict(self, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        q2 = self._q2
+        q2, diag = self._q2, self._diag
         x_p = self.x + dt * self.xdot
         Pxx = self.Pxx + dt * (self.Pxv + self.Pxv.T) + dt**2 * self.Pvv
-        Pxx[np.diag_indices_from(Pxx)] += q2 * dt**3 / 3
+        Pxx[diag] += q2 * dt**3 / 3
         Pxv = self.Pxv + dt * self.Pvv
-        Pxv[np.diag_indices_from(Pxv)] += q2 * dt**2 / 2
+        Pxv[diag] += q2 * dt**2 / 2
         Pvv = self.Pvv.copy()
-        Pvv[np.diag_indices_from(Pvv)] += q2 * dt
+        Pvv[diag] += q2 * dt
         return x_p, Pxx, Pxv, Pvv
 
     def _observations(self, inp: EstimatorInput, x_p: np.ndarray) -> Observations | None:

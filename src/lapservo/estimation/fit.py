@@ -19,10 +19,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg import get_lapack_funcs
 
 from lapservo.camera import PinholeCamera
 from lapservo.estimation.model import SurfaceModel, camera_residuals
+
+
+_POTRF, _POTRS = get_lapack_funcs(("potrf", "potrs"), (np.zeros((1, 1)),))
+
+
+def spd_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A^-1 B`` for a symmetric positive definite float64 A (P, P), B (P,) or (P, k).
+
+    LAPACK's Cholesky ``potrf`` / ``potrs`` called directly: the same numbers as scipy's
+    ``cho_solve(cho_factor(A))`` without their per-call checks (15 us a call at P = 66).
+    Raises ``np.linalg.LinAlgError`` if A is not positive definite."""
+    c, info = _POTRF(A, lower=False, overwrite_a=False, clean=False)
+    if info == 0:
+        x, info = _POTRS(c, B, lower=False, overwrite_b=False)
+        if info == 0:
+            return x
+    raise np.linalg.LinAlgError(f"spd_solve: LAPACK info {info} (not positive definite)")
 
 
 @dataclass
@@ -58,11 +75,20 @@ class FitResult:
     r_px: np.ndarray | None = None
 
 
-def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
+def _row_norm(r: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean norms of the rows of r (N, 2): ``np.linalg.norm(r, axis=1)``'s numbers,
+    without its overhead."""
+    a, b = r[:, 0], r[:, 1]
+    return np.sqrt(a * a + b * b)
+
+
+def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations, z: np.ndarray | None = None):
+    """(H, g, cost, H_px) of the data terms at x; z (N, 3) ``model.local(x, obs.ids)`` if
+    known."""
     out = camera_residuals(model, x, obs.ids, obs.T_world_cam, obs.camera, obs.uv_px,
-                           obs.sigma_px, obs.depth_m, obs.sigma_depth_m)
+                           obs.sigma_px, obs.depth_m, obs.sigma_depth_m, z)
     r_uv, J_uv = out[0], out[1]
-    n = np.linalg.norm(r_uv, axis=1)
+    n = _row_norm(r_uv)
     k = obs.huber_px / obs.sigma_px if obs.huber_px > 0 else np.inf
     w = np.where(n <= k, 1.0, k / np.maximum(n, 1e-300))  # Huber IRLS weights
     rho = np.where(n <= k, n**2, 2 * k * n - k**2)
@@ -88,31 +114,34 @@ def _terms(model: SurfaceModel, x: np.ndarray, obs: Observations):
 
 
 def _project(model: SurfaceModel, x: np.ndarray, obs: Observations):
-    """(P_cam (N, 3), ok (N,) more than 1 mm in front, r (N, 2) reprojection residuals in px)."""
+    """(P_cam (N, 3), ok (N,) more than 1 mm in front, r (N, 2) reprojection residuals in px,
+    z (N, 3) ``model.local(x, obs.ids)``)."""
     T = obs.T_world_cam
     cam = obs.camera
-    Pc = (model.positions(x, obs.ids) - T[:3, 3]) @ T[:3, :3]
+    z = model.local(x, obs.ids)
+    Pc = (z + (model.c + x[3:6]) - T[:3, 3]) @ T[:3, :3]  # model.positions(x, obs.ids)
     ok = Pc[:, 2] > 1e-3
     Z = np.where(ok, Pc[:, 2], 1.0)
     r = np.stack([cam.fx * Pc[:, 0] / Z + cam.cx - obs.uv_px[:, 0],
                   cam.fy * Pc[:, 1] / Z + cam.cy - obs.uv_px[:, 1]], 1)
-    return Pc, ok, r
+    return Pc, ok, r, z
 
 
 def pixel_residuals(model: SurfaceModel, x: np.ndarray, obs: Observations) -> np.ndarray:
     """(N, 2) reprojection residuals in pixels (not whitened) of the tracked vertices at x;
     NaN rows for points less than 1 mm in front of the camera."""
-    _, ok, r = _project(model, x, obs)
+    _, ok, r, _ = _project(model, x, obs)
     r[~ok] = np.nan
     return r
 
 
-def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> tuple[float, np.ndarray]:
-    """The data part of E at x (no Jacobians: the line search's evaluation) and the pixel
-    residuals there (as :func:`pixel_residuals`)."""
-    Pc, ok, r_px = _project(model, x, obs)
+def _cost(model: SurfaceModel, x: np.ndarray,
+          obs: Observations) -> tuple[float, np.ndarray, np.ndarray]:
+    """The data part of E at x (no Jacobians: the line search's evaluation), the pixel
+    residuals there (as :func:`pixel_residuals`) and ``model.local(x, obs.ids)`` (N, 3)."""
+    Pc, ok, r_px, z = _project(model, x, obs)
     r_uv = r_px / obs.sigma_px
-    n = np.where(ok, np.linalg.norm(r_uv, axis=1), 0.0)
+    n = np.where(ok, _row_norm(r_uv), 0.0)
     k = obs.huber_px / obs.sigma_px if obs.huber_px > 0 else np.inf
     cost = float(np.where(n <= k, n**2, 2 * k * n - k**2).sum())
     if obs.depth_m is not None:
@@ -124,7 +153,7 @@ def _cost(model: SurfaceModel, x: np.ndarray, obs: Observations) -> tuple[float,
         r_s = np.einsum("ij,ij->i", obs.surf_n, Ps - obs.surf_Q) / obs.sigma_depth_m
         cost += float(r_s @ r_s)
     r_px[~ok] = np.nan
-    return cost, r_px
+    return cost, r_px, z
 
 
 def gauss_newton(
@@ -161,7 +190,7 @@ def gauss_newton(
         Ht = H + Lam + D
         gt = g + Lam @ (x - m) + D @ x
         try:
-            step = -sla.cho_solve(sla.cho_factor(Ht, check_finite=False), gt, check_finite=False)
+            step = -spd_solve(Ht, gt)
         except np.linalg.LinAlgError:
             step = -np.linalg.lstsq(Ht, gt, rcond=1e-12)[0]
         if np.max(np.abs(step)) < tol:
@@ -171,7 +200,7 @@ def gauss_newton(
         alpha, accepted = 1.0, False
         for _ in range(8):  # step halving while the cost does not decrease
             xn = x + alpha * step
-            cn, rn = _cost(model, xn, obs)
+            cn, rn, zn = _cost(model, xn, obs)
             cn += prior(xn)
             if cn <= cost * (1 + 1e-12) + 1e-18:
                 accepted = True
@@ -181,7 +210,7 @@ def gauss_newton(
             x, cost, r_px = xn, cn, rn
         if not accepted or cost_prev - cost <= rtol * cost_prev or it == max_iters:
             break
-        H, g, _, H_px = _terms(model, x, obs)  # linearise again for the next iteration
+        H, g, _, H_px = _terms(model, x, obs, zn)  # linearise again for the next iteration
     if r_px is None:  # no line search evaluated the final x
         r_px = pixel_residuals(model, x, obs)
     return FitResult(x, H + Lam + D, cost, it, H_px, r_px)

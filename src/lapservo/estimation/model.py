@@ -83,11 +83,13 @@ class SurfaceModel:
             J[:, :, 6:] = (ph[:, None, :, None] * R[None, :, None, :]).reshape(N, 3, 3 * self.K)
         return z + (self.c + x[3:6]), J
 
-    def row_jacobian(self, x: np.ndarray, ids: np.ndarray, A: np.ndarray) -> np.ndarray:
+    def row_jacobian(self, x: np.ndarray, ids: np.ndarray, A: np.ndarray,
+                     z: np.ndarray | None = None) -> np.ndarray:
         """(N, r, P) ``A_i dP_i/dx`` for row vectors A (N, r, 3) of vertices ``ids``, formed
-        from the structure of dP/dx: ``[-(a x z) J_l, a, (a R) (x) phi_i]`` per row a."""
+        from the structure of dP/dx: ``[-(a x z) J_l, a, (a R) (x) phi_i]`` per row a.
+        ``z`` (N, 3): ``local(x, ids)`` when the caller has it."""
         R, Jl = self.rotation(x)
-        z = self.local(x, ids)
+        z = self.local(x, ids) if z is None else z
         N, r = A.shape[:2]
         out = np.empty((N, r, self.P))
         zx, zy, zz = z[:, None, 0], z[:, None, 1], z[:, None, 2]
@@ -98,7 +100,9 @@ class SurfaceModel:
         if self.K:
             AR = A @ R  # (N, r, 3)
             ph = self.phi[ids]
-            out[:, :, 6:] = (ph[:, None, :, None] * AR[:, :, None, :]).reshape(N, r, 3 * self.K)
+            modes = out[:, :, 6:].reshape(N, r, self.K, 3)  # a view: column 6 + 3k + b
+            for b in range(3):  # phi_ik (a R)_b, written in place (faster than broadcasting)
+                np.multiply(ph[:, None, :], AR[:, :, None, b], out=modes[..., b])
         return out
 
 
@@ -112,11 +116,13 @@ def camera_residuals(
     sigma_px: float,
     depth_m: np.ndarray | None = None,
     sigma_depth_m: float = 1.0,
+    z: np.ndarray | None = None,
 ) -> tuple:
     """Whitened residuals and Jacobians of N observed vertices ``ids`` at state x.
 
     Args:
-        uv_px (N, 2) observed pixels; depth_m (N,) observed depths (NaN: none) or None.
+        uv_px (N, 2) observed pixels; depth_m (N,) observed depths (NaN: none) or None;
+        z (N, 3) ``model.local(x, ids)`` when the caller has it.
     Returns:
         (r_uv (N, 2), J_uv (N, 2, P), r_z (N,)) and, when depth is given, J_z (N, P) appended
         as a 4th element; points at Z <= 1 mm get zero residual rows. The Jacobian rows are
@@ -125,7 +131,8 @@ def camera_residuals(
     """
     T = np.asarray(T_world_cam, float)
     Rwc = T[:3, :3]
-    P_world = model.positions(x, ids)
+    z = model.local(x, ids) if z is None else z
+    P_world = z + (model.c + x[3:6])  # model.positions(x, ids)
     Pc = (P_world - T[:3, 3]) @ Rwc
     ok = Pc[:, 2] > 1e-3
     Z = np.where(ok, Pc[:, 2], 1.0)
@@ -139,7 +146,7 @@ def camera_residuals(
     Jp[:, 1, 2] = -fy * Pc[:, 1] / Z**2 / sigma_px
     Jp[:, 2, 2] = 1.0 / sigma_depth_m
     rows = 2 if depth_m is None else 3
-    AJ = model.row_jacobian(x, ids, Jp[:, :rows] @ Rwc.T)
+    AJ = model.row_jacobian(x, ids, Jp[:, :rows] @ Rwc.T, z)
     J_uv = AJ[:, :2]
     r_uv[~ok] = 0.0
     J_uv[~ok] = 0.0
@@ -189,15 +196,27 @@ def vertex_sigma(
     ``E|dP_i|^2 = f_i^T S f_i`` with ``S = sum_a A_a cov A_a^T``: O(M (4 + K)^2) per frame.
     ``z`` (M, 3): ``model.local(x)`` when the caller has it.
     """
-    K, Pn = model.K, model.P
     R, Jl = model.rotation(x)
-    A = np.zeros((3, 4 + K, Pn))
+    A, (a_i, row_i, col_i, b_i), F = _sigma_buffers(model)
     A[:, :3, :3] = np.einsum("abc,cd->abd", _E, Jl)
-    for a in range(3):
-        A[a, 3, 3 + a] = 1.0
-        for b in range(3):
-            A[a, 4:, 6 + b :: 3][np.arange(K), np.arange(K)] = R[a, b]
+    A[a_i, row_i, col_i] = R[a_i, b_i]  # A[a, 4 + k, 6 + 3k + b] = R[a, b]
     S = sum(A[a] @ cov @ A[a].T for a in range(3))
-    z = model.local(x) if z is None else z
-    F = np.concatenate([z, np.ones((len(z), 1)), model.phi], axis=1)
+    F[:, :3] = model.local(x) if z is None else z
     return np.sqrt(np.maximum(np.einsum("ij,ij->i", F @ S, F), 0.0))
+
+
+def _sigma_buffers(model: SurfaceModel):
+    """The parts of :func:`vertex_sigma` fixed by the model, made once per model: A (3, 4 + K,
+    P) with its constant entries, the index arrays of its R entries, F (M, 4 + K) = (z, 1,
+    phi) with z to fill."""
+    buf = getattr(model, "_sigma_buf", None)
+    if buf is None:
+        K, Pn = model.K, model.P
+        A = np.zeros((3, 4 + K, Pn))
+        for a in range(3):
+            A[a, 3, 3 + a] = 1.0
+        a_i, b_i, k_i = np.indices((3, 3, K)).reshape(3, -1)
+        F = np.concatenate([np.zeros((len(model.X), 3)), np.ones((len(model.X), 1)), model.phi],
+                           axis=1)
+        buf = model._sigma_buf = (A, (a_i, 4 + k_i, 6 + 3 * k_i + b_i, b_i), F)
+    return buf
