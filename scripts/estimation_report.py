@@ -16,8 +16,9 @@ spread). The rows, each against its goal:
   ratio beside;
 - noise: the ROI error's increase under 3 px noise, thesis + estimate minus stacked;
 - harsh: the runs' status and the ROI ratio on scenes/harsh.toml;
-- occlusion: the ROI error while an occluder is scheduled (its [start_s, end_s]), occlusion scene
-  over the combined scene on the same seeds, per controller and variant.
+- occlusion: the ROI error while an occluder is scheduled (its [start_s, end_s]), each occlusion
+  scene (scenes/occlusion.toml, scenes/occlusion_two.toml) over the combined scene on the same
+  seeds, per controller and variant.
 A row whose runs are missing says so instead of a number.
 """
 
@@ -40,6 +41,9 @@ EST = "estimator:{}+features:estimated"
 VIEW = "estimator:{}+features:estimated_view"
 ESTIMATORS = ("rest", "rigid", "deform", "deform_depth")
 BASE = ("retraction", "combined")
+#: The scenes with instruments over the view; each is the combined scenario plus its
+#: ``[[occluders]]`` (scenes/occlusion.toml: one, scenes/occlusion_two.toml: two).
+OCCLUSION_SCENES = ("occlusion", "occlusion_two")
 #: (label, variant) of the runs servoing on the estimate.
 SERVO_VARIANTS = (("tracked features (no estimate)", "none"),
                   ("tracked features, deform's depths", "estimator:deform+depth:estimate"),
@@ -119,7 +123,7 @@ def accuracy_rows(idx) -> list[dict]:
 
 def whole_roi_rows(idx) -> list[dict]:
     out = []
-    for scene in BASE + ("fine_grid", "occlusion"):
+    for scene in BASE + ("fine_grid",) + OCCLUSION_SCENES:
         for est, v in SERVO_VARIANTS:
             r = ratio(per_seed(idx, scene, "thesis", v, "roi_view_error_px_mean"),
                       per_seed(idx, scene, "stacked", "none", "roi_view_error_px_mean"))
@@ -194,12 +198,13 @@ def _metrics_file(row: dict | None) -> Path | None:
     return f if f is not None and f.is_file() else None
 
 
-def _window_means(idx, scene, ctrl, var) -> dict:
-    """Per seed: the mean ROI error of the ``scene`` run over the frames while the occlusion
-    run of the same seed, controller and variant has an occluder scheduled ([start_s, end_s])."""
+def _window_means(idx, scene, ctrl, var, occ_scene="occlusion") -> dict:
+    """Per seed: the mean ROI error of the ``scene`` run over the frames while the
+    ``occ_scene`` run of the same seed, controller and variant has an occluder scheduled (the
+    union of its items' [start_s, end_s])."""
     out = {}
     for s, r in idx.get((scene, ctrl, var), {}).items():
-        src = idx.get(("occlusion", ctrl, var), {}).get(s)
+        src = idx.get((occ_scene, ctrl, var), {}).get(s)
         files = [_metrics_file(x) for x in (src, r)]
         if None in files:
             continue  # no per-frame series here (a CSV without its run folders)
@@ -215,17 +220,22 @@ def _window_means(idx, scene, ctrl, var) -> dict:
 
 
 def occlusion_rows(idx) -> list[dict]:
+    """Per occlusion scene, controller and variant: the ROI error while occluded over the
+    combined scene's on the same seeds (the same draw without the instruments), both windowed
+    by the occlusion scene's schedule; judged for the variants servoing on the estimate,
+    reported for the tracked features."""
     out = []
-    variants = sorted({v for (sc, _c, v) in idx if sc == "occlusion"})
-    for ctrl in ("thesis", "stacked"):
-        for var in variants:
-            a = _window_means(idx, "occlusion", ctrl, var)
-            b = _window_means(idx, "combined", ctrl, var)
-            r = ratio(a, b)
-            estimate = "features:estimated" in var  # estimated and estimated_view
-            out.append(_row(f"occlusion: ROI error while occluded / same seeds without, {ctrl} "
-                            f"{var}", r, "<= 1.2" if estimate else "reported",
-                            (r.mean <= 1.2) if estimate and r.n else None))
+    for occ_scene in OCCLUSION_SCENES:
+        variants = sorted({v for (sc, _c, v) in idx if sc == occ_scene})
+        for ctrl in ("thesis", "stacked"):
+            for var in variants:
+                a = _window_means(idx, occ_scene, ctrl, var, occ_scene)
+                b = _window_means(idx, "combined", ctrl, var, occ_scene)
+                r = ratio(a, b)
+                estimate = "features:estimated" in var  # estimated and estimated_view
+                out.append(_row(f"{occ_scene}: ROI error while occluded / same seeds without, "
+                                f"{ctrl} {var}", r, "<= 1.2" if estimate else "reported",
+                                (r.mean <= 1.2) if estimate and r.n else None))
     return out
 
 

@@ -129,3 +129,57 @@ def test_baselines_are_reported_not_judged_and_unrun_variants_are_left_out(repor
     assert harsh["harsh: ROI error, thesis on the deform estimate + prediction / stacked "
                  "tracked"]["verdict"] == "no data"
     assert "harsh: ROI error, thesis on the deform estimate / stacked tracked" not in harsh
+
+
+def _occlusion_run(tmp_path, scene, ctrl, var, seed, level, occluders):
+    """A run row with its folder: metrics.json with the occluders of its config and the ROI
+    error series ``level(t)`` over t = 0 .. 4 s."""
+    import json
+
+    run_dir = tmp_path / "runs" / f"{scene}-{ctrl}-{var}-{seed}"
+    run_dir.mkdir(parents=True)
+    t = [0.25 * k for k in range(17)]
+    run_dir.joinpath("metrics.json").write_text(json.dumps(
+        {"config": {"occluders": occluders}, "series": {"t_s": t,
+                                                        "roi_view_error_px": [level(x) for x in t]}}))
+    return _run(scene, ctrl, var, seed, 1.0, 1.0, run_dir=str(run_dir))
+
+
+def test_occlusion_rows_window_each_occlusion_scene_by_its_own_schedule(report, tmp_path):
+    sched = {"occlusion": [{"start_s": 1.0, "end_s": 2.0}],
+             "occlusion_two": [{"start_s": 2.5, "end_s": 3.0}, {"start_s": 3.5, "end_s": 3.75}]}
+
+    def inside(scene, x):
+        return any(o["start_s"] <= x <= o["end_s"] for o in sched[scene])
+
+    rows = []
+    for seed in range(3):
+        for scene, scale in (("occlusion", 1.1), ("occlusion_two", 1.5)):
+            base = 4.0 if scene == "occlusion" else 8.0
+            for var, extra in ((EF, seed), ("none", 0.0)):
+                rows.append(_occlusion_run(
+                    tmp_path, scene, "thesis", var, seed,
+                    lambda x, s=scene, b=base * scale + extra: b if inside(s, x) else 100.0,
+                    sched[scene]))
+        # the same draw without instruments: 4 px in the one's window, 8 px in the other's
+        for var in (EF, "none"):
+            rows.append(_occlusion_run(
+                tmp_path, "combined", "thesis", var, seed,
+                lambda x: 4.0 if inside("occlusion", x) else (8.0 if inside("occlusion_two", x)
+                                                             else 50.0), []))
+    _write(tmp_path / "sweep", rows)
+    idx = report.index(report.load_rows([tmp_path / "sweep"]))
+    got = {r["what"]: r for r in report.occlusion_rows(idx)}
+    one = got[f"occlusion: ROI error while occluded / same seeds without, thesis {EF}"]
+    two = got[f"occlusion_two: ROI error while occluded / same seeds without, thesis {EF}"]
+    # each scene's own schedule windows both sides: (4 x 1.1 + seed) / 4, (8 x 1.5 + seed) / 8
+    assert one["n"] == 3 and one["mean"] == pytest.approx(1.1 + 1 / 4) and one["verdict"] == "missed"
+    assert two["mean"] == pytest.approx(1.5 + 1 / 8) and two["verdict"] == "missed"
+    tracked = got["occlusion_two: ROI error while occluded / same seeds without, thesis none"]
+    assert tracked["mean"] == pytest.approx(1.5) and tracked["verdict"] == "-"  # reported only
+    # without the run folders (a merged CSV alone) there is no series: no data, not a number
+    for r in rows:
+        r.pop("run_dir")
+    _write(tmp_path / "csv_only", rows)
+    idx2 = report.index(report.load_rows([tmp_path / "csv_only"]))
+    assert {r["verdict"] for r in report.occlusion_rows(idx2)} == {"no data"}
