@@ -41,6 +41,7 @@ class SurfaceModel:
         self.K = self.phi.shape[1]
         self.P = 6 + 3 * self.K
         self._w_key: bytes | None = None
+        self._sigma_buf: tuple | None = None  # vertex_sigma's fixed parts (_sigma_buffers)
 
     def rotation(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R = exp(w), J_l(w)) of state x, cached for the last w (a frame calls it often)."""
@@ -209,7 +210,7 @@ def _sigma_buffers(model: SurfaceModel):
     """The parts of :func:`vertex_sigma` fixed by the model, made once per model: A (3, 4 + K,
     P) with its constant entries, the index arrays of its R entries, F (M, 4 + K) = (z, 1,
     phi) with z to fill."""
-    buf = getattr(model, "_sigma_buf", None)
+    buf = model._sigma_buf
     if buf is None:
         K, Pn = model.K, model.P
         A = np.zeros((3, 4 + K, Pn))
