@@ -57,6 +57,13 @@ SERVO_VARIANTS = (("tracked features (no estimate)", "none"),
                    VIEW.format("deform") + "+feedforward:prediction"))
 
 
+def _on_the_estimate(variant: str) -> bool:
+    """True for a variant that servoes on a deforming-surface estimate (``deform`` or
+    ``deform_depth``, on the ROI or on the whole surface): the goals' subject. The tracked
+    features and the ``rest`` / ``rigid`` baselines are reported beside."""
+    return "features:estimated" in variant and "estimator:deform" in variant
+
+
 def load_rows(folders: list[Path]) -> list[dict]:
     """The rows of every folder's results.csv (a run id found twice is kept once)."""
     rows, seen = [], set()
@@ -129,7 +136,7 @@ def whole_roi_rows(idx) -> list[dict]:
                       per_seed(idx, scene, "stacked", "none", "roi_view_error_px_mean"))
             # the goal is on servoing on an estimate of the deforming surface; the tracked
             # features and the rest / rigid baselines are reported beside
-            goal = scene in BASE and "deform" in v and "features:" in v
+            goal = scene in BASE and _on_the_estimate(v)
             if r.n == 0 and not goal:
                 continue  # a variant this scene did not run
             met = r.mean <= 0.85 and r.hi is not None and r.hi < 1.0
@@ -178,13 +185,17 @@ def harsh_rows(rows, idx) -> list[dict]:
             by_var[(r["controller"], r["variant"])].append(r.get("status"))
     for (ctrl, var), st in sorted(by_var.items()):
         ok = sum(s == "ok" for s in st)
+        goal = _on_the_estimate(var) and "feedforward:prediction" in var
+        # the goal: ok on at least 9 of every 10 seeds, with the estimate and its prediction
+        met = ok * 10 >= 9 * len(st) if goal else None
         out.append({"what": f"harsh: status ok, {ctrl} {var}", "value": f"{ok} of {len(st)}",
-                    "n": len(st), "goal": ">= 9 of 10 (with the estimate)" if var != "none" else
-                    "reported", "verdict": "-", "note": "", "mean": ok, "lo": None, "hi": None})
+                    "n": len(st), "goal": ">= 9 of 10" if goal else "reported",
+                    "verdict": ("met" if met else "missed") if goal else "-", "note": "",
+                    "mean": ok, "lo": None, "hi": None})
     for est, v in SERVO_VARIANTS:
         r = ratio(per_seed(idx, "harsh", "thesis", v, "roi_view_error_px_mean"),
                   per_seed(idx, "harsh", "stacked", "none", "roi_view_error_px_mean"))
-        goal = "feedforward:prediction" in v  # the goal: the estimate with its prediction
+        goal = _on_the_estimate(v) and "feedforward:prediction" in v  # + its prediction
         if r.n == 0 and not goal:
             continue
         out.append(_row(f"harsh: ROI error, thesis on the {est} / stacked tracked", r,
@@ -232,10 +243,10 @@ def occlusion_rows(idx) -> list[dict]:
                 a = _window_means(idx, occ_scene, ctrl, var, occ_scene)
                 b = _window_means(idx, "combined", ctrl, var, occ_scene)
                 r = ratio(a, b)
-                estimate = "features:estimated" in var  # estimated and estimated_view
+                goal = _on_the_estimate(var)
                 out.append(_row(f"{occ_scene}: ROI error while occluded / same seeds without, "
-                                f"{ctrl} {var}", r, "<= 1.2" if estimate else "reported",
-                                (r.mean <= 1.2) if estimate and r.n else None))
+                                f"{ctrl} {var}", r, "<= 1.2" if goal else "reported",
+                                (r.mean <= 1.2) if goal and r.n else None))
     return out
 
 

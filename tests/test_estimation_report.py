@@ -129,6 +129,31 @@ def test_baselines_are_reported_not_judged_and_unrun_variants_are_left_out(repor
     assert harsh["harsh: ROI error, thesis on the deform estimate + prediction / stacked "
                  "tracked"]["verdict"] == "no data"
     assert "harsh: ROI error, thesis on the deform estimate / stacked tracked" not in harsh
+    status = harsh["harsh: status ok, thesis none"]
+    assert status["goal"] == "reported" and status["verdict"] == "-"
+
+
+def test_harsh_status_is_judged_on_the_estimate_with_its_prediction_only(report, tmp_path):
+    ff = EF + "+feedforward:prediction"
+    rows = [_run("harsh", "thesis", ff, s, 1.0, 1.0, status="ok" if s < 9 else "degraded")
+            for s in range(10)]
+    rows += [_run("harsh", "thesis", ff.replace("deform", "rigid"), s, 1.0, 1.0) for s in range(10)]
+    rows += [_run("harsh", "stacked", EF, s, 1.0, 1.0, status="degraded") for s in range(10)]
+    rows += [_run("harsh", "thesis", "noise:3", s, 1.0, 1.0, status="degraded") for s in range(10)]
+    _write(tmp_path / "h", rows)
+    all_rows = report.load_rows([tmp_path / "h"])
+    got = {r["what"]: r for r in report.harsh_rows(all_rows, report.index(all_rows))}
+    assert got[f"harsh: status ok, thesis {ff}"]["value"] == "9 of 10"
+    assert got[f"harsh: status ok, thesis {ff}"]["verdict"] == "met"  # 9 of 10: the bound
+    for var, ctrl in ((ff.replace("deform", "rigid"), "thesis"), (EF, "stacked"),
+                      ("noise:3", "thesis")):  # a baseline, no prediction, no estimate
+        assert got[f"harsh: status ok, {ctrl} {var}"]["goal"] == "reported"
+        assert got[f"harsh: status ok, {ctrl} {var}"]["verdict"] == "-"
+    rows[0]["status"] = "degraded"  # 8 of 10
+    _write(tmp_path / "h2", rows)
+    all2 = report.load_rows([tmp_path / "h2"])
+    assert {r["what"]: r for r in report.harsh_rows(all2, report.index(all2))}[
+        f"harsh: status ok, thesis {ff}"]["verdict"] == "missed"
 
 
 def _occlusion_run(tmp_path, scene, ctrl, var, seed, level, occluders):
@@ -156,13 +181,13 @@ def test_occlusion_rows_window_each_occlusion_scene_by_its_own_schedule(report, 
     for seed in range(3):
         for scene, scale in (("occlusion", 1.1), ("occlusion_two", 1.5)):
             base = 4.0 if scene == "occlusion" else 8.0
-            for var, extra in ((EF, seed), ("none", 0.0)):
+            for var, extra in ((EF, seed), ("none", 0.0), ("estimator:rest+features:estimated", 0.0)):
                 rows.append(_occlusion_run(
                     tmp_path, scene, "thesis", var, seed,
                     lambda x, s=scene, b=base * scale + extra: b if inside(s, x) else 100.0,
                     sched[scene]))
         # the same draw without instruments: 4 px in the one's window, 8 px in the other's
-        for var in (EF, "none"):
+        for var in (EF, "none", "estimator:rest+features:estimated"):
             rows.append(_occlusion_run(
                 tmp_path, "combined", "thesis", var, seed,
                 lambda x: 4.0 if inside("occlusion", x) else (8.0 if inside("occlusion_two", x)
@@ -177,6 +202,9 @@ def test_occlusion_rows_window_each_occlusion_scene_by_its_own_schedule(report, 
     assert two["mean"] == pytest.approx(1.5 + 1 / 8) and two["verdict"] == "missed"
     tracked = got["occlusion_two: ROI error while occluded / same seeds without, thesis none"]
     assert tracked["mean"] == pytest.approx(1.5) and tracked["verdict"] == "-"  # reported only
+    rest = got["occlusion: ROI error while occluded / same seeds without, thesis "
+               "estimator:rest+features:estimated"]
+    assert rest["n"] == 3 and rest["goal"] == "reported" and rest["verdict"] == "-"  # a baseline
     # without the run folders (a merged CSV alone) there is no series: no data, not a number
     for r in rows:
         r.pop("run_dir")

@@ -24,7 +24,6 @@ from scipy.linalg import get_lapack_funcs
 from lapservo.camera import PinholeCamera
 from lapservo.estimation.model import SurfaceModel, camera_residuals
 
-
 _POTRF, _POTRS = get_lapack_funcs(("potrf", "potrs"), (np.zeros((1, 1)),))
 
 
