@@ -504,3 +504,29 @@ def test_keys_added_later_leave_the_run_ids_of_older_folders_unchanged_at_their_
     changed = copy.deepcopy(cfg)
     changed["estimator"]["name"] = "deform"
     assert config_hash(changed, 3) != config_hash(cfg, 3)
+
+
+def test_the_published_study_runs_keep_their_run_ids(tmp_path):
+    """docs/data/estimation_study.csv names each run of studies/estimation.toml and
+    studies/occlusion_two.toml by its run id; a key added to the configuration tree without a
+    LATER_KEYS entry (lapservo.sweep.spec) changes them and the published folders no longer
+    resume. Checked on one seed of the thesis runs of every scene and variant (69 runs)."""
+    from lapservo.sweep import load_spec
+
+    root = Path(__file__).resolve().parents[1]
+    published = {(r["scene"], r["controller"], r["variant"], r["seed"]): r["run_id"]
+                 for r in csv.DictReader(open(root / "docs/data/estimation_study.csv"))}
+    runs = []
+    for study in ("estimation", "occlusion_two"):
+        text = (root / "studies" / f"{study}.toml").read_text()
+        text = text.replace('controllers = ["stacked", "thesis"]', 'controllers = ["thesis"]')
+        text = text.replace('seeds = "0-9"', 'seeds = "3"')
+        spec = tmp_path / f"{study}.toml"
+        spec.write_text(text)
+        runs += expand(load_spec(spec))
+    assert len(runs) == 5 * 13 + 4
+    moved = [(r.labels, published.get((r.labels["scene"], "thesis", r.labels["variant"], "3")))
+             for r in runs
+             if r.run_id != published.get((r.labels["scene"], "thesis", r.labels["variant"], "3"))]
+    assert not moved, (f"{len(moved)} run ids changed, e.g. {moved[0]}: a new configuration key "
+                       "needs its path in lapservo.sweep.spec.LATER_KEYS")
