@@ -25,12 +25,14 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from lapservo.camera import PinholeCamera  # noqa: E402
+from lapservo.errors import LapservoError  # noqa: E402
 from lapservo.estimation import EstimatorInput, RestSurface, make_estimator  # noqa: E402
 from lapservo.estimation.base import NormalOperator, project_all, visibility  # noqa: E402
 from lapservo.geometry import look_at  # noqa: E402
@@ -120,10 +122,18 @@ def main(argv=None) -> int:
                     help="interleaved blocks the repeats are split into (default 5)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.blocks < 1 or args.repeats < args.blocks:
+        ap.error(f"--blocks must be >= 1 and --repeats >= --blocks, got --blocks {args.blocks} "
+                 f"and --repeats {args.repeats}")
     rows = []
     for n in args.vertices:
-        case = bench_case(n)
-        for r in time_estimators(args.estimators, case, args.repeats, args.blocks):
+        try:
+            case = bench_case(n)
+            timed = time_estimators(args.estimators, case, args.repeats, args.blocks)
+        except (ValueError, LapservoError) as e:  # a bad size or estimator name: one line
+            print(f"bench_estimator: {e}", file=sys.stderr)
+            return 2
+        for r in timed:
             rows.append(r)
             b = r["cpu_ms_block_medians"]
             print(f"{n:6d} {r['estimator']:13s} {r['ms_median']:7.2f} ms wall (p90 "

@@ -37,3 +37,13 @@ def test_a_tiny_bench_interleaves_blocks_and_writes_them(tmp_path):
     assert rows["deform"]["reset_s"] > 0  # the basis is built at reset
     table = r.stdout.split("| vertices |")[1]
     assert table.count("| 400 |") == 2 and "block medians" in table
+
+
+def test_bad_input_is_refused_in_one_line_naming_what_is_wrong(tmp_path):
+    for args, says in ((["--blocks", "0"], "--blocks must be >= 1 and --repeats >= --blocks"),
+                       (["--blocks", "5", "--repeats", "4"], "--repeats >= --blocks"),
+                       (["--vertices", "10"], "target_vertices must be >= 100, got 10"),
+                       (["--vertices", "400", "--estimators", "nope"], "unknown estimator 'nope'")):
+        r = subprocess.run([sys.executable, str(ROOT / "scripts/bench_estimator.py"), *args],
+                           capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert r.returncode == 2 and says in r.stderr and "Traceback" not in r.stderr, r.stderr
