@@ -82,19 +82,12 @@ def occlusion_figure(out: Path, times=(3.0, 4.5), seconds: float = 6.5) -> Path:
             sets.append("occluders=[]")
         cfg = load_config(path, sets)
 
-        class Grab:
-            def on_start(self, loop, scene=scene):
-                self.scene = scene
+        def grab(rec, scene=scene):  # a callable is an observer (loop.observers.Callback)
+            for t in times:
+                if (scene, t) not in shots and rec.t_s >= t:
+                    shots[(scene, t)] = points(rec)
 
-            def on_frame(self, loop, rec):
-                for t in times:
-                    if (self.scene, t) not in shots and rec.t_s >= t:
-                        shots[(self.scene, t)] = points(rec)
-
-            def on_end(self, loop, error):
-                pass
-
-        res = run_closed_loop(cfg, None, observers=[Grab()])
+        res = run_closed_loop(cfg, None, observers=[grab])
         vis[scene] = (np.array(res.series["t_s"]), np.array(res.series["roi_visible_fraction"]))
     fig = plt.figure(figsize=(8.4, 7.2), constrained_layout=True)
     gs = fig.add_gridspec(3, 2, height_ratios=[2.2, 2.2, 1.4])
