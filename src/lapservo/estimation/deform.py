@@ -193,7 +193,7 @@ class DeformEstimator:
             if c.noise_tau_s > 0:
                 self._update_noise(fit, obs, Sigma, dt)
         z = m.local(self.x)
-        V = z + (m.c + self.x[3:6])
+        V = m.placed(z, self.x)
         sigma = np.sqrt(vertex_sigma(m, self.x, self.Pxx, z) ** 2 + c.sigma_floor_m**2)
         V_next = m.positions(self.x + self.dt * self.xdot)
         est = make_estimate(V, sigma, inp.T_world_cam, inp.camera, self._normals,

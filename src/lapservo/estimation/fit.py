@@ -118,7 +118,7 @@ def _project(model: SurfaceModel, x: np.ndarray, obs: Observations):
     T = obs.T_world_cam
     cam = obs.camera
     z = model.local(x, obs.ids)
-    Pc = (z + (model.c + x[3:6]) - T[:3, 3]) @ T[:3, :3]  # model.positions(x, obs.ids)
+    Pc = (model.placed(z, x) - T[:3, 3]) @ T[:3, :3]
     ok = Pc[:, 2] > 1e-3
     Z = np.where(ok, Pc[:, 2], 1.0)
     r = np.stack([cam.fx * Pc[:, 0] / Z + cam.cx - obs.uv_px[:, 0],

@@ -65,7 +65,13 @@ class SurfaceModel:
 
     def positions(self, x: np.ndarray, ids: np.ndarray | None = None) -> np.ndarray:
         """(N, 3) world positions P(x) of vertices ``ids`` (None: all M)."""
-        return self.local(x, ids) + (self.c + x[3:6])
+        return self.placed(self.local(x, ids), x)
+
+    def placed(self, z: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """(N, 3) world positions ``z + c + t`` of rotated offsets z (N, 3) from
+        :meth:`local` at the same state x (what :meth:`positions` returns, for a caller that
+        keeps z)."""
+        return z + (self.c + x[3:6])
 
     def jacobian(self, x: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(P (N, 3) world positions, J (N, 3, 6 + 3K) = dP/dx) of vertices ``ids``."""
@@ -82,7 +88,7 @@ class SurfaceModel:
         if self.K:
             ph = self.phi[ids]  # (N, K)
             J[:, :, 6:] = (ph[:, None, :, None] * R[None, :, None, :]).reshape(N, 3, 3 * self.K)
-        return z + (self.c + x[3:6]), J
+        return self.placed(z, x), J
 
     def row_jacobian(self, x: np.ndarray, ids: np.ndarray, A: np.ndarray,
                      z: np.ndarray | None = None) -> np.ndarray:
@@ -133,7 +139,7 @@ def camera_residuals(
     T = np.asarray(T_world_cam, float)
     Rwc = T[:3, :3]
     z = model.local(x, ids) if z is None else z
-    P_world = z + (model.c + x[3:6])  # model.positions(x, ids)
+    P_world = model.placed(z, x)
     Pc = (P_world - T[:3, 3]) @ Rwc
     ok = Pc[:, 2] > 1e-3
     Z = np.where(ok, Pc[:, 2], 1.0)
